@@ -1,0 +1,1 @@
+"""continuation: pseudo-arclength continuation over relax problems (next issue)."""

@@ -1,0 +1,9 @@
+"""relax: Newton relaxation of boundary-value problems on meshes with doubled
+nodes, solved by a bordered staircase LU.  Knows nothing about rods."""
+from .mesh import Mesh
+from .newton import NewtonResult, newton
+from .problem import BoxSystem, BVProblem
+from .staircase import SingularMatrixError, StaircaseLU, staircase_to_sparse
+
+__all__ = ["Mesh", "BVProblem", "BoxSystem", "newton", "NewtonResult",
+           "StaircaseLU", "SingularMatrixError", "staircase_to_sparse"]

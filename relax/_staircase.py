@@ -1,0 +1,342 @@
+"""Numba kernels of the staircase (almost-block-diagonal) LU with borders.
+
+The matrix, for M nodes of n unknowns, n_l left and n_r = n - n_l right end
+conditions and k bordering rows and columns (rows in this order)::
+
+         y_0    y_1    y_2   ...  y_{M-1}   lam
+       +------+------+------+-----+-------+-----+
+       | Lb   |      |      |     |       | B_L |   n_l rows, left end
+       | S_0  | T_0  |      |     |       | B_0 |   n rows, pair (0, 1)
+       |      | S_1  | T_1  |     |       | B_1 |   n rows, pair (1, 2)
+       |      |      |  ..  | ..  |       | ..  |
+       |      |      |      | S   | T     | B   |   n rows, pair (M-2, M-1)
+       |      |      |      |     | Rb    | B_R |   n_r rows, right end
+       +------+------+------+-----+-------+-----+
+       | C_0  | C_1  | C_2  | ... | C_M-1 | D   |   k dense bordering rows
+       +------+------+------+-----+-------+-----+
+
+A "pair" is either a difference equation on a mesh interval or the
+conditions across a doubled (interface) node: the engine does not care which.
+
+Elimination is Gaussian elimination with partial pivoting by columns, which
+for this pattern never reaches beyond one panel: eliminating the n columns of
+y_j only involves the n_l rows left over from the previous panel and the n
+rows of pair j.  So panel j is an (n_l + n) x (2n + k) dense block; after n
+pivot steps its first n rows are the pivot rows (an upper triangle U_jj, the
+coupling U_j,j+1 to y_{j+1} and the border part), and its last n_l rows carry
+on into panel j+1.  The border rows C are never pivot candidates: they are
+reduced against the pivot rows of each panel, and meet the last n_l left-over
+rows and the right end conditions in one final (n + k) x (n + k) block, which
+is factored with complete pivoting.  That last block is where a singular
+staircase (a fold) shows up, so a bordered system that is regular stays
+solvable when the staircase alone is not.  Row exchanges are exactly those
+of GEPP on the whole matrix, so the sign of the determinant is exact.
+
+Work and storage are O(M n^2 (n + k)); the kernels are serial loops over
+small dense blocks, which is where numba beats a general band LU.
+"""
+import numpy as np
+from numba import njit
+
+OK = 0
+SINGULAR_PANEL = 1
+SINGULAR_FINAL = 2
+
+
+@njit(cache=True)
+def staircase_factor(Lb, S, T, Rb, B, C, D):
+    """Factor the bordered staircase matrix.
+
+    Parameters
+    ----------
+    Lb : (n_l, n) left end block.
+    S, T : (M-1, n, n) blocks of pair j with respect to y_j and y_{j+1}.
+    Rb : (n_r, n) right end block.
+    B : (n*M, k) border columns, rows in the order of the picture.
+    C : (k, n*M) border rows, columns node by node.
+    D : (k, k) corner.
+
+    Returns
+    -------
+    LU : (M-1, n_l + n, n) panel factors: upper triangle of the first n rows
+        is U_jj, the rest below the diagonal are the multipliers.
+    U : (M-1, n, n + k) pivot rows: coupling to y_{j+1} and the border.
+    piv : (M-1, n) row exchanged with row c of panel j.
+    Wc : (M-1, k, n) multipliers that reduce the border rows, C_j U_jj^{-1}.
+    Fm : (n + k, n + k) final block, LU in place (complete pivoting).
+    rp, cp : (n + k,) row and column exchanges of the final block.
+    status : 0, or 1 (zero pivot in a panel) or 2 (final block singular).
+    sign, logabsdet : sign and log|det| of the whole matrix.
+    """
+    nl = Lb.shape[0]
+    n = Lb.shape[1]
+    M1 = S.shape[0]
+    k = D.shape[0]
+    P = nl + n
+    W = 2 * n + k
+    LU = np.empty((M1, P, n))
+    U = np.empty((M1, n, n + k))
+    piv = np.empty((M1, n), np.int64)
+    Wc = np.zeros((M1, k, n))
+    panel = np.empty((P, W))
+    left = np.empty((nl, n + k))
+    for i in range(nl):
+        for q in range(n):
+            left[i, q] = Lb[i, q]
+        for q in range(k):
+            left[i, n + q] = B[i, q]
+    cc = np.empty((k, n))
+    for i in range(k):
+        for q in range(n):
+            cc[i, q] = C[i, q]
+    Dc = D.copy()
+    status = OK
+    sign = 1.0
+    logabsdet = 0.0
+    for j in range(M1):
+        for i in range(nl):
+            for q in range(n):
+                panel[i, q] = left[i, q]
+                panel[i, n + q] = 0.0
+            for q in range(k):
+                panel[i, 2 * n + q] = left[i, n + q]
+        r0 = nl + n * j
+        for i in range(n):
+            for q in range(n):
+                panel[nl + i, q] = S[j, i, q]
+                panel[nl + i, n + q] = T[j, i, q]
+            for q in range(k):
+                panel[nl + i, 2 * n + q] = B[r0 + i, q]
+        for c in range(n):
+            p = c
+            amax = abs(panel[c, c])
+            for r in range(c + 1, P):
+                a = abs(panel[r, c])
+                if a > amax:
+                    amax = a
+                    p = r
+            piv[j, c] = p
+            if amax == 0.0:
+                status = SINGULAR_PANEL
+                sign = 0.0
+                continue
+            if p != c:
+                sign = -sign
+                for q in range(W):
+                    tmp = panel[c, q]
+                    panel[c, q] = panel[p, q]
+                    panel[p, q] = tmp
+            d = panel[c, c]
+            if d < 0.0:
+                sign = -sign
+            logabsdet += np.log(abs(d))
+            for r in range(c + 1, P):
+                l = panel[r, c] / d
+                panel[r, c] = l
+                if l != 0.0:
+                    for q in range(c + 1, W):
+                        panel[r, q] -= l * panel[c, q]
+        for i in range(P):
+            for q in range(n):
+                LU[j, i, q] = panel[i, q]
+        for i in range(n):
+            for q in range(n + k):
+                U[j, i, q] = panel[i, n + q]
+        for i in range(nl):
+            for q in range(n + k):
+                left[i, q] = panel[n + i, n + q]
+        if k > 0:
+            # w U_jj = cc, solved row by row forward in the columns
+            c0 = n * (j + 1)
+            for i in range(k):
+                for q in range(n):
+                    acc = cc[i, q]
+                    for t in range(q):
+                        acc -= Wc[j, i, t] * panel[t, q]
+                    d = panel[q, q]
+                    Wc[j, i, q] = acc / d if d != 0.0 else 0.0
+                for q in range(n):
+                    acc = C[i, c0 + q]
+                    for t in range(n):
+                        acc -= Wc[j, i, t] * panel[t, n + q]
+                    cc[i, q] = acc
+                for q in range(k):
+                    acc = Dc[i, q]
+                    for t in range(n):
+                        acc -= Wc[j, i, t] * panel[t, 2 * n + q]
+                    Dc[i, q] = acc
+    m = n + k
+    Fm = np.empty((m, m))
+    for i in range(nl):
+        for q in range(n + k):
+            Fm[i, q] = left[i, q]
+    rb0 = nl + n * M1
+    for i in range(n - nl):
+        for q in range(n):
+            Fm[nl + i, q] = Rb[i, q]
+        for q in range(k):
+            Fm[nl + i, n + q] = B[rb0 + i, q]
+    for i in range(k):
+        for q in range(n):
+            Fm[n + i, q] = cc[i, q]
+        for q in range(k):
+            Fm[n + i, n + q] = Dc[i, q]
+    rp = np.empty(m, np.int64)
+    cp = np.empty(m, np.int64)
+    for c in range(m):
+        pr = c
+        pc = c
+        amax = -1.0
+        for r in range(c, m):
+            for q in range(c, m):
+                a = abs(Fm[r, q])
+                if a > amax:
+                    amax = a
+                    pr = r
+                    pc = q
+        rp[c] = pr
+        cp[c] = pc
+        if pr != c:
+            sign = -sign
+            for q in range(m):
+                tmp = Fm[c, q]
+                Fm[c, q] = Fm[pr, q]
+                Fm[pr, q] = tmp
+        if pc != c:
+            sign = -sign
+            for r in range(m):
+                tmp = Fm[r, c]
+                Fm[r, c] = Fm[r, pc]
+                Fm[r, pc] = tmp
+        d = Fm[c, c]
+        if d == 0.0:
+            if status == OK:
+                status = SINGULAR_FINAL
+            sign = 0.0
+            continue
+        if d < 0.0:
+            sign = -sign
+        logabsdet += np.log(abs(d))
+        for r in range(c + 1, m):
+            l = Fm[r, c] / d
+            Fm[r, c] = l
+            if l != 0.0:
+                for q in range(c + 1, m):
+                    Fm[r, q] -= l * Fm[c, q]
+    return LU, U, piv, Wc, Fm, rp, cp, status, sign, logabsdet
+
+
+@njit(cache=True)
+def staircase_solve(LU, U, piv, Wc, Fm, rp, cp, nl, b):
+    """Solve with the factors of `staircase_factor`.
+
+    b : (n*M + k, m) right-hand sides, rows in the order of the picture
+    (border rows last).  Returns x (n*M + k, m): node unknowns then border
+    unknowns.
+    """
+    M1 = LU.shape[0]
+    P = LU.shape[1]
+    n = LU.shape[2]
+    k = Wc.shape[1]
+    nrhs = b.shape[1]
+    N = n * (M1 + 1)
+    r = np.empty((M1, n, nrhs))
+    work = np.empty((P, nrhs))
+    g = np.empty((k, nrhs))
+    for i in range(k):
+        for c in range(nrhs):
+            g[i, c] = b[N + i, c]
+    for i in range(nl):
+        for c in range(nrhs):
+            work[i, c] = b[i, c]
+    for j in range(M1):
+        r0 = nl + n * j
+        for i in range(n):
+            for c in range(nrhs):
+                work[nl + i, c] = b[r0 + i, c]
+        # rows were exchanged whole in the factorization (P A = L U), so
+        # all exchanges come before the elimination
+        for q in range(n):
+            p = piv[j, q]
+            if p != q:
+                for c in range(nrhs):
+                    tmp = work[q, c]
+                    work[q, c] = work[p, c]
+                    work[p, c] = tmp
+        for q in range(n):
+            for i in range(q + 1, P):
+                l = LU[j, i, q]
+                if l != 0.0:
+                    for c in range(nrhs):
+                        work[i, c] -= l * work[q, c]
+        for i in range(n):
+            for c in range(nrhs):
+                r[j, i, c] = work[i, c]
+        for i in range(k):
+            for t in range(n):
+                w = Wc[j, i, t]
+                if w != 0.0:
+                    for c in range(nrhs):
+                        g[i, c] -= w * work[t, c]
+        for i in range(nl):
+            for c in range(nrhs):
+                work[i, c] = work[n + i, c]
+    m = n + k
+    z = np.empty((m, nrhs))
+    for i in range(nl):
+        for c in range(nrhs):
+            z[i, c] = work[i, c]
+    rb0 = nl + n * M1
+    for i in range(n - nl):
+        for c in range(nrhs):
+            z[nl + i, c] = b[rb0 + i, c]
+    for i in range(k):
+        for c in range(nrhs):
+            z[n + i, c] = g[i, c]
+    for q in range(m):
+        p = rp[q]
+        if p != q:
+            for c in range(nrhs):
+                tmp = z[q, c]
+                z[q, c] = z[p, c]
+                z[p, c] = tmp
+    for q in range(m):
+        for i in range(q + 1, m):
+            l = Fm[i, q]
+            if l != 0.0:
+                for c in range(nrhs):
+                    z[i, c] -= l * z[q, c]
+    for q in range(m - 1, -1, -1):
+        for c in range(nrhs):
+            acc = z[q, c]
+            for t in range(q + 1, m):
+                acc -= Fm[q, t] * z[t, c]
+            z[q, c] = acc / Fm[q, q]
+    for q in range(m - 1, -1, -1):
+        p = cp[q]
+        if p != q:
+            for c in range(nrhs):
+                tmp = z[q, c]
+                z[q, c] = z[p, c]
+                z[p, c] = tmp
+    x = np.empty((N + k, nrhs))
+    for i in range(n):
+        for c in range(nrhs):
+            x[N - n + i, c] = z[i, c]
+    for i in range(k):
+        for c in range(nrhs):
+            x[N + i, c] = z[n + i, c]
+    for j in range(M1 - 1, -1, -1):
+        x0 = n * j
+        x1 = n * (j + 1)
+        for i in range(n - 1, -1, -1):
+            for c in range(nrhs):
+                acc = r[j, i, c]
+                for t in range(n):
+                    acc -= U[j, i, t] * x[x1 + t, c]
+                for t in range(k):
+                    acc -= U[j, i, n + t] * x[N + t, c]
+                for t in range(i + 1, n):
+                    acc -= LU[j, i, t] * x[x0 + t, c]
+                x[x0 + i, c] = acc / LU[j, i, i]
+    return x

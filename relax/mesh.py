@@ -1,0 +1,99 @@
+"""Meshes made of segments joined at doubled (interface) nodes."""
+import numpy as np
+
+
+class Mesh:
+    """Nodes of a piecewise mesh on [breaks[0], breaks[-1]].
+
+    Each segment [breaks[i], breaks[i+1]] has its own nodes, ends included, so
+    every interior break appears twice in `s` (the doubled node): once as the
+    last node of the segment before it and once as the first node after it.
+
+    Parameters
+    ----------
+    breaks : sequence of float, increasing
+        Segment ends, ``K + 1`` values for ``K`` segments.
+    intervals : sequence of int
+        Number of mesh intervals in each segment (at least 1).
+    grading : sequence of ndarray, optional
+        Node positions of each segment on [0, 1] (increasing, from 0 to 1,
+        ``intervals[i] + 1`` values); uniform when omitted.
+
+    Attributes
+    ----------
+    s : ndarray, shape (M,)
+        Node positions, doubled nodes included.
+    segment_nodes : list of slice
+        Nodes of each segment in `s`.
+    interfaces : ndarray of int, shape (K - 1,)
+        Pair index j such that nodes j, j+1 are the two sides of break i+1.
+    h : ndarray, shape (M - 1,)
+        Width of each pair; zero at interfaces.
+    """
+
+    def __init__(self, breaks, intervals, grading=None):
+        breaks = np.asarray(breaks, dtype=float)
+        intervals = [int(m) for m in intervals]
+        if breaks.ndim != 1 or len(breaks) != len(intervals) + 1:
+            raise ValueError("breaks must have one more entry than intervals")
+        if np.any(np.diff(breaks) <= 0):
+            raise ValueError("breaks must be strictly increasing")
+        if min(intervals) < 1:
+            raise ValueError("every segment needs at least one interval")
+        pieces, slices = [], []
+        start = 0
+        for i, m in enumerate(intervals):
+            t = np.linspace(0.0, 1.0, m + 1) if grading is None else np.asarray(grading[i], float)
+            if t.shape != (m + 1,) or t[0] != 0.0 or t[-1] != 1.0 or np.any(np.diff(t) <= 0):
+                raise ValueError(f"grading of segment {i} must increase from 0 to 1 "
+                                 f"in {m + 1} values")
+            pieces.append(breaks[i] + (breaks[i + 1] - breaks[i]) * t)
+            slices.append(slice(start, start + m + 1))
+            start += m + 1
+        self.breaks = breaks
+        self.intervals = tuple(intervals)
+        self.s = np.concatenate(pieces)
+        self.segment_nodes = slices
+        self.interfaces = np.array([sl.stop - 1 for sl in slices[:-1]], dtype=np.int64)
+        self.h = np.diff(self.s)
+        self.h[self.interfaces] = 0.0
+
+    @classmethod
+    def uniform(cls, breaks, spacing_nodes):
+        """Segments with about `spacing_nodes` intervals per unit length.
+
+        Each segment gets ``max(2, round(length * spacing_nodes))`` intervals,
+        so the spacing is about ``1 / spacing_nodes`` everywhere.
+        """
+        breaks = np.asarray(breaks, dtype=float)
+        lengths = np.diff(breaks) / (breaks[-1] - breaks[0])
+        return cls(breaks, [max(2, int(round(L * spacing_nodes))) for L in lengths])
+
+    @property
+    def nodes(self):
+        return self.s.size
+
+    @property
+    def segments(self):
+        return len(self.intervals)
+
+    def segment_of_node(self):
+        """Segment index of every node."""
+        out = np.empty(self.nodes, dtype=np.int64)
+        for i, sl in enumerate(self.segment_nodes):
+            out[sl] = i
+        return out
+
+    def refined(self, factor=2):
+        """The same segments with every interval split in `factor` equal parts."""
+        grading = []
+        for i, sl in enumerate(self.segment_nodes):
+            t = (self.s[sl] - self.s[sl][0]) / (self.s[sl][-1] - self.s[sl][0])
+            fine = np.concatenate([np.linspace(a, b, factor + 1)[:-1] for a, b in zip(t[:-1], t[1:])]
+                                  + [[1.0]])
+            fine[0] = 0.0
+            grading.append(fine)
+        return Mesh(self.breaks, [factor * m for m in self.intervals], grading)
+
+    def __repr__(self):
+        return f"Mesh(breaks={self.breaks.tolist()}, intervals={list(self.intervals)})"

@@ -1,0 +1,161 @@
+"""Damped Newton on a staircase system (affine-invariant damping).
+
+Each iteration factors the Jacobian once.  A trial step y + lam dy is
+accepted when the simplified correction, computed with the same factors,
+shrinks: ||J^{-1} R(y + lam dy)|| <= (1 - lam/4) ||dy|| (Deuflhard's natural
+monotonicity test).  This test is invariant under scaling of the equations,
+which matters here: the rows of a boundary-value problem mix positions,
+angles, forces and moments of very different sizes.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .staircase import SingularMatrixError, StaircaseLU
+
+CONVERGED = 0
+MAX_ITERATIONS = 1
+DAMPING_FAILED = 2
+SINGULAR = 3
+NOT_FINITE = 4
+
+MESSAGES = {
+    CONVERGED: "converged: scaled correction below xtol and residual below ftol",
+    MAX_ITERATIONS: "not converged: iteration limit reached",
+    DAMPING_FAILED: "not converged: damping factor fell below lambda_min",
+    SINGULAR: "not converged: singular Jacobian",
+    NOT_FINITE: "not converged: residual or correction not finite",
+}
+
+
+@dataclass
+class NewtonResult:
+    """Outcome of `newton`.
+
+    Attributes
+    ----------
+    y : ndarray, shape (M, n)
+        Last iterate (a solution only when `converged`).
+    converged : bool
+    status : int
+        One of the module constants; `message` says it in words.
+    iterations : int
+        Jacobian factorizations done.
+    residual_history : list of float
+        Max-norm of the residual at the start and after every iteration.
+    correction_history : list of float
+        Scaled RMS norm of every full Newton correction.
+    damping_history : list of float
+        Accepted damping factor of every iteration.
+    residual_norm : float
+        Max-norm of the residual at `y`.
+    """
+    y: np.ndarray
+    converged: bool
+    status: int
+    message: str
+    iterations: int
+    residual_history: list = field(default_factory=list)
+    correction_history: list = field(default_factory=list)
+    damping_history: list = field(default_factory=list)
+    residual_norm: float = np.nan
+
+
+def _scale(Y):
+    return np.maximum(1.0, np.max(np.abs(Y), axis=0))
+
+
+def _norm(dY, scale):
+    return float(np.sqrt(np.mean((dY / scale) ** 2)))
+
+
+def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4):
+    """Solve ``system.residual(Y, p) = 0`` by damped Newton.
+
+    Parameters
+    ----------
+    system : object
+        With ``residual(Y, p)`` and ``linearize(Y, p)`` (see `BoxSystem`).
+    Y0 : ndarray, shape (M, n)
+        Starting iterate.
+    p : ndarray
+        Parameters passed to the kernels.
+    xtol : float
+        Convergence when a full Newton correction has scaled RMS norm below
+        this; the scale of component i is max(1, max over nodes |y_i|).
+    ftol : float
+        ... and the residual max-norm is below ``ftol * max(scale)``.
+    max_iter : int
+        Jacobian factorizations allowed.
+    lambda_min : float
+        Smallest damping factor tried before giving up.
+
+    Returns
+    -------
+    NewtonResult
+    """
+    Y = np.array(Y0, dtype=float)
+    shape = Y.shape
+    p = np.ascontiguousarray(p, dtype=float)
+    R, *blocks = system.linearize(Y, p)
+    res = [float(np.max(np.abs(R)))]
+    corr, damp = [], []
+    lam = 1.0
+
+    def done(status):
+        rn = float(np.max(np.abs(R))) if np.all(np.isfinite(R)) else np.inf
+        return NewtonResult(Y, status == CONVERGED, status, MESSAGES[status], len(corr),
+                            res, corr, damp, rn)
+
+    if not np.all(np.isfinite(R)):
+        return done(NOT_FINITE)
+    for _ in range(max_iter):
+        try:
+            lu = StaircaseLU(*blocks)
+        except SingularMatrixError:
+            return done(SINGULAR)
+        dY = -lu.solve(R).reshape(shape)
+        scale = _scale(Y)
+        ndx = _norm(dY, scale)
+        corr.append(ndx)
+        if not np.isfinite(ndx):
+            return done(NOT_FINITE)
+        if ndx <= xtol:
+            Y = Y + dY
+            R = system.residual(Y, p)
+            res.append(float(np.max(np.abs(R))))
+            damp.append(1.0)
+            if res[-1] <= ftol * float(np.max(_scale(Y))):
+                return done(CONVERGED)
+            R, *blocks = system.linearize(Y, p)
+            continue
+        while True:
+            Yt = Y + lam * dY
+            Rt = system.residual(Yt, p)
+            if np.all(np.isfinite(Rt)):
+                dYbar = -lu.solve(Rt).reshape(shape)
+                theta = _norm(dYbar, scale) / ndx
+                if theta <= 1.0 - lam / 4.0:
+                    break
+                # Deuflhard's estimate of the damping that would have passed
+                w = _norm(dYbar - (1.0 - lam) * dY, scale)
+                lam_new = min(0.5 * lam, lam * lam * ndx / (2.0 * w)) if w > 0 else 0.5 * lam
+            else:
+                lam_new = 0.5 * lam
+            lam = max(lam_new, 0.1 * lam)
+            if lam < lambda_min:
+                return done(DAMPING_FAILED)
+        damp.append(lam)
+        Y = Yt
+        if lam == 1.0 and _norm(dYbar, scale) <= xtol:
+            # the simplified correction is already below tolerance: take it
+            # rather than paying for one more factorization
+            Y = Y + dYbar
+            R = system.residual(Y, p)
+            res.append(float(np.max(np.abs(R))))
+            if res[-1] <= ftol * float(np.max(_scale(Y))):
+                return done(CONVERGED)
+        R, *blocks = system.linearize(Y, p)
+        res.append(float(np.max(np.abs(R))))
+        lam = min(1.0, 4.0 * lam)
+    return done(MAX_ITERATIONS)

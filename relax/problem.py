@@ -1,0 +1,105 @@
+"""A boundary-value problem as numba kernels, and its box discretization.
+
+The engine knows a problem only through four compiled kernels; parameters
+reach them as one float array, so one compilation serves every value.
+
+``rhs(s, y, p, f, J, want_jac)``
+    y' = f(s, y) at m points: s (m,), y (m, n); writes f (m, n) and, when
+    `want_jac`, J (m, n, n) = df/dy.
+``interface(i, ya, yb, p, E, Ja, Jb, want_jac)``
+    n conditions across doubled node i between ya (before) and yb (after);
+    writes E (n,), Ja, Jb (n, n).
+``left(y, p, E, J, want_jac)`` and ``right(y, p, E, J, want_jac)``
+    The n_left (n - n_left) end conditions and their Jacobians.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _box
+
+
+@dataclass(frozen=True)
+class BVProblem:
+    """Kernels and sizes of a two-point boundary-value problem with interfaces.
+
+    Parameters
+    ----------
+    n : int
+        Unknowns per node.
+    n_left : int
+        Number of conditions at the left end (``n - n_left`` at the right).
+    rhs, interface, left, right : numba dispatchers
+        The kernels described in the module docstring.
+    name : str
+        For messages.
+    """
+    n: int
+    n_left: int
+    rhs: object
+    interface: object
+    left: object
+    right: object
+    name: str = "problem"
+
+
+class BoxSystem:
+    """The box (implicit midpoint) scheme of a `BVProblem` on a `Mesh`.
+
+    Residual rows come in staircase order: n_left left conditions, n rows per
+    pair (interval or doubled node), n - n_left right conditions.
+    """
+
+    order = 2
+
+    def __init__(self, problem, mesh):
+        self.problem = problem
+        self.mesh = mesh
+        n, M = problem.n, mesh.nodes
+        self.n, self.n_left, self.M = n, problem.n_left, M
+        self._sm = np.empty(M - 1)
+        self._Ym = np.empty((M - 1, n))
+        self._f = np.empty((M - 1, n))
+        self._J = np.empty((M - 1, n, n))
+        self._noJ = np.empty((0, n, n))
+
+    @property
+    def size(self):
+        return self.n * self.M
+
+    def _fill(self, Y, p, want_jac):
+        pb, nl, n, M = self.problem, self.n_left, self.n, self.M
+        R = np.empty(n * M)
+        E = R[nl:nl + n * (M - 1)].reshape(M - 1, n)
+        Rr = R[nl + n * (M - 1):]
+        if want_jac:
+            Lb = np.empty((nl, n))
+            Rb = np.empty((n - nl, n))
+            S = np.empty((M - 1, n, n))
+            T = np.empty((M - 1, n, n))
+            J = self._J
+        else:
+            Lb = np.empty((nl, n))
+            Rb = np.empty((n - nl, n))
+            S = T = self._noJ
+            J = self._noJ
+        _box.midpoints(self.mesh.s, Y, self._sm, self._Ym)
+        pb.rhs(self._sm, self._Ym, p, self._f, J, want_jac)
+        _box.box_pairs(self.mesh.h, Y, self._f, J, E, S, T, want_jac)
+        pb.left(Y[0], p, R[:nl], Lb, want_jac)
+        pb.right(Y[-1], p, Rr, Rb, want_jac)
+        dummy = np.empty((n, n))
+        for i, j in enumerate(self.mesh.interfaces):
+            if want_jac:
+                pb.interface(i, Y[j], Y[j + 1], p, E[j], S[j], T[j], True)
+            else:
+                pb.interface(i, Y[j], Y[j + 1], p, E[j], dummy, dummy, False)
+        return R, Lb, S, T, Rb
+
+    def residual(self, Y, p):
+        """Residual vector (n*M,) in staircase row order."""
+        return self._fill(np.ascontiguousarray(Y, dtype=float), p, False)[0]
+
+    def linearize(self, Y, p):
+        """Residual and staircase blocks ``(R, Lb, S, T, Rb)``."""
+        return self._fill(np.ascontiguousarray(Y, dtype=float), p, True)

@@ -1,0 +1,112 @@
+"""The bordered staircase matrix: factor once, solve many right-hand sides."""
+import numpy as np
+import scipy.sparse as sp
+
+from . import _staircase
+
+
+class SingularMatrixError(np.linalg.LinAlgError):
+    """The staircase (with its borders) has a zero pivot."""
+
+
+def _as_border(B, C, D, rows, cols):
+    if B is None:
+        B = np.zeros((rows, 0))
+    B = np.ascontiguousarray(B, dtype=float)
+    if B.ndim == 1:
+        B = B[:, None]
+    k = B.shape[1]
+    C = np.zeros((k, cols)) if C is None else np.ascontiguousarray(C, dtype=float)
+    if C.ndim == 1:
+        C = C[None, :]
+    D = np.zeros((k, k)) if D is None else np.ascontiguousarray(D, dtype=float).reshape(k, k)
+    if B.shape[0] != rows or C.shape != (k, cols):
+        raise ValueError(f"border shapes B {B.shape}, C {C.shape} do not fit "
+                         f"a staircase of {rows} rows")
+    return B, C, D
+
+
+class StaircaseLU:
+    """LU factorization of a bordered staircase matrix (see `_staircase`).
+
+    Parameters
+    ----------
+    Lb : ndarray, shape (n_l, n)
+        Left end conditions with respect to y_0.
+    S, T : ndarray, shape (M-1, n, n)
+        Rows of pair j (interval or doubled node) with respect to y_j, y_{j+1}.
+    Rb : ndarray, shape (n - n_l, n)
+        Right end conditions with respect to y_{M-1}.
+    B : ndarray, shape (n*M, k), optional
+        Bordering columns (rows in staircase order: left, pairs, right).
+    C : ndarray, shape (k, n*M), optional
+        Bordering rows (columns node by node).
+    D : ndarray, shape (k, k), optional
+        Corner block.
+
+    Attributes
+    ----------
+    sign, logabsdet : float
+        Sign and log of the absolute value of the determinant of the whole
+        bordered matrix (rows in the order above, border rows last).
+    """
+
+    def __init__(self, Lb, S, T, Rb, B=None, C=None, D=None):
+        Lb = np.ascontiguousarray(Lb, dtype=float)
+        Rb = np.ascontiguousarray(Rb, dtype=float)
+        S = np.ascontiguousarray(S, dtype=float)
+        T = np.ascontiguousarray(T, dtype=float)
+        self.n_left, self.n = Lb.shape
+        self.nodes = S.shape[0] + 1
+        rows = self.n * self.nodes
+        B, C, D = _as_border(B, C, D, rows, rows)
+        self.k = B.shape[1]
+        (self._LU, self._U, self._piv, self._Wc, self._Fm, self._rp, self._cp,
+         status, self.sign, self.logabsdet) = _staircase.staircase_factor(
+            Lb, S, T, Rb, B, C, D)
+        if status != _staircase.OK:
+            where = "a panel" if status == _staircase.SINGULAR_PANEL else "the final block"
+            raise SingularMatrixError(f"staircase matrix is singular (zero pivot in {where})")
+
+    @property
+    def shape(self):
+        m = self.n * self.nodes + self.k
+        return (m, m)
+
+    def solve(self, b):
+        """Solve A x = b; b of shape (n*M + k,) or (n*M + k, m)."""
+        b = np.asarray(b, dtype=float)
+        one = b.ndim == 1
+        x = _staircase.staircase_solve(self._LU, self._U, self._piv, self._Wc,
+                                       self._Fm, self._rp, self._cp, self.n_left,
+                                       np.ascontiguousarray(b.reshape(b.shape[0], -1)))
+        return x[:, 0] if one else x
+
+
+def staircase_to_sparse(Lb, S, T, Rb, B=None, C=None, D=None):
+    """The same matrix as a scipy CSR matrix (for tests and peers)."""
+    nl, n = Lb.shape
+    M = S.shape[0] + 1
+    N = n * M
+    B, C, D = _as_border(B, C, D, N, N)
+    k = B.shape[1]
+    rows, cols, vals = [], [], []
+
+    def put(r0, c0, blk):
+        r, c = np.nonzero(np.ones_like(blk, dtype=bool))
+        rows.append(r + r0)
+        cols.append(c + c0)
+        vals.append(blk.ravel())
+
+    put(0, 0, Lb)
+    for j in range(M - 1):
+        put(nl + n * j, n * j, S[j])
+        put(nl + n * j, n * (j + 1), T[j])
+    put(nl + n * (M - 1), n * (M - 1), Rb)
+    if k:
+        put(0, N, B)
+        put(N, 0, C)
+        put(N, N, D)
+    A = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(N + k, N + k))
+    return A.tocsr()
