@@ -1,0 +1,19 @@
+import numpy as np
+import pytest
+
+from rodmodel import RodParameters
+
+
+@pytest.fixture
+def paper_rod():
+    """The paper's rod of Fig. 3 at chi = 1000."""
+    return RodParameters(chi=1000.0, alpha=np.radians(87), l1=2 / 3, G=6.79)
+
+
+def random_frame_state(rng, m):
+    """m random states with an orthonormal frame (d3, d1) and random r, F, M."""
+    y = rng.standard_normal((m, 15))
+    for k in range(m):
+        q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+        y[k, 3:6], y[k, 6:9] = q[:, 0], q[:, 1]
+    return y
