@@ -74,6 +74,9 @@ def interpolated_state(coarse, mesh):
 def band_storage(A, kl, ku):
     """LAPACK band storage ab[ku + i - j, j] = A[i, j] of a sparse matrix."""
     A = A.tocoo()
+    keep = (A.row - A.col <= kl) & (A.col - A.row <= ku)
+    assert not np.any(A.data[~keep]), "nonzero entry outside the band"
+    A = sp.coo_matrix((A.data[keep], (A.row[keep], A.col[keep])), shape=A.shape)
     ab = np.zeros((kl + ku + 1, A.shape[1]))
     ab[ku + A.row - A.col, A.col] = A.data
     return ab

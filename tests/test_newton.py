@@ -1,0 +1,46 @@
+"""Newton reports failure as a value, and solve never returns it as a solution."""
+import numpy as np
+import pytest
+
+from relax import newton
+from rodmodel import ConvergenceError, RodParameters, rest_state, rod_mesh, rod_system, solve
+
+
+def test_iteration_limit_is_reported(paper_rod):
+    mesh = rod_mesh(paper_rod, 100)
+    res = newton(rod_system(paper_rod, mesh), rest_state(paper_rod, mesh),
+                 paper_rod.as_array(), max_iter=2)
+    assert not res.converged
+    assert res.iterations == 2
+    assert "not converged" in res.message
+    assert len(res.residual_history) == 3
+
+
+def test_nan_guess_is_reported(paper_rod):
+    mesh = rod_mesh(paper_rod, 50)
+    Y = rest_state(paper_rod, mesh)
+    Y[3, 10] = np.nan
+    res = newton(rod_system(paper_rod, mesh), Y, paper_rod.as_array())
+    assert not res.converged and "finite" in res.message
+
+
+def test_solve_raises_instead_of_returning(paper_rod):
+    with pytest.raises(ConvergenceError) as e:
+        solve(paper_rod.replace(chi=1e5), nodes=60, max_steps=3)
+    assert "could not reach chi" in str(e.value)
+    assert e.value.chi < 1e5
+
+
+def test_newton_from_rest_at_high_chi_ends_either_way():
+    """A poor guess: either a valid solution or a reported failure, quickly."""
+    params = RodParameters(chi=1e4, alpha=np.radians(87), G=6.79)
+    mesh = rod_mesh(params, 100)
+    res = newton(rod_system(params, mesh), rest_state(params, mesh), params.as_array(),
+                 max_iter=40)
+    assert res.iterations <= 40
+    if res.converged:
+        R = rod_system(params, mesh).residual(res.y, params.as_array())
+        assert np.max(np.abs(R)) < 1e-8
+        assert np.max(np.abs(np.linalg.norm(res.y[:, 3:6], axis=1) - 1)) < 1e-10
+    else:
+        assert res.message.startswith("not converged")

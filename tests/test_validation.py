@@ -1,0 +1,121 @@
+"""Bad input: ValueError naming the parameter (library), exit 2 and one line (CLI)."""
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rodmodel import RodParameters, solve
+from rodmodel.cli import main
+
+BAD = [
+    (dict(chi=-1.0), "chi"),
+    (dict(chi=math.nan), "chi"),
+    (dict(chi=math.inf), "chi"),
+    (dict(chi="fast"), "chi"),
+    (dict(chi=1.0, alpha=-0.1), "alpha"),
+    (dict(chi=1.0, alpha=math.pi + 1e-9), "alpha"),
+    (dict(chi=1.0, alpha=math.nan), "alpha"),
+    (dict(chi=1.0, l1=0.0), "l1"),
+    (dict(chi=1.0, l1=1.0), "l1"),
+    (dict(chi=1.0, l1=-math.inf), "l1"),
+    (dict(chi=1.0, Gamma=0.0), "Gamma"),
+    (dict(chi=1.0, Gamma=-2.0), "Gamma"),
+    (dict(chi=1.0, rho=0.0), "rho"),
+    (dict(chi=1.0, rho=math.nan), "rho"),
+    (dict(chi=1.0, kappa_r=-1e-9), "kappa_r"),
+    (dict(chi=1.0, G=math.inf), "G"),
+    (dict(chi=1.0, G=None), "G"),
+    (dict(chi=1.0, kinks=[(0.5, 0.3), (0.4, 0.3)]), "increasing"),
+    (dict(chi=1.0, kinks=[(0.5, 4.0)]), "angle"),
+    (dict(chi=1.0, kinks=[(1.5, 1.0)]), "position"),
+    (dict(chi=1.0, kinks=[]), "kinks"),
+    (dict(chi=1.0, kinks=[1, 2]), "kinks"),
+]
+
+
+@pytest.mark.parametrize("kwargs,name", BAD)
+def test_library_names_the_parameter(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        RodParameters(**kwargs)
+
+
+@pytest.mark.parametrize("nodes", [7, 0, -5, 2.5, "100", True, 10**8])
+def test_bad_nodes(nodes):
+    with pytest.raises(ValueError, match="nodes"):
+        solve(RodParameters(chi=1.0), nodes=nodes)
+
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@settings(max_examples=200, deadline=None)
+@given(chi=st.one_of(finite, st.just(math.nan)), alpha=finite, l1=finite, Gamma=finite,
+       rho=finite, kappa_r=finite)
+def test_validation_property(chi, alpha, l1, Gamma, rho, kappa_r):
+    """Accepted exactly when every value lies in its documented range."""
+    ok = (chi >= 0 and 0 <= alpha <= math.pi and 0 < l1 < 1 and Gamma > 0 and rho > 0
+          and kappa_r >= 0)
+    try:
+        p = RodParameters(chi=chi, alpha=alpha, l1=l1, Gamma=Gamma, rho=rho, kappa_r=kappa_r)
+    except ValueError:
+        assert not ok
+    else:
+        assert ok
+        assert p.as_array()[0] == chi and p.kinks == ((l1, alpha),)
+
+
+CLI_BAD = [
+    (["solve", "--chi", "-1"], "--chi"),
+    (["solve", "--chi", "nan"], "--chi"),
+    (["solve", "--chi", "inf"], "--chi"),
+    (["solve", "--chi", "abc"], "--chi"),
+    (["solve"], "--chi"),
+    (["solve", "--chi", "1", "--alpha", "181"], "--alpha"),
+    (["solve", "--chi", "1", "--alpha", "-1"], "--alpha"),
+    (["solve", "--chi", "1", "--l1", "0"], "--l1"),
+    (["solve", "--chi", "1", "--l1", "1.2"], "--l1"),
+    (["solve", "--chi", "1", "--gravity", "inf"], "--gravity"),
+    (["solve", "--chi", "1", "--gamma", "0"], "--gamma"),
+    (["solve", "--chi", "1", "--rho", "-0.5"], "--rho"),
+    (["solve", "--chi", "1", "--kappa-r", "-1"], "--kappa-r"),
+    (["solve", "--chi", "1", "--nodes", "3"], "--nodes"),
+    (["solve", "--chi", "1", "--nodes", "1e3"], "--nodes"),
+    (["solve", "--chi", "1", "--bogus"], "--bogus"),
+    (["frobnicate"], "frobnicate"),
+    ([], "COMMAND"),
+]
+
+
+@pytest.mark.parametrize("argv,name", CLI_BAD)
+def test_cli_bad_arguments(argv, name, capsys):
+    with pytest.raises(SystemExit) as e:
+        code = main(argv)
+        raise SystemExit(code)
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and name in err and "Traceback" not in err
+
+
+def test_cli_subprocess_one_line():
+    r = subprocess.run([sys.executable, "-m", "rodmodel.cli", "solve", "--chi", "1",
+                        "--l1", "2"], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "--l1" in r.stderr and r.stdout == ""
+
+
+def test_cli_json_has_every_field(capsys):
+    import json
+    assert main(["solve", "--chi", "100", "--alpha", "87", "--gravity", "6.79",
+                 "--nodes", "200", "--json"]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    for k in ("z_end", "x_end", "y_end", "twist_held", "twist_free", "moment_held",
+              "r_perp_max", "converged", "newton_iterations", "residual_norm", "nodes",
+              "parameters"):
+        assert k in rec
+    assert rec["converged"] is True and rec["parameters"]["alpha_deg"] == 87.0
+    sol = solve(RodParameters(chi=100.0, alpha=np.radians(87), G=6.79), nodes=200)
+    assert rec["z_end"] == sol.z_end
