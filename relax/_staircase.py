@@ -67,6 +67,8 @@ def staircase_factor(Lb, S, T, Rb, B, C, D):
     rp, cp : (n + k,) row and column exchanges of the final block.
     status : 0, or 1 (zero pivot in a panel) or 2 (final block singular).
     sign, logabsdet : sign and log|det| of the whole matrix.
+    inner_sign, inner_logabsdet : the same for the staircase without borders
+        (the Jacobian itself when the borders are continuation rows).
     """
     nl = Lb.shape[0]
     n = Lb.shape[1]
@@ -181,6 +183,13 @@ def staircase_factor(Lb, S, T, Rb, B, C, D):
             Fm[n + i, q] = cc[i, q]
         for q in range(k):
             Fm[n + i, n + q] = Dc[i, q]
+    # sign and log|det| of the staircase alone (the borders dropped): its
+    # panels are the same, only the final block loses its border part
+    inner_sign = sign
+    inner_logabsdet = logabsdet
+    if k > 0:
+        inner_sign, inner_logabsdet = _dense_slogdet(Fm[:n, :n].copy(), inner_sign,
+                                                     inner_logabsdet)
     rp = np.empty(m, np.int64)
     cp = np.empty(m, np.int64)
     for c in range(m):
@@ -223,7 +232,39 @@ def staircase_factor(Lb, S, T, Rb, B, C, D):
             if l != 0.0:
                 for q in range(c + 1, m):
                     Fm[r, q] -= l * Fm[c, q]
-    return LU, U, piv, Wc, Fm, rp, cp, status, sign, logabsdet
+    if k == 0:
+        inner_sign, inner_logabsdet = sign, logabsdet
+    return LU, U, piv, Wc, Fm, rp, cp, status, sign, logabsdet, inner_sign, inner_logabsdet
+
+
+@njit(cache=True)
+def _dense_slogdet(A, sign, logabsdet):
+    """Multiply (sign, log|det|) by those of the square A (overwritten)."""
+    m = A.shape[0]
+    for c in range(m):
+        p = c
+        amax = abs(A[c, c])
+        for r in range(c + 1, m):
+            if abs(A[r, c]) > amax:
+                amax = abs(A[r, c])
+                p = r
+        if amax == 0.0:
+            return 0.0, -np.inf
+        if p != c:
+            sign = -sign
+            for q in range(m):
+                tmp = A[c, q]
+                A[c, q] = A[p, q]
+                A[p, q] = tmp
+        d = A[c, c]
+        if d < 0.0:
+            sign = -sign
+        logabsdet += np.log(abs(d))
+        for r in range(c + 1, m):
+            l = A[r, c] / d
+            for q in range(c + 1, m):
+                A[r, q] -= l * A[c, q]
+    return sign, logabsdet
 
 
 @njit(cache=True)

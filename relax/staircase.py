@@ -49,6 +49,9 @@ class StaircaseLU:
     sign, logabsdet : float
         Sign and log of the absolute value of the determinant of the whole
         bordered matrix (rows in the order above, border rows last).
+    inner_sign, inner_logabsdet : float
+        The same for the staircase without its borders, at no extra cost:
+        the sign of det(F_y) that changes at a fold.
     """
 
     def __init__(self, Lb, S, T, Rb, B=None, C=None, D=None):
@@ -62,7 +65,8 @@ class StaircaseLU:
         B, C, D = _as_border(B, C, D, rows, rows)
         self.k = B.shape[1]
         (self._LU, self._U, self._piv, self._Wc, self._Fm, self._rp, self._cp,
-         status, self.sign, self.logabsdet) = _staircase.staircase_factor(
+         status, self.sign, self.logabsdet, self.inner_sign,
+         self.inner_logabsdet) = _staircase.staircase_factor(
             Lb, S, T, Rb, B, C, D)
         if status != _staircase.OK:
             where = "a panel" if status == _staircase.SINGULAR_PANEL else "the final block"

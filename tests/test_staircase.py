@@ -49,6 +49,9 @@ def test_random_against_spsolve(n, nl, M, k):
     sign, logdet = np.linalg.slogdet(A.toarray())
     assert lu.sign == sign
     assert abs(lu.logabsdet - logdet) < 1e-9 * max(1.0, abs(logdet))
+    sign, logdet = np.linalg.slogdet(staircase_to_sparse(*blocks[:4]).toarray())
+    assert lu.inner_sign == sign
+    assert abs(lu.inner_logabsdet - logdet) < 1e-9 * max(1.0, abs(logdet))
 
 
 def test_row_exchanges_happen():
