@@ -19,7 +19,10 @@ The three solutions are compared (relative 2-norm differences).  Also timed:
 ours split into factor and solve, solve_banded with the narrower band of the
 numerically nonzero entries, and ours with k = 1, 2 dense random bordering
 rows and columns.  Every time is the median of several repeats (the machine is
-shared); numba kernels are compiled before timing.
+shared); the methods are interleaved inside every repeat so that they see
+the same load, after one untimed warm-up round; numba kernels are compiled
+before timing.  OpenBLAS is limited to one thread (OPENBLAS_NUM_THREADS=1
+unless set), as all the methods are serial.
 
 Numba compile time is measured in fresh subprocesses on a small random
 staircase: first call with NUMBA_CACHE_DIR set to an empty temp dir (compile),
@@ -38,28 +41,33 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-import scipy
-import scipy.linalg as sla
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # all methods serial, like ours
+import numpy as np  # noqa: E402
+import scipy  # noqa: E402
+import scipy.linalg as sla  # noqa: E402
+import scipy.sparse as sp  # noqa: E402
+import scipy.sparse.linalg as spla  # noqa: E402
 
-from relax.staircase import StaircaseLU, staircase_to_sparse
-from rodmodel import RodParameters, rod_mesh, rod_system, solve
+from relax.staircase import StaircaseLU, staircase_to_sparse  # noqa: E402
+from rodmodel import RodParameters, rod_mesh, rod_system, solve  # noqa: E402
 
 PARAMS = RodParameters(chi=1000.0, alpha=np.radians(87), l1=2 / 3, G=6.79)
 COARSE_NODES = 1000
 OUT = Path(__file__).resolve().parent / "results" / "linear_solve.json"
 
 
-def median_time(fn, repeats):
-    """Median wall time of `repeats` calls of fn() and the last result."""
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)), out
+def interleaved_medians(calls, repeats):
+    """calls: {name: fn}.  Every repeat runs each fn once, so that all see the
+    same machine load; returns the median time and the last result per name."""
+    times = {name: [] for name in calls}
+    out = {}
+    for rep in range(repeats + 1):  # the first round is a warm-up, not timed
+        for name, fn in calls.items():
+            t0 = time.perf_counter()
+            out[name] = fn()
+            if rep:
+                times[name].append(time.perf_counter() - t0)
+    return {name: float(np.median(v)) for name, v in times.items()}, out
 
 
 def interpolated_state(coarse, mesh):
@@ -100,38 +108,42 @@ def bench_size(coarse, N, repeats, rng):
     nz = A.data != 0
     kl_nz, ku_nz = int((A.row - A.col)[nz].max()), int((A.col - A.row)[nz].max())
 
-    t_ours, x_ours = median_time(lambda: StaircaseLU(Lb, S, T, Rb).solve(b), repeats)
-    t_fac, lu = median_time(lambda: StaircaseLU(Lb, S, T, Rb), repeats)
-    t_sol, _ = median_time(lambda: lu.solve(b), repeats)
-    npiv = int((lu._piv != np.arange(n)).sum())
-
-    t_build, ab = median_time(lambda: band_storage(A, kl, ku), max(1, repeats // 2))
-    t_band, x_band = median_time(
-        lambda: sla.solve_banded((kl, ku), ab, b, check_finite=False), repeats)
+    ab = band_storage(A, kl, ku)
     ab_nz = band_storage(A, kl_nz, ku_nz)
-    t_band_nz, x_band_nz = median_time(
-        lambda: sla.solve_banded((kl_nz, ku_nz), ab_nz, b, check_finite=False), repeats)
-    del ab, ab_nz
-
     Acsc = A.tocsc()
-    t_splu, x_splu = median_time(lambda: spla.splu(Acsc).solve(b), repeats)
-
-    borders = {}
+    lu = StaircaseLU(Lb, S, T, Rb)
+    npiv = int((lu._piv != np.arange(n)).sum())
+    border = {}
     for k in (1, 2):
-        B = rng.standard_normal((size, k))
-        C = rng.standard_normal((k, size))
-        D = rng.standard_normal((k, k))
-        bk = rng.standard_normal(size + k)
-        t_k, x_k = median_time(lambda: StaircaseLU(Lb, S, T, Rb, B, C, D).solve(bk), repeats)
+        B, C, D = (rng.standard_normal(shape) for shape in ((size, k), (k, size), (k, k)))
+        border[k] = (B, C, D, rng.standard_normal(size + k))
+    calls = {
+        "ours": lambda: StaircaseLU(Lb, S, T, Rb).solve(b),
+        "ours_factor": lambda: StaircaseLU(Lb, S, T, Rb),
+        "ours_solve": lambda: lu.solve(b),
+        "band_build": lambda: band_storage(A, kl, ku),
+        "banded": lambda: sla.solve_banded((kl, ku), ab, b, check_finite=False),
+        "banded_nonzero": lambda: sla.solve_banded((kl_nz, ku_nz), ab_nz, b, check_finite=False),
+        "splu": lambda: spla.splu(Acsc).solve(b),
+    }
+    for k, (B, C, D, bk) in border.items():
+        calls[f"ours_k{k}"] = lambda B=B, C=C, D=D, bk=bk: StaircaseLU(Lb, S, T, Rb, B, C, D).solve(bk)
+    t, x = interleaved_medians(calls, repeats)
+    x_ours = x["ours"]
+    borders = {}
+    for k, (B, C, D, bk) in border.items():
         Ak = sp.bmat([[A, B], [C, D]], format="csr")
-        borders[k] = dict(time=t_k, ratio_to_k0=t_k / t_ours,
-                          rel_residual=float(np.linalg.norm(Ak @ x_k - bk) / np.linalg.norm(bk)))
+        borders[k] = dict(time=t[f"ours_k{k}"], ratio_to_k0=t[f"ours_k{k}"] / t["ours"],
+                          rel_residual=float(np.linalg.norm(Ak @ x[f"ours_k{k}"] - bk)
+                                             / np.linalg.norm(bk)))
+    t_ours, t_band, t_band_nz, t_splu = t["ours"], t["banded"], t["banded_nonzero"], t["splu"]
+    x_band, x_band_nz, x_splu = x["banded"], x["banded_nonzero"], x["splu"]
 
     return dict(
         N=N, nodes=mesh.nodes, unknowns=size, repeats=repeats, kl=kl, ku=ku,
         kl_nonzero=kl_nz, ku_nonzero=ku_nz, row_exchanges=npiv, pivot_steps=int(lu._piv.size),
-        ours=t_ours, ours_factor=t_fac, ours_solve=t_sol, banded=t_band, banded_nonzero=t_band_nz,
-        band_build=t_build, splu=t_splu, banded_over_ours=t_band / t_ours,
+        ours=t_ours, ours_factor=t["ours_factor"], ours_solve=t["ours_solve"], banded=t_band,
+        banded_nonzero=t_band_nz, band_build=t["band_build"], splu=t_splu, banded_over_ours=t_band / t_ours,
         banded_nonzero_over_ours=t_band_nz / t_ours, splu_over_ours=t_splu / t_ours,
         ours_us_per_node=1e6 * t_ours / mesh.nodes,
         relerr_banded_vs_ours=rel(x_ours, x_band), relerr_splu_vs_ours=rel(x_ours, x_splu),
@@ -179,11 +191,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="N up to 1e3, fewer repeats")
     args = ap.parse_args()
-    plan = {100: 5, 1000: 3} if args.quick else {100: 21, 1000: 11, 10000: 7, 100000: 3}
+    plan = {100: 5, 1000: 3} if args.quick else {100: 21, 1000: 15, 10000: 9, 100000: 3}
 
     coarse = solve(PARAMS, nodes=COARSE_NODES)
     rng = np.random.default_rng(0)
-    bench_size(coarse, 100, 1, rng)  # compile every kernel before timing
     rows = [bench_size(coarse, N, reps, rng) for N, reps in plan.items()]
     comp = compile_times(1 if args.quick else 3)
 

@@ -14,6 +14,9 @@ class ContinuationOptions:
     ds_min, ds_max : float
         Step bounds; the trace stops (reason "minimum step") when a step of
         ds_min fails.
+    dlam_max : float
+        Largest change of lam in one step (resolution of the stored branch
+        in the parameter).
     theta : float
         Weight of the state against the parameter in the arclength.
     lam_min, lam_max : float
@@ -38,6 +41,7 @@ class ContinuationOptions:
     ds: float = 0.05
     ds_min: float = 1e-7
     ds_max: float = 0.5
+    dlam_max: float = float("inf")
     theta: float = 1.0
     lam_min: float = -float("inf")
     lam_max: float = float("inf")

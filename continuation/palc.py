@@ -185,7 +185,7 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
         Keep the node unknowns of every k-th point (0: first and last only).
     name : str
     progress : callable, optional
-        Called with each accepted point's lam; returning True stops the run.
+        Called with the parameter value of each accepted point; True stops.
 
     Returns
     -------
@@ -208,7 +208,8 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
             break
         steps += 1
         bound = opts.lam_max if pt.t[1] > 0 else opts.lam_min
-        new = _step(cp, pt, ds, opts, w)
+        ds_try = min(ds, opts.dlam_max / abs(pt.t[1])) if pt.t[1] != 0 else ds
+        new = _step(cp, pt, ds_try, opts, w)
         landed = False
         if new is not None and (new.lam - bound) * pt.t[1] >= 0:
             new = _land(cp, pt, bound, opts)
@@ -220,7 +221,7 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
                 at = cp.value_of(pt.lam)
                 br.stop_reason = (f"minimum step: corrector failed at {cp.name} = {at:.6g}")
                 break
-            ds = max(opts.ds_min, ds * opts.shrink)
+            ds = max(opts.ds_min, ds_try * opts.shrink)
             continue
         ds_taken = math.sqrt(_dot((new.Y - pt.Y, new.lam - pt.lam),
                                   (new.Y - pt.Y, new.lam - pt.lam), w))
@@ -231,7 +232,7 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
             br.indicator_mismatches.append(len(br.lam) - 1)
         _record(br, cp, new, s_total, observe, False, profile_stride)
         pt = new
-        if progress is not None and progress(pt.lam):
+        if progress is not None and progress(cp.value_of(pt.lam)):
             br.stop_reason = "stopped by the caller"
             break
         if landed:

@@ -2,7 +2,10 @@
 import argparse
 import json
 import math
+import signal
 import sys
+
+import numpy as np
 
 from .model import OBSERVABLES
 
@@ -35,9 +38,10 @@ def _real(text):
     return v
 
 
-def _add_rod_arguments(p, chi_required=True):
-    p.add_argument("--chi", type=_real, required=chi_required,
-                   help="dimensionless rotation rate zeta_perp omega L^4 / A, >= 0")
+def _add_rod_arguments(p, with_chi=True):
+    if with_chi:
+        p.add_argument("--chi", type=_real, required=True,
+                       help="dimensionless rotation rate zeta_perp omega L^4 / A, >= 0")
     p.add_argument("--alpha", type=_real, default=90.0,
                    help="exterior kink angle in degrees, 0..180 (default 90)")
     p.add_argument("--l1", type=_real, default=2.0 / 3.0,
@@ -59,7 +63,7 @@ def _parameters(args):
     names = {"chi": "--chi", "l1": "--l1", "G": "--gravity", "Gamma": "--gamma",
              "rho": "--rho", "kappa_r": "--kappa-r"}
     try:
-        return RodParameters(chi=args.chi, alpha=math.radians(args.alpha), l1=args.l1,
+        return RodParameters(chi=getattr(args, "chi", 0.0), alpha=math.radians(args.alpha), l1=args.l1,
                              G=args.gravity, Gamma=args.gamma, rho=args.rho,
                              kappa_r=args.kappa_r)
     except ValueError as e:
@@ -77,14 +81,14 @@ def _parameter_record(params):
 
 
 def _cmd_solve(args):
-    from .solve import ConvergenceError, solve
+    from .solve import BranchNotFound, ConvergenceError, solve
     params = _parameters(args)
     try:
-        sol = solve(params, nodes=args.nodes)
-    except ConvergenceError as e:
-        sys.stderr.write(f"twirl solve: not converged: {e}\n")
+        sol = solve(params, nodes=args.nodes, branch=args.branch)
+    except (ConvergenceError, BranchNotFound) as e:
+        sys.stderr.write(f"twirl solve: {e}\n")
         return 1
-    record = dict(parameters=_parameter_record(params))
+    record = dict(parameters=_parameter_record(params), branch=args.branch)
     record.update({k: getattr(sol, k) for k in OBSERVABLES})
     record.update(converged=sol.converged, newton_iterations=sol.newton_iterations,
                   residual_norm=sol.residual_norm, nodes=sol.nodes)
@@ -92,7 +96,8 @@ def _cmd_solve(args):
         print(json.dumps(record))
     else:
         par = record["parameters"]
-        print("twirl solve: " + ", ".join(f"{k} = {v:.6g}" for k, v in par.items()))
+        print("twirl solve: " + ", ".join(f"{k} = {v:.6g}" for k, v in par.items())
+              + f", branch {args.branch}")
         for k in OBSERVABLES:
             print(f"  {k:<18s}{record[k]: .12g}")
         print(f"  {'converged':<18s} {sol.converged}")
@@ -100,6 +105,124 @@ def _cmd_solve(args):
         print(f"  {'residual_norm':<18s} {sol.residual_norm:.3e}")
         print(f"  {'nodes':<18s} {sol.nodes}")
     return 0
+
+
+def _check_output(path, flag):
+    """Fail before any work if `path` cannot be written."""
+    import os
+    d = os.path.dirname(os.path.abspath(path)) or "."
+    if not os.path.isdir(d):
+        raise ValueError(f"{flag} {path!r}: directory {d!r} does not exist")
+    if not os.access(d, os.W_OK):
+        raise ValueError(f"{flag} {path!r}: directory {d!r} is not writable")
+    if os.path.isdir(path):
+        raise ValueError(f"{flag} {path!r} is a directory")
+
+
+def _progress(args, total_phases):
+    if args.quiet:
+        return None, None
+    from tqdm import tqdm
+    bar = tqdm(total=None, unit=" pts", file=sys.stderr, leave=False,
+               bar_format="{desc} {n_fmt}{unit} [{elapsed}]")
+
+    def hook(phase, value):
+        what = f"alpha = {math.degrees(value):.4g} deg" if phase == "search alpha" \
+            else f"chi = {value:.4g}"
+        bar.set_description_str(f"{phase}: {what}", refresh=False)
+        bar.update(1)
+        return False
+    return hook, bar
+
+
+def run_trace(params, args, out, plot=None, quiet=False):
+    """Trace, write `out` atomically, optionally plot; print a summary."""
+    from .io import read_trace, write_trace
+    from .trace import trace
+    args.quiet = quiet or getattr(args, "quiet", False)
+    hook, bar = _progress(args, 3)
+    try:
+        result = trace(params, args.chi_max, chi_min=args.chi_min, nodes=args.nodes,
+                       profile_stride=args.profile_stride, progress=hook)
+    finally:
+        if bar is not None:
+            bar.close()
+    write_trace(out, result)
+    for rb in result.branches:
+        b = rb.branch
+        print(f"branch {rb.name}: {rb.label}, contains_rest = {rb.contains_rest}, "
+              f"{len(b)} points, chi {min(b.value):.4g} .. {max(b.value):.4g}, "
+              f"{len(b.folds)} fold(s); {b.stop_reason}")
+        for f in b.folds:
+            print(f"  fold on {rb.name}: chi = {f.value:.10g}, z_end = {f.values['z_end']:.8f}, "
+                  f"twist_held = {f.values['twist_held']:.6g}"
+                  + ("" if f.det_sign_changed else " (det indicator disagrees)"))
+    for note in result.notes:
+        print(f"note: {note}")
+    if plot:
+        from .plots import plot_trace
+        attrs, branches = read_trace(out)
+        plot_trace(attrs, branches, plot)
+    return result
+
+
+def _cmd_trace(args):
+    params = _parameters(args)
+    _check_output(args.output, "-o")
+    if args.plot:
+        _check_output(args.plot, "--plot")
+        from .plots import _pyplot
+        _pyplot()
+    run_trace(params, args, args.output, args.plot)
+    print(f"wrote {args.output}" + (f" and {args.plot}" if args.plot else ""))
+    return 0
+
+
+def _cmd_plot(args):
+    from .io import read_trace
+    from .plots import plot_trace
+    _check_output(args.output, "-o")
+    attrs, branches = read_trace(args.input)
+    plot_trace(attrs, branches, args.output)
+    print(f"wrote {args.output}")
+    return 0
+
+
+def _slope(chi, tw, lo, hi):
+    m = (chi >= lo) & (chi <= hi)
+    if m.sum() < 2:
+        return float("nan")
+    return float(np.polyfit(np.log(chi[m]), np.log(np.abs(tw[m])), 1)[0])
+
+
+def _cmd_paper(args):
+    import os
+    from .parameters import RodParameters
+    os.makedirs(args.output, exist_ok=True)
+    _check_output(os.path.join(args.output, "fig3.h5"), "-o")
+    from .plots import _pyplot
+    _pyplot()
+    params = RodParameters(chi=0.0, alpha=math.radians(87.0), l1=2 / 3, G=6.79, Gamma=1.0,
+                           rho=0.5)
+    args.chi_min, args.chi_max, args.profile_stride = 1e-2, 1e4, 0
+    h5 = os.path.join(args.output, "fig3.h5")
+    png = os.path.join(args.output, "fig3.png")
+    print("Fig. 3: alpha = 87 deg, l1 = 2/3, G = 6.79, Gamma = 1, rho = 1/2, "
+          f"chi = 1e-2 .. 1e4, N = {args.nodes}")
+    result = run_trace(params, args, h5, png)
+    conn = result.branches[0].branch
+    chi, tw = conn.array("value"), conn.array("twist_held")
+    print(f"twist slope on the connected branch: {_slope(chi, tw, 1e-2, 1.0):.4f} for chi in "
+          f"[1e-2, 1], {_slope(chi, tw, 1e3, 1e4):.4f} for chi in [1e3, 1e4]")
+    print(f"wrote {h5} and {png}")
+    return 0
+
+
+def _add_trace_arguments(p):
+    from .trace import DEFAULT_TRACE_NODES
+    p.add_argument("--nodes", type=_positive_int, default=DEFAULT_TRACE_NODES,
+                   help=f"mesh points in all (default {DEFAULT_TRACE_NODES})")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def build_parser():
@@ -112,19 +235,55 @@ def build_parser():
     _add_rod_arguments(p)
     p.add_argument("--nodes", type=_positive_int, default=DEFAULT_NODES,
                    help=f"mesh points in all, spacing about 1/N (default {DEFAULT_NODES})")
+    p.add_argument("--branch", choices=("connected", "second"), default="connected",
+                   help="the branch through rest, or the other stable state (default connected)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_solve)
+
+    p = sub.add_parser("trace", help="every branch in chi into HDF5")
+    _add_rod_arguments(p, with_chi=False)
+    p.add_argument("--chi-max", type=_real, default=1e4, help="largest chi (default 1e4)")
+    p.add_argument("--chi-min", type=_real, default=1e-2, help="smallest chi (default 1e-2)")
+    p.add_argument("-o", "--output", required=True, help="HDF5 file to write")
+    p.add_argument("--plot", help="also write this PNG")
+    p.add_argument("--profile-stride", type=int, default=0,
+                   help="store the whole state of every k-th point (default: first and last)")
+    _add_trace_arguments(p)
+    p.set_defaults(func=_cmd_trace)
+
+    p = sub.add_parser("plot", help="figures of a trace file")
+    p.add_argument("input", help="HDF5 file written by twirl trace")
+    p.add_argument("-o", "--output", required=True, help="PNG to write")
+    p.set_defaults(func=_cmd_plot)
+
+    p = sub.add_parser("paper", help="reproduce the paper's Fig. 3 (HDF5 and PNG)")
+    p.add_argument("-o", "--output", default="paper", help="directory (default ./paper)")
+    _add_trace_arguments(p)
+    p.set_defaults(func=_cmd_paper)
     return parser
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt
 
 
 def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command == "trace" and args.profile_stride < 0:
+        parser.error("argument --profile-stride: must be >= 0")
+    # SIGTERM unwinds like SIGINT, so temporary files are removed
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return args.func(args)
     except ValueError as e:
         sys.stderr.write(f"twirl {args.command}: error: {e}\n")
         return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f"twirl {args.command}: interrupted; no output written\n")
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

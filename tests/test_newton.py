@@ -26,9 +26,9 @@ def test_nan_guess_is_reported(paper_rod):
 
 def test_solve_raises_instead_of_returning(paper_rod):
     with pytest.raises(ConvergenceError) as e:
-        solve(paper_rod.replace(chi=1e5), nodes=60, max_steps=3)
-    assert "could not reach chi" in str(e.value)
-    assert e.value.chi < 1e5
+        solve(paper_rod, nodes=60, xtol=0.0, max_iter=3)
+    assert "not converged" in str(e.value)
+    assert e.value.result is not None and not e.value.result.converged
 
 
 def test_newton_from_rest_at_high_chi_ends_either_way():

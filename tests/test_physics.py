@@ -93,14 +93,15 @@ def test_mesh_convergence_order(paper_rod):
 
 
 def test_newton_converges_quadratically(paper_rod):
-    sol = solve(paper_rod, nodes=400)
-    r = np.array(sol.residual_history)
-    assert r[-1] < 1e-13
-    # once in the basin, each residual is about the square of the one before
-    # (relative to the first): log r_{k+1} / log r_k near 2
-    k = np.nonzero(r < 1e-2 * r[0])[0][0]
-    x = np.log(r[k:] / r[0])
-    assert len(x) >= 2
+    """From the solution at chi = 800 to chi = 1000: each residual is about
+    the square of the one before (relative to the first)."""
+    from rodmodel import solve_at
+    near = solve(paper_rod.replace(chi=800.0), nodes=400)
+    res = solve_at(paper_rod, near.mesh, near.state)
+    assert res.converged
+    r = np.array(res.residual_history)
+    assert r[-1] < 1e-13 and len(r) >= 4
+    x = np.log(r / r[0])[1:]
     assert np.all(x[1:] / x[:-1] > 1.6), r
 
 

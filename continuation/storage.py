@@ -1,0 +1,64 @@
+"""Atomic HDF5 output: write to a temporary name beside the target, then rename.
+
+An interrupted run (exception, SIGINT, SIGTERM turned into an exception)
+removes its temporary file; a killed one leaves only a ``*.tmp*`` name,
+never a file under the requested name that looks complete.
+"""
+import contextlib
+import os
+
+import h5py
+import numpy as np
+
+
+@contextlib.contextmanager
+def atomic_h5(path):
+    """``with atomic_h5(path) as f:`` an h5py.File that appears at `path` only
+    when the block finishes."""
+    path = os.fspath(path)
+    d = os.path.dirname(os.path.abspath(path))
+    tmp = os.path.join(d, f".{os.path.basename(path)}.tmp{os.getpid()}")
+    try:
+        with h5py.File(tmp, "w") as f:
+            yield f
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def write_branch(group, branch, param_name, stable=None):
+    """A continuation.Branch into an h5py group.
+
+    Datasets: `param_name` (the parameter), every observable, `arclength`,
+    `newton_iterations`, `residual_norm`, `tangent_lam`, `det_sign` and
+    `stable` (if given); subgroup ``folds`` (parameter, observables,
+    `located`, `det_sign_changed`), subgroup ``profiles`` (`index`, `state`).
+    """
+    group.create_dataset(param_name, data=np.asarray(branch.value, dtype=float))
+    for k, v in branch.values.items():
+        group.create_dataset(k, data=np.asarray(v, dtype=float))
+    group.create_dataset("arclength", data=np.asarray(branch.arclength, dtype=float))
+    group.create_dataset("newton_iterations", data=np.asarray(branch.newton_iterations,
+                                                              dtype=np.int32))
+    group.create_dataset("residual_norm", data=np.asarray(branch.residual_norm, dtype=float))
+    group.create_dataset("tangent_lam", data=np.asarray(branch.tangent_lam, dtype=float))
+    group.create_dataset("det_sign", data=np.asarray(branch.det_sign, dtype=np.int8))
+    if stable is not None:
+        group.create_dataset("stable", data=np.asarray(stable, dtype=bool))
+    group.attrs["stop_reason"] = branch.stop_reason
+    group.attrs["steps_rejected"] = branch.steps_rejected
+    folds = group.create_group("folds")
+    folds.create_dataset(param_name, data=np.array([f.value for f in branch.folds], dtype=float))
+    for k in branch.values:
+        folds.create_dataset(k, data=np.array([f.values.get(k, np.nan) for f in branch.folds],
+                                              dtype=float))
+    folds.create_dataset("located", data=np.array([f.located for f in branch.folds], dtype=bool))
+    folds.create_dataset("det_sign_changed",
+                         data=np.array([f.det_sign_changed for f in branch.folds], dtype=bool))
+    folds.create_dataset("after_point", data=np.array([f.after_point for f in branch.folds],
+                                                      dtype=np.int64))
+    prof = group.create_group("profiles")
+    prof.create_dataset("index", data=np.asarray(branch.state_index, dtype=np.int64))
+    prof.create_dataset("state", data=np.asarray(branch.states, dtype=float))
+    return group

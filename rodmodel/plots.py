@@ -1,0 +1,88 @@
+"""Figures of traces (matplotlib, the `plot` extra)."""
+import numpy as np
+
+
+def _pyplot():
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise ValueError("plotting needs matplotlib: pip install 'twirl[plot]'") from None
+    return plt
+
+
+COLORS = {"connected": "C0", "second": "C3"}
+
+
+def _segments(mask):
+    """Runs of equal value in a boolean array, as (start, stop, value)."""
+    edges = np.flatnonzero(np.diff(mask.astype(int))) + 1
+    starts = np.concatenate([[0], edges])
+    stops = np.concatenate([edges, [mask.size]])
+    return [(a, b, bool(mask[a])) for a, b in zip(starts, stops)]
+
+
+def plot_trace(attrs, branches, path, title=None):
+    """Fig. 3 of the paper from a trace: (a) z_end against chi, (b) twist.
+
+    Stable parts are solid, unstable dashed; folds are marked.  A point is
+    on the stable side before the first fold of its branch and after an
+    even number of folds (the branches start at their stable end).
+    """
+    plt = _pyplot()
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.3))
+    for name, b in branches.items():
+        chi, z, tw = b["chi"], b["z_end"], np.abs(b["twist_held"])
+        stable = b.get("stable", np.ones(chi.size, bool))
+        color = COLORS.get(name, None)
+        lab = f"{name} ({b['label']})"
+        for a, e, st in _segments(stable):
+            e1 = min(e + 1, chi.size)  # join the runs at the fold
+            style = "-" if st else "--"
+            ax1.plot(chi[a:e1], z[a:e1], style, color=color, label=lab if a == 0 else None)
+            ax2.plot(chi[a:e1], tw[a:e1], style, color=color, label=lab if a == 0 else None)
+        fc = b["folds"].get("chi", np.array([]))
+        if fc.size:
+            ax1.plot(fc, b["folds"]["z_end"], "kx", ms=8, mew=2,
+                     label="fold" if name == "second" or "second" not in branches else None)
+            ax2.plot(fc, np.abs(b["folds"]["twist_held"]), "kx", ms=8, mew=2)
+    l1 = float(attrs.get("l1", 2 / 3))
+    for zref, txt in [(1.0, "fully extended"), (2 * l1 - 1, "fully folded")]:
+        ax1.axhline(zref, color="0.6", lw=0.8, ls=":")
+        ax1.text(0.01, zref, txt, transform=ax1.get_yaxis_transform(), ha="left",
+                 va="bottom", fontsize=8, color="0.4")
+    ax1.set_xscale("log")
+    ax1.set_xlabel(r"$\chi = \zeta_\perp \omega L^4 / A$")
+    ax1.set_ylabel(r"$z$ of the free end, $z_{end}$")
+    ax1.set_title("(a) extension (solid stable, dashed unstable)")
+    ax1.legend(fontsize=8, loc="center left")
+    allchi = np.concatenate([b["chi"] for b in branches.values()])
+    alltw = np.concatenate([np.abs(b["twist_held"]) for b in branches.values()])
+    c0, c1 = allchi.min(), allchi.max()
+    conn = branches.get("connected", next(iter(branches.values())))
+    i0 = int(np.argmin(conn["chi"]))
+    i1 = int(np.argmax(conn["chi"]))
+    t0, t1 = abs(conn["twist_held"][i0]), abs(conn["twist_held"][i1])
+    x = np.geomspace(c0, min(c1, 30 * conn["chi"][i0]), 10)
+    ax2.plot(x, t0 * (x / conn["chi"][i0]), ":", color="k", lw=1, label="slope 1")
+    x = np.geomspace(max(c0, c1 / 300), c1, 10)
+    ax2.plot(x, 1.3 * t1 * (x / conn["chi"][i1]) ** 0.25, "-.", color="k", lw=1,
+             label="slope 1/4")
+    ax2.set_xscale("log")
+    ax2.set_yscale("log")
+    ax2.set_ylim(alltw[alltw > 0].min() / 2, alltw.max() * 3)
+    ax2.set_xlabel(r"$\chi$")
+    ax2.set_ylabel(r"$|\Omega \cdot d_3|$ in the held leg, $|$twist_held$|$")
+    ax2.set_title("(b) twist in the held leg")
+    ax2.legend(fontsize=8, loc="upper left")
+    sup = title or (f"alpha = {float(attrs.get('alpha_deg', np.nan)):.4g} deg, l1 = {l1:.4g}, "
+                    f"G = {float(attrs.get('gravity', np.nan)):.4g}, "
+                    f"Gamma = {float(attrs.get('gamma', np.nan)):.3g}, "
+                    f"rho = {float(attrs.get('rho', np.nan)):.3g}, "
+                    f"N = {int(attrs.get('nodes', 0))}")
+    fig.suptitle(sup, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

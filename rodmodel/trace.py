@@ -1,0 +1,227 @@
+"""All steady branches of one rod as chi grows, by pseudo-arclength continuation.
+
+The branch connected to rest starts at chi_min from the rest state and is
+continued in log chi up to chi_max, through any folds.
+
+The second branch is found without a guess from the user.  At chi_max a rod
+whose kink angle makes it fold (150 deg) or extend (30 deg) unambiguously,
+whichever state the connected branch did not end in, is reached from rest
+in the same way; that state is then continued in alpha, at fixed chi_max,
+back to the requested alpha.  If it arrives there as a state different from
+the connected branch's end, it is a second branch, traced in log chi from
+chi_max downward, through its fold and back up to chi_max.  If the alpha
+continuation meets a fold in alpha first, the requested rod has no second
+state at chi_max and only one branch is reported.
+"""
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from continuation import ContinuationOptions, ContinuationProblem, continuation
+
+from .model import observables as _observables
+from .model import rod_mesh, rod_system
+from .parameters import CHI, KINK0, RodParameters
+from .solve import ConvergenceError, solve
+
+ALPHA_FOLDS = math.radians(150.0)
+ALPHA_EXTENDS = math.radians(30.0)
+DEFAULT_TRACE_NODES = 400
+SAME_STATE_RTOL = 1e-6
+
+
+def default_options(**changes):
+    """Continuation settings used by `trace` (see ContinuationOptions)."""
+    base = dict(ds=0.1, ds_max=2.0, theta=0.1, dlam_max=0.25)
+    base.update(changes)
+    return ContinuationOptions(**base)
+
+
+@dataclass
+class RodBranch:
+    """A traced branch of the rod.
+
+    Attributes
+    ----------
+    name : str
+        ``connected`` or ``second``.
+    label : str
+        ``extended`` or ``folded``: the end state at chi_max where the branch
+        was entered (its stable end).
+    contains_rest : bool
+    branch : continuation.Branch
+        Points (chi in `value`), observables, folds, stop reason.
+    """
+    name: str
+    label: str
+    contains_rest: bool
+    branch: object
+
+    def stable(self):
+        """Per point: on the stable side (before the first fold of the
+        branch, or after an even number of folds)."""
+        n = len(self.branch)
+        folds_before = np.zeros(n, dtype=int)
+        for f in self.branch.folds:
+            folds_before[f.after_point + 1:] += 1
+        return folds_before % 2 == 0
+
+
+@dataclass
+class TraceResult:
+    params: RodParameters
+    mesh: object
+    chi_min: float
+    chi_max: float
+    options: ContinuationOptions
+    branches: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+
+
+def label_of(z_end, params):
+    """``extended`` when z_end is nearer 1 than the folded 2 l1 - 1."""
+    folded = 2.0 * params.l1 - 1.0
+    return "extended" if abs(z_end - 1.0) <= abs(z_end - folded) else "folded"
+
+
+def _observer(params, mesh):
+    return lambda Y, p: _observables(params, mesh, Y)
+
+
+def _chi_problem(params, mesh):
+    return ContinuationProblem(rod_system(params, mesh), params.as_array(), CHI, log=True,
+                               name="chi")
+
+
+def _trace_from_rest(params, mesh, chi_min, chi_max, opts, observe, stride, progress, name):
+    start = solve(params.replace(chi=chi_min), mesh=mesh)
+    cp = _chi_problem(params, mesh)
+    o = _with_bounds(opts, math.log(chi_min), math.log(chi_max))
+    return continuation(cp, start.state, math.log(chi_min), o, direction=1, observe=observe,
+                        profile_stride=stride, name=name, progress=progress)
+
+
+def _with_bounds(opts, lo, hi):
+    from dataclasses import replace
+    return replace(opts, lam_min=lo, lam_max=hi)
+
+
+def _relative_distance(Y1, Y2):
+    return float(np.max(np.abs(Y1 - Y2)) / max(1.0, np.max(np.abs(Y1))))
+
+
+def _reached(br, lam):
+    return abs(br.last_lam - lam) <= 1e-12 * max(1.0, abs(lam))
+
+
+def connected_branch(params, mesh, chi_min, chi_max, opts=None, observe=None, stride=0,
+                     progress=None):
+    """The branch through the rest state, from chi_min to chi_max."""
+    return _trace_from_rest(params, mesh, chi_min, chi_max, opts or default_options(),
+                            observe, stride, progress, "connected")
+
+
+def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None):
+    """A `want` (``folded`` or ``extended``) state of the rod at chi, found
+    by continuation in alpha from a rod that is unambiguously so.
+
+    `hook(phase)` gives the progress callable of a phase (``search chi``,
+    ``search alpha``).  Returns ``(state, None)`` or ``(None, reason)``.
+    """
+    opts = opts or default_options()
+    hook = hook or (lambda phase: None)
+    alpha_far = ALPHA_FOLDS if want == "folded" else ALPHA_EXTENDS
+    far = params.replace(alpha=alpha_far)
+    try:
+        far_br = _trace_from_rest(far, mesh, min(chi_min, chi), chi, opts, None, 0,
+                                  hook("search chi"), "search")
+    except ConvergenceError as e:
+        return None, f"the reference rod did not converge ({e})"
+    if not _reached(far_br, math.log(chi)) or \
+            label_of(far_br.last_state[-1, 2], params) != want:
+        return None, (f"the reference rod at {math.degrees(alpha_far):g} deg did not end "
+                      f"{want} at chi = {chi:g}")
+    pa = far.replace(chi=chi)
+    cpa = ContinuationProblem(rod_system(pa, mesh), pa.as_array(), KINK0 + 1, name="alpha")
+    lo, hi = sorted((alpha_far, params.alpha))
+    alpha_br = continuation(cpa, far_br.last_state, alpha_far, _with_bounds(opts, lo, hi),
+                            direction=1 if params.alpha > alpha_far else -1,
+                            progress=hook("search alpha"), name="search")
+    if not _reached(alpha_br, params.alpha):
+        return None, (f"the {want} state does not reach alpha = "
+                      f"{math.degrees(params.alpha):g} deg at chi = {chi:g} "
+                      f"({alpha_br.stop_reason})")
+    return alpha_br.last_state, None
+
+
+def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None,
+          profile_stride=0, progress=None):
+    """Trace the branch connected to rest and, if there is one, the second branch.
+
+    Parameters
+    ----------
+    params : RodParameters
+        The rod (its chi is ignored); one kink.
+    chi_max, chi_min : float
+        Range of chi, 0 < chi_min < chi_max.
+    nodes : int
+        Mesh points (spacing about 1/nodes).
+    options : ContinuationOptions, optional
+        Defaults: `default_options()`.
+    profile_stride : int
+        Keep the whole state of every k-th point (0: first and last only).
+    progress : callable, optional
+        ``progress(phase, value)`` after every accepted point, value being
+        chi, or alpha in radians in phase ``search alpha``; True stops.
+
+    Returns
+    -------
+    TraceResult
+    """
+    if len(params.kinks) != 1:
+        raise ValueError("trace needs a rod with one kink (the second branch is found by "
+                         "continuation in its angle)")
+    chi_min = float(chi_min)
+    chi_max = float(chi_max)
+    if not (math.isfinite(chi_min) and chi_min > 0):
+        raise ValueError(f"chi_min = {chi_min} is out of range: allowed chi_min > 0")
+    if not (math.isfinite(chi_max) and chi_max > chi_min):
+        raise ValueError(f"chi_max = {chi_max} is out of range: allowed chi_min < chi_max < inf")
+    opts = options or default_options()
+    mesh = rod_mesh(params, nodes)
+    observe = _observer(params, mesh)
+    out = TraceResult(params, mesh, chi_min, chi_max, opts)
+    hook = (lambda phase: (lambda v: progress(phase, v))) if progress else (lambda phase: None)
+
+    conn = connected_branch(params, mesh, chi_min, chi_max, opts, observe, profile_stride,
+                            hook("connected"))
+    conn_label = label_of(conn.array("z_end")[-1], params)
+    out.branches.append(RodBranch("connected", conn_label, True, conn))
+    if not _reached(conn, math.log(chi_max)):
+        out.notes.append(f"connected branch stopped before chi_max: {conn.stop_reason}")
+        return out
+    want = "extended" if conn_label == "folded" else "folded"
+    state, why = other_state(params, mesh, chi_max, want, chi_min, opts, hook)
+    if state is None:
+        out.notes.append(f"no second branch: {why}")
+        return out
+    if _relative_distance(state, conn.last_state) < SAME_STATE_RTOL:
+        out.notes.append(f"no second branch at chi = {chi_max:g}: the {want} state is the "
+                         f"connected branch's end")
+        return out
+    second = continuation(_chi_problem(params, mesh), state, math.log(chi_max),
+                          _with_bounds(opts, math.log(chi_min), math.log(chi_max)),
+                          direction=-1, observe=observe, profile_stride=profile_stride,
+                          name="second", progress=hook("second"))
+    same = (_reached(second, math.log(chi_max)) and
+            _relative_distance(second.last_state, conn.last_state) < SAME_STATE_RTOL) or \
+        (_reached(second, math.log(chi_min)) and
+         _relative_distance(second.last_state, conn.states[0]) < SAME_STATE_RTOL)
+    if same:
+        out.notes.append("the other state at chi_max lies on the connected branch (traced "
+                         "through its folds); not stored twice")
+        return out
+    out.branches.append(RodBranch("second", label_of(second.array("z_end")[0], params),
+                                  False, second))
+    return out
