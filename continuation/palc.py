@@ -66,7 +66,8 @@ def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
             return None
         g = float(cY[0] @ Y.ravel()) + row[1] * lam - target
         try:
-            lu = StaircaseLU(Lb, S, T, Rb, Rl.reshape(N, 1), cY, clam)
+            lu = StaircaseLU(Lb, S, T, Rb, Rl.reshape(N, 1), cY, clam,
+                                     workspace=cp.workspace)
         except SingularMatrixError:
             return None
         rhs = np.empty(N + 1)
@@ -89,7 +90,8 @@ def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
             if exact_tangent:
                 _, Lb, S, T, Rb, Rl = cp.linearize(Y, lam)
                 try:
-                    lu = StaircaseLU(Lb, S, T, Rb, Rl.reshape(N, 1), cY, clam)
+                    lu = StaircaseLU(Lb, S, T, Rb, Rl.reshape(N, 1), cY, clam,
+                                     workspace=cp.workspace)
                 except SingularMatrixError:
                     return None
             e = np.zeros(N + 1)

@@ -3,6 +3,8 @@ import math
 
 import numpy as np
 
+from relax import Workspace
+
 
 class ContinuationProblem:
     """A relax system whose parameter ``p[index]`` becomes the unknown lam.
@@ -33,6 +35,8 @@ class ContinuationProblem:
         self.index = int(index)
         self.log = bool(log)
         self.name = name or f"p[{index}]"
+        # the corrector is done with one factorization before the next
+        self.workspace = Workspace()
 
     def lam_of(self, value):
         """Continuation variable of a parameter value."""

@@ -3,7 +3,7 @@ nodes, solved by a bordered staircase LU.  Knows nothing about rods."""
 from .mesh import Mesh
 from .newton import NewtonResult, newton
 from .problem import BoxSystem, BVProblem
-from .staircase import SingularMatrixError, StaircaseLU, staircase_to_sparse
+from .staircase import SingularMatrixError, StaircaseLU, Workspace, staircase_to_sparse
 
 __all__ = ["Mesh", "BVProblem", "BoxSystem", "newton", "NewtonResult",
-           "StaircaseLU", "SingularMatrixError", "staircase_to_sparse"]
+           "StaircaseLU", "SingularMatrixError", "Workspace", "staircase_to_sparse"]

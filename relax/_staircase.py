@@ -33,7 +33,12 @@ solvable when the staircase alone is not.  Row exchanges are exactly those
 of GEPP on the whole matrix, so the sign of the determinant is exact.
 
 Work and storage are O(M n^2 (n + k)); the kernels are serial loops over
-small dense blocks, which is where numba beats a general band LU.
+small dense blocks, which is where numba beats a general band LU.  The
+sizes n, n_l and k reach the kernels as the lengths of tuples (`dims`), so
+each problem size is compiled once with constant loop bounds, and stays
+cacheable.  Two kinds of zeros are skipped: zero multipliers (the blocks of
+a discretized ODE are sparse), and the y_{j+1} part of a pivot row that has
+not been filled yet (left-over rows enter a panel with zeros there).
 """
 import numpy as np
 from numba import njit
@@ -43,26 +48,39 @@ SINGULAR_PANEL = 1
 SINGULAR_FINAL = 2
 
 
+def dims(n, n_left, k):
+    """The size tuples the kernels take: lengths n, n_left and k."""
+    return (0,) * n, (0,) * n_left, (0,) * k
+
+
+def allocate(n, n_left, k, pairs):
+    """Output arrays of `staircase_factor` for a given size (reusable)."""
+    P = n_left + n
+    return (np.empty((pairs, P, n)), np.empty((pairs, n, n + k)),
+            np.empty((pairs, n), np.int64), np.zeros((pairs, k, n)))
+
+
 @njit(cache=True)
-def staircase_factor(Lb, S, T, Rb, B, C, D):
-    """Factor the bordered staircase matrix.
+def staircase_factor(ntup, nltup, ktup, Lb, S, T, Rb, B, C, D, LU, U, piv, Wc):
+    """Factor the bordered staircase matrix in place of LU, U, piv, Wc.
 
     Parameters
     ----------
+    ntup, nltup, ktup : tuples of lengths n, n_l, k (see `dims`).
     Lb : (n_l, n) left end block.
     S, T : (M-1, n, n) blocks of pair j with respect to y_j and y_{j+1}.
     Rb : (n_r, n) right end block.
     B : (n*M, k) border columns, rows in the order of the picture.
     C : (k, n*M) border rows, columns node by node.
     D : (k, k) corner.
+    LU : (M-1, n_l + n, n) written: upper triangle of the first n rows is
+        U_jj, below the diagonal the multipliers.
+    U : (M-1, n, n + k) written: pivot rows' coupling to y_{j+1} and border.
+    piv : (M-1, n) written: row exchanged with row c of panel j.
+    Wc : (M-1, k, n) written: multipliers reducing the border rows, C_j U_jj^-1.
 
     Returns
     -------
-    LU : (M-1, n_l + n, n) panel factors: upper triangle of the first n rows
-        is U_jj, the rest below the diagonal are the multipliers.
-    U : (M-1, n, n + k) pivot rows: coupling to y_{j+1} and the border.
-    piv : (M-1, n) row exchanged with row c of panel j.
-    Wc : (M-1, k, n) multipliers that reduce the border rows, C_j U_jj^{-1}.
     Fm : (n + k, n + k) final block, LU in place (complete pivoting).
     rp, cp : (n + k,) row and column exchanges of the final block.
     status : 0, or 1 (zero pivot in a panel) or 2 (final block singular).
@@ -70,17 +88,14 @@ def staircase_factor(Lb, S, T, Rb, B, C, D):
     inner_sign, inner_logabsdet : the same for the staircase without borders
         (the Jacobian itself when the borders are continuation rows).
     """
-    nl = Lb.shape[0]
-    n = Lb.shape[1]
+    n = len(ntup)
+    nl = len(nltup)
+    k = len(ktup)
     M1 = S.shape[0]
-    k = D.shape[0]
     P = nl + n
     W = 2 * n + k
-    LU = np.empty((M1, P, n))
-    U = np.empty((M1, n, n + k))
-    piv = np.empty((M1, n), np.int64)
-    Wc = np.zeros((M1, k, n))
     panel = np.empty((P, W))
+    tz = np.empty(P, np.bool_)
     left = np.empty((nl, n + k))
     for i in range(nl):
         for q in range(n):
@@ -97,6 +112,7 @@ def staircase_factor(Lb, S, T, Rb, B, C, D):
     logabsdet = 0.0
     for j in range(M1):
         for i in range(nl):
+            tz[i] = True
             for q in range(n):
                 panel[i, q] = left[i, q]
                 panel[i, n + q] = 0.0
@@ -104,6 +120,7 @@ def staircase_factor(Lb, S, T, Rb, B, C, D):
                 panel[i, 2 * n + q] = left[i, n + q]
         r0 = nl + n * j
         for i in range(n):
+            tz[nl + i] = False
             for q in range(n):
                 panel[nl + i, q] = S[j, i, q]
                 panel[nl + i, n + q] = T[j, i, q]
@@ -128,16 +145,27 @@ def staircase_factor(Lb, S, T, Rb, B, C, D):
                     tmp = panel[c, q]
                     panel[c, q] = panel[p, q]
                     panel[p, q] = tmp
+                t = tz[c]
+                tz[c] = tz[p]
+                tz[p] = t
             d = panel[c, c]
             if d < 0.0:
                 sign = -sign
             logabsdet += np.log(abs(d))
+            inv = 1.0 / d
+            filled = not tz[c]
             for r in range(c + 1, P):
-                l = panel[r, c] / d
+                l = panel[r, c] * inv
                 panel[r, c] = l
                 if l != 0.0:
-                    for q in range(c + 1, W):
+                    for q in range(c + 1, n):
                         panel[r, q] -= l * panel[c, q]
+                    if filled:
+                        tz[r] = False
+                        for q in range(n):
+                            panel[r, n + q] -= l * panel[c, n + q]
+                    for q in range(k):
+                        panel[r, 2 * n + q] -= l * panel[c, 2 * n + q]
         for i in range(P):
             for q in range(n):
                 LU[j, i, q] = panel[i, q]
@@ -234,7 +262,7 @@ def staircase_factor(Lb, S, T, Rb, B, C, D):
                     Fm[r, q] -= l * Fm[c, q]
     if k == 0:
         inner_sign, inner_logabsdet = sign, logabsdet
-    return LU, U, piv, Wc, Fm, rp, cp, status, sign, logabsdet, inner_sign, inner_logabsdet
+    return Fm, rp, cp, status, sign, logabsdet, inner_sign, inner_logabsdet
 
 
 @njit(cache=True)
@@ -268,116 +296,97 @@ def _dense_slogdet(A, sign, logabsdet):
 
 
 @njit(cache=True)
-def staircase_solve(LU, U, piv, Wc, Fm, rp, cp, nl, b):
-    """Solve with the factors of `staircase_factor`.
+def staircase_solve(ntup, nltup, ktup, LU, U, piv, Wc, Fm, rp, cp, b):
+    """Solve with the factors of `staircase_factor`, one right-hand side.
 
-    b : (n*M + k, m) right-hand sides, rows in the order of the picture
-    (border rows last).  Returns x (n*M + k, m): node unknowns then border
-    unknowns.
+    b : (n*M + k,) rows in the order of the picture (border rows last).
+    Returns x (n*M + k,): node unknowns, then border unknowns.
     """
+    n = len(ntup)
+    nl = len(nltup)
+    k = len(ktup)
     M1 = LU.shape[0]
-    P = LU.shape[1]
-    n = LU.shape[2]
-    k = Wc.shape[1]
-    nrhs = b.shape[1]
+    P = nl + n
     N = n * (M1 + 1)
-    r = np.empty((M1, n, nrhs))
-    work = np.empty((P, nrhs))
-    g = np.empty((k, nrhs))
+    r = np.empty((M1, n))
+    work = np.empty(P)
+    g = np.empty(k)
     for i in range(k):
-        for c in range(nrhs):
-            g[i, c] = b[N + i, c]
+        g[i] = b[N + i]
     for i in range(nl):
-        for c in range(nrhs):
-            work[i, c] = b[i, c]
+        work[i] = b[i]
     for j in range(M1):
         r0 = nl + n * j
         for i in range(n):
-            for c in range(nrhs):
-                work[nl + i, c] = b[r0 + i, c]
-        # rows were exchanged whole in the factorization (P A = L U), so
-        # all exchanges come before the elimination
+            work[nl + i] = b[r0 + i]
+        # rows were exchanged whole in the factorization (P A = L U), so all
+        # exchanges come first; then L by rows, contiguous in LU[j, i, :]
         for q in range(n):
             p = piv[j, q]
             if p != q:
-                for c in range(nrhs):
-                    tmp = work[q, c]
-                    work[q, c] = work[p, c]
-                    work[p, c] = tmp
-        for q in range(n):
-            for i in range(q + 1, P):
-                l = LU[j, i, q]
-                if l != 0.0:
-                    for c in range(nrhs):
-                        work[i, c] -= l * work[q, c]
+                tmp = work[q]
+                work[q] = work[p]
+                work[p] = tmp
+        for i in range(1, P):
+            acc = work[i]
+            for q in range(min(i, n)):
+                acc -= LU[j, i, q] * work[q]
+            work[i] = acc
         for i in range(n):
-            for c in range(nrhs):
-                r[j, i, c] = work[i, c]
+            r[j, i] = work[i]
         for i in range(k):
+            acc = g[i]
             for t in range(n):
-                w = Wc[j, i, t]
-                if w != 0.0:
-                    for c in range(nrhs):
-                        g[i, c] -= w * work[t, c]
+                acc -= Wc[j, i, t] * work[t]
+            g[i] = acc
         for i in range(nl):
-            for c in range(nrhs):
-                work[i, c] = work[n + i, c]
+            work[i] = work[n + i]
     m = n + k
-    z = np.empty((m, nrhs))
+    z = np.empty(m)
     for i in range(nl):
-        for c in range(nrhs):
-            z[i, c] = work[i, c]
+        z[i] = work[i]
     rb0 = nl + n * M1
     for i in range(n - nl):
-        for c in range(nrhs):
-            z[nl + i, c] = b[rb0 + i, c]
+        z[nl + i] = b[rb0 + i]
     for i in range(k):
-        for c in range(nrhs):
-            z[n + i, c] = g[i, c]
+        z[n + i] = g[i]
     for q in range(m):
         p = rp[q]
         if p != q:
-            for c in range(nrhs):
-                tmp = z[q, c]
-                z[q, c] = z[p, c]
-                z[p, c] = tmp
-    for q in range(m):
-        for i in range(q + 1, m):
-            l = Fm[i, q]
-            if l != 0.0:
-                for c in range(nrhs):
-                    z[i, c] -= l * z[q, c]
+            tmp = z[q]
+            z[q] = z[p]
+            z[p] = tmp
+    for i in range(1, m):
+        acc = z[i]
+        for q in range(i):
+            acc -= Fm[i, q] * z[q]
+        z[i] = acc
     for q in range(m - 1, -1, -1):
-        for c in range(nrhs):
-            acc = z[q, c]
-            for t in range(q + 1, m):
-                acc -= Fm[q, t] * z[t, c]
-            z[q, c] = acc / Fm[q, q]
+        acc = z[q]
+        for t in range(q + 1, m):
+            acc -= Fm[q, t] * z[t]
+        z[q] = acc / Fm[q, q]
     for q in range(m - 1, -1, -1):
         p = cp[q]
         if p != q:
-            for c in range(nrhs):
-                tmp = z[q, c]
-                z[q, c] = z[p, c]
-                z[p, c] = tmp
-    x = np.empty((N + k, nrhs))
+            tmp = z[q]
+            z[q] = z[p]
+            z[p] = tmp
+    x = np.empty(N + k)
     for i in range(n):
-        for c in range(nrhs):
-            x[N - n + i, c] = z[i, c]
+        x[N - n + i] = z[i]
     for i in range(k):
-        for c in range(nrhs):
-            x[N + i, c] = z[n + i, c]
+        x[N + i] = z[n + i]
     for j in range(M1 - 1, -1, -1):
         x0 = n * j
         x1 = n * (j + 1)
         for i in range(n - 1, -1, -1):
-            for c in range(nrhs):
-                acc = r[j, i, c]
-                for t in range(n):
-                    acc -= U[j, i, t] * x[x1 + t, c]
-                for t in range(k):
-                    acc -= U[j, i, n + t] * x[N + t, c]
-                for t in range(i + 1, n):
-                    acc -= LU[j, i, t] * x[x0 + t, c]
-                x[x0 + i, c] = acc / LU[j, i, i]
+            acc = r[j, i]
+            for t in range(n):
+                acc -= U[j, i, t] * x[x1 + t]
+            for t in range(k):
+                acc -= U[j, i, n + t] * x[N + t]
+            for t in range(i + 1, n):
+                acc -= LU[j, i, t] * x[x0 + t]
+            x[x0 + i] = acc / LU[j, i, i]
     return x

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .staircase import SingularMatrixError, StaircaseLU
+from .staircase import SingularMatrixError, StaircaseLU, Workspace
 
 CONVERGED = 0
 MAX_ITERATIONS = 1
@@ -101,6 +101,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4):
     res = [float(np.max(np.abs(R)))]
     corr, damp = [], []
     lam = 1.0
+    ws = Workspace()
 
     def done(status):
         rn = float(np.max(np.abs(R))) if np.all(np.isfinite(R)) else np.inf
@@ -111,7 +112,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4):
         return done(NOT_FINITE)
     for _ in range(max_iter):
         try:
-            lu = StaircaseLU(*blocks)
+            lu = StaircaseLU(*blocks, workspace=ws)
         except SingularMatrixError:
             return done(SINGULAR)
         dY = -lu.solve(R).reshape(shape)

@@ -26,6 +26,27 @@ def _as_border(B, C, D, rows, cols):
     return B, C, D
 
 
+class Workspace:
+    """Factor arrays kept between factorizations of one size.
+
+    A Newton or continuation loop that is done with one factorization before
+    it makes the next passes the same Workspace each time, which saves
+    allocating (and touching fresh pages of) O(M n^2) memory per iteration.
+    A factorization made with a workspace is invalidated by the next one.
+    """
+
+    def __init__(self):
+        self._key = None
+        self.arrays = None
+
+    def get(self, n, n_left, k, pairs):
+        key = (n, n_left, k, pairs)
+        if key != self._key:
+            self.arrays = _staircase.allocate(n, n_left, k, pairs)
+            self._key = key
+        return self.arrays
+
+
 class StaircaseLU:
     """LU factorization of a bordered staircase matrix (see `_staircase`).
 
@@ -43,6 +64,8 @@ class StaircaseLU:
         Bordering rows (columns node by node).
     D : ndarray, shape (k, k), optional
         Corner block.
+    workspace : Workspace, optional
+        Reuse its arrays (see `Workspace`).
 
     Attributes
     ----------
@@ -54,7 +77,7 @@ class StaircaseLU:
         the sign of det(F_y) that changes at a fold.
     """
 
-    def __init__(self, Lb, S, T, Rb, B=None, C=None, D=None):
+    def __init__(self, Lb, S, T, Rb, B=None, C=None, D=None, workspace=None):
         Lb = np.ascontiguousarray(Lb, dtype=float)
         Rb = np.ascontiguousarray(Rb, dtype=float)
         S = np.ascontiguousarray(S, dtype=float)
@@ -64,10 +87,14 @@ class StaircaseLU:
         rows = self.n * self.nodes
         B, C, D = _as_border(B, C, D, rows, rows)
         self.k = B.shape[1]
-        (self._LU, self._U, self._piv, self._Wc, self._Fm, self._rp, self._cp,
-         status, self.sign, self.logabsdet, self.inner_sign,
-         self.inner_logabsdet) = _staircase.staircase_factor(
-            Lb, S, T, Rb, B, C, D)
+        self._dims = _staircase.dims(self.n, self.n_left, self.k)
+        pairs = self.nodes - 1
+        arrays = (workspace.get(self.n, self.n_left, self.k, pairs) if workspace is not None
+                  else _staircase.allocate(self.n, self.n_left, self.k, pairs))
+        self._LU, self._U, self._piv, self._Wc = arrays
+        (self._Fm, self._rp, self._cp, status, self.sign, self.logabsdet, self.inner_sign,
+         self.inner_logabsdet) = _staircase.staircase_factor(*self._dims, Lb, S, T, Rb, B, C, D,
+                                                             *arrays)
         if status != _staircase.OK:
             where = "a panel" if status == _staircase.SINGULAR_PANEL else "the final block"
             raise SingularMatrixError(f"staircase matrix is singular (zero pivot in {where})")
@@ -80,11 +107,14 @@ class StaircaseLU:
     def solve(self, b):
         """Solve A x = b; b of shape (n*M + k,) or (n*M + k, m)."""
         b = np.asarray(b, dtype=float)
-        one = b.ndim == 1
-        x = _staircase.staircase_solve(self._LU, self._U, self._piv, self._Wc,
-                                       self._Fm, self._rp, self._cp, self.n_left,
-                                       np.ascontiguousarray(b.reshape(b.shape[0], -1)))
-        return x[:, 0] if one else x
+        if b.ndim == 1:
+            return self._solve1(np.ascontiguousarray(b))
+        return np.stack([self._solve1(np.ascontiguousarray(b[:, c]))
+                         for c in range(b.shape[1])], axis=1)
+
+    def _solve1(self, b):
+        return _staircase.staircase_solve(*self._dims, self._LU, self._U, self._piv, self._Wc,
+                                          self._Fm, self._rp, self._cp, b)
 
 
 def staircase_to_sparse(Lb, S, T, Rb, B=None, C=None, D=None):
