@@ -28,6 +28,8 @@ class ContinuationOptions:
         Corrector convergence, as in relax.newton.
     max_corrector : int
         Newton iterations per corrector.
+    chord_below : float
+        Corrections below this keep the factorization (chord steps).
     grow, shrink : float
         Step factors after an easy (<= 3 iterations) and a failed corrector.
     min_cos : float
@@ -49,6 +51,7 @@ class ContinuationOptions:
     xtol: float = 1e-10
     ftol: float = 1e-9
     max_corrector: int = 8
+    chord_below: float = 1e-4
     grow: float = 1.6
     shrink: float = 0.5
     min_cos: float = 0.95

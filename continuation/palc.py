@@ -48,10 +48,14 @@ def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
     """Newton on F(Y, lam) = 0 with one linear constraint.
 
     The constraint is ``w row_Y . Y + row_lam lam = target`` with
-    row = (row_Y, row_lam) in the weighted inner product.  Returns a
-    `_Point` whose tangent solves the bordered matrix with that row, or None
-    when Newton fails.  With `exact_tangent` the tangent is computed at the
-    converged point itself rather than at the last iterate.
+    row = (row_Y, row_lam) in the weighted inner product.  Once a correction
+    is below `opts.chord_below` the factorization is kept (chord steps): one
+    more Newton step would cost a factorization to gain what the chord step
+    gains anyway, since its contraction is of the size of that correction.
+    Returns a `_Point` whose tangent solves the bordered matrix with that
+    row, or None when Newton fails.  With `exact_tangent` the tangent is
+    computed at the converged point itself rather than at the last
+    linearization.
     """
     N = Y.size
     w = _weights(N, opts.theta)
@@ -60,28 +64,41 @@ def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
     Y = np.array(Y, dtype=float)
     shape = Y.shape
     prev = np.inf
+    lu = None
+    fresh = True
+    rhs = np.empty(N + 1)
     for it in range(1, opts.max_corrector + 1):
-        R, Lb, S, T, Rb, Rl = cp.linearize(Y, lam)
-        if not (np.all(np.isfinite(R)) and np.all(np.isfinite(Rl))):
-            return None
+        if fresh:
+            R, Lb, S, T, Rb, Rl = cp.linearize(Y, lam)
+            if not (np.all(np.isfinite(R)) and np.all(np.isfinite(Rl))):
+                return None
+            try:
+                lu = StaircaseLU(Lb, S, T, Rb, Rl.reshape(N, 1), cY, clam,
+                                 workspace=cp.workspace)
+            except SingularMatrixError:
+                return None
+        else:
+            R = cp.residual(Y, lam)
+            if not np.all(np.isfinite(R)):
+                return None
         g = float(cY[0] @ Y.ravel()) + row[1] * lam - target
-        try:
-            lu = StaircaseLU(Lb, S, T, Rb, Rl.reshape(N, 1), cY, clam,
-                                     workspace=cp.workspace)
-        except SingularMatrixError:
-            return None
-        rhs = np.empty(N + 1)
         rhs[:N] = -R
         rhs[N] = -g
         d = lu.solve(rhs)
         dY = d[:N].reshape(shape)
         scale = np.maximum(1.0, np.max(np.abs(Y), axis=0))
         nrm = math.sqrt(float(np.mean((dY / scale) ** 2)) + (d[N] / max(1.0, abs(lam))) ** 2)
-        if not math.isfinite(nrm) or (it > 2 and nrm > 0.5 * prev):
+        if not math.isfinite(nrm):
             return None
+        if it > 2 and nrm > 0.5 * prev:
+            if fresh:
+                return None
+            fresh = True  # the chord stalls: linearize again
+            continue
         prev = nrm
         Y = Y + dY
         lam = lam + float(d[N])
+        fresh = nrm > opts.chord_below
         if nrm <= opts.xtol:
             R = cp.residual(Y, lam)
             rn = float(np.max(np.abs(R)))

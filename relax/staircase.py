@@ -1,6 +1,5 @@
 """The bordered staircase matrix: factor once, solve many right-hand sides."""
 import numpy as np
-import scipy.sparse as sp
 
 from . import _staircase
 
@@ -119,6 +118,7 @@ class StaircaseLU:
 
 def staircase_to_sparse(Lb, S, T, Rb, B=None, C=None, D=None):
     """The same matrix as a scipy CSR matrix (for tests and peers)."""
+    import scipy.sparse as sp
     nl, n = Lb.shape
     M = S.shape[0] + 1
     N = n * M

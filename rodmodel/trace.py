@@ -14,7 +14,7 @@ continuation meets a fold in alpha first, the requested rod has no second
 state at chi_max and only one branch is reported.
 """
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -33,7 +33,7 @@ SAME_STATE_RTOL = 1e-6
 
 def default_options(**changes):
     """Continuation settings used by `trace` (see ContinuationOptions)."""
-    base = dict(ds=0.1, ds_max=2.0, theta=0.1, dlam_max=0.25)
+    base = dict(ds=0.1, ds_max=2.0, theta=0.1, dlam_max=0.3)
     base.update(changes)
     return ContinuationOptions(**base)
 
@@ -103,7 +103,6 @@ def _trace_from_rest(params, mesh, chi_min, chi_max, opts, observe, stride, prog
 
 
 def _with_bounds(opts, lo, hi):
-    from dataclasses import replace
     return replace(opts, lam_min=lo, lam_max=hi)
 
 
@@ -129,7 +128,9 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None):
     `hook(phase)` gives the progress callable of a phase (``search chi``,
     ``search alpha``).  Returns ``(state, None)`` or ``(None, reason)``.
     """
-    opts = opts or default_options()
+    # only the end state of the search is kept, so it need not resolve the
+    # parameter finely
+    opts = replace(opts or default_options(), dlam_max=float("inf"))
     hook = hook or (lambda phase: None)
     alpha_far = ALPHA_FOLDS if want == "folded" else ALPHA_EXTENDS
     far = params.replace(alpha=alpha_far)
