@@ -119,18 +119,39 @@ def _check_output(path, flag):
         raise ValueError(f"{flag} {path!r} is a directory")
 
 
-def _progress(args, total_phases):
-    if args.quiet:
-        return None, None
-    from tqdm import tqdm
-    bar = tqdm(total=None, unit=" pts", file=sys.stderr, leave=False,
-               bar_format="{desc} {n_fmt}{unit} [{elapsed}]")
+class _Signals:
+    """SIGINT and SIGTERM only raise a flag; the trace loop raises
+    KeyboardInterrupt at its next point.  Raising inside the handler could
+    land in the middle of a numba call, which turns it into a SystemError."""
+    pending = False
+
+    @classmethod
+    def handler(cls, signum, frame):
+        if cls.pending:  # a second signal: stop now
+            raise KeyboardInterrupt
+        cls.pending = True
+
+    @classmethod
+    def check(cls):
+        if cls.pending:
+            raise KeyboardInterrupt
+
+
+def _progress(args):
+    """The per-point hook of a trace (interrupt check, progress bar) and the bar."""
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+        bar = tqdm(total=None, unit=" pts", file=sys.stderr, leave=False,
+                   bar_format="{desc} {n_fmt}{unit} [{elapsed}]")
 
     def hook(phase, value):
-        what = f"alpha = {math.degrees(value):.4g} deg" if phase == "search alpha" \
-            else f"chi = {value:.4g}"
-        bar.set_description_str(f"{phase}: {what}", refresh=False)
-        bar.update(1)
+        _Signals.check()
+        if bar is not None:
+            what = f"alpha = {math.degrees(value):.4g} deg" if phase == "search alpha" \
+                else f"chi = {value:.4g}"
+            bar.set_description_str(f"{phase}: {what}", refresh=False)
+            bar.update(1)
         return False
     return hook, bar
 
@@ -140,7 +161,7 @@ def run_trace(params, args, out, plot=None, quiet=False):
     from .io import read_trace, write_trace
     from .trace import trace
     args.quiet = quiet or getattr(args, "quiet", False)
-    hook, bar = _progress(args, 3)
+    hook, bar = _progress(args)
     try:
         result = trace(params, args.chi_max, chi_min=args.chi_min, nodes=args.nodes,
                        profile_stride=args.profile_stride, progress=hook)
@@ -263,17 +284,14 @@ def build_parser():
     return parser
 
 
-def _terminate(signum, frame):
-    raise KeyboardInterrupt
-
-
 def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command == "trace" and args.profile_stride < 0:
         parser.error("argument --profile-stride: must be >= 0")
-    # SIGTERM unwinds like SIGINT, so temporary files are removed
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    # SIGINT and SIGTERM unwind the trace, so temporary files are removed
+    _Signals.pending = False
+    previous = {s: signal.signal(s, _Signals.handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         return args.func(args)
     except ValueError as e:
@@ -283,7 +301,8 @@ def main(argv=None):
         sys.stderr.write(f"twirl {args.command}: interrupted; no output written\n")
         return 130
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 if __name__ == "__main__":

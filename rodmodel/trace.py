@@ -157,7 +157,7 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None):
 
 
 def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None,
-          profile_stride=0, progress=None):
+          profile_stride=0, progress=None, mesh=None):
     """Trace the branch connected to rest and, if there is one, the second branch.
 
     Parameters
@@ -175,6 +175,8 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
     progress : callable, optional
         ``progress(phase, value)`` after every accepted point, value being
         chi, or alpha in radians in phase ``search alpha``; True stops.
+    mesh : relax.Mesh, optional
+        Use this mesh instead of the uniform one of `nodes` points.
 
     Returns
     -------
@@ -190,7 +192,7 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
     if not (math.isfinite(chi_max) and chi_max > chi_min):
         raise ValueError(f"chi_max = {chi_max} is out of range: allowed chi_min < chi_max < inf")
     opts = options or default_options()
-    mesh = rod_mesh(params, nodes)
+    mesh = mesh if mesh is not None else rod_mesh(params, nodes)
     observe = _observer(params, mesh)
     out = TraceResult(params, mesh, chi_min, chi_max, opts)
     hook = (lambda phase: (lambda v: progress(phase, v))) if progress else (lambda phase: None)

@@ -1,0 +1,124 @@
+"""Pseudo-arclength continuation through folds, branch discovery, fold location."""
+import math
+
+import numpy as np
+import pytest
+
+from continuation import ContinuationProblem, continuation
+from relax import newton
+from rodmodel import RodParameters, rod_mesh, rod_system
+from rodmodel.trace import _observer, connected_branch, default_options, trace
+
+SYMMETRIC = RodParameters(chi=0.0, alpha=math.pi / 2, G=0.0)
+PAPER = RodParameters(chi=0.0, alpha=math.radians(87), G=6.79)
+
+
+@pytest.fixture(scope="module")
+def traced():
+    """Both cases of the acceptance list at N = 200, every state kept."""
+    return {name: trace(p, 1e4, nodes=200, profile_stride=1)
+            for name, p in [("symmetric", SYMMETRIC), ("paper", PAPER)]}
+
+
+@pytest.mark.parametrize("case", ["symmetric", "paper"])
+def test_two_branches_one_fold(traced, case):
+    r = traced[case]
+    assert [b.name for b in r.branches] == ["connected", "second"], r.notes
+    conn, second = r.branches
+    assert conn.label == "extended" and conn.contains_rest
+    assert second.label == "folded" and not second.contains_rest
+    assert len(conn.branch.folds) == 0 and len(second.branch.folds) == 1
+    fold = second.branch.folds[0]
+    assert 1000 < fold.value < 3000 and fold.located
+    # both ends of the second branch are at chi_max, one nearly folded
+    chi = second.branch.array("value")
+    assert chi[0] == pytest.approx(1e4) and chi[-1] == pytest.approx(1e4)
+    z = second.branch.array("z_end")
+    assert abs(z[0] - 1 / 3) < 0.05 and z[-1] > z[0] + 0.2
+    for b in r.branches:
+        assert np.all(b.branch.array("residual_norm") < 1e-8)
+
+
+@pytest.mark.parametrize("case", ["symmetric", "paper"])
+def test_fold_indicators_agree(traced, case):
+    for rb in traced[case].branches:
+        for f in rb.branch.folds:
+            assert f.det_sign_changed and f.tangent_lam < 1e-9
+        assert rb.branch.indicator_mismatches == []
+        # sign(det F_y) flips exactly where dchi/ds does
+        t = np.sign(rb.branch.array("tangent_lam"))
+        d = rb.branch.array("det_sign")
+        assert np.all(t * d == t[0] * d[0])
+
+
+def test_points_on_both_sides_of_the_fold_are_solutions(traced):
+    """Independent Newton solves at fixed chi from perturbed stored states."""
+    r = traced["symmetric"]
+    sb = r.branches[1].branch
+    fold = sb.folds[0]
+    stable = r.branches[1].stable()
+    system = rod_system(SYMMETRIC, r.mesh)
+    rng = np.random.default_rng(0)
+    checked = {True: 0, False: 0}
+    for idx, Y in zip(sb.state_index, sb.states):
+        if abs(math.log(sb.value[idx] / fold.value)) > 0.3:
+            continue
+        p = SYMMETRIC.replace(chi=sb.value[idx]).as_array()
+        guess = Y * (1 + 1e-3 * rng.standard_normal(Y.shape))
+        res = newton(system, guess, p)
+        assert res.converged
+        assert np.max(np.abs(res.y - Y)) < 1e-8 * max(1.0, np.max(np.abs(Y)))
+        checked[bool(stable[idx])] += 1
+    assert checked[True] >= 2 and checked[False] >= 2, checked
+
+
+def test_fold_location_independent_of_the_path():
+    """Different step sizes reach the fold from different points; the
+    located fold agrees to 1e-9 relative in chi."""
+    r1 = trace(SYMMETRIC, 1e4, nodes=100)
+    r2 = trace(SYMMETRIC, 1e4, nodes=100, options=default_options(ds_max=0.05, dlam_max=0.1))
+    f1, f2 = r1.branches[1].branch.folds[0], r2.branches[1].branch.folds[0]
+    assert len(r2.branches[1].branch) > 1.5 * len(r1.branches[1].branch)
+    assert abs(f1.value / f2.value - 1) < 1e-9
+    assert abs(f1.values["z_end"] - f2.values["z_end"]) < 1e-7
+
+
+def test_fold_converges_second_order():
+    mesh = rod_mesh(SYMMETRIC, 100)
+    folds = []
+    for _ in range(3):
+        folds.append(trace(SYMMETRIC, 1e4, mesh=mesh).branches[1].branch.folds[0].value)
+        mesh = mesh.refined(2)
+    order = math.log2((folds[0] - folds[1]) / (folds[1] - folds[2]))
+    assert abs(order - 2) < 0.1, (folds, order)
+
+
+def test_twist_slopes_on_the_connected_branch():
+    mesh = rod_mesh(SYMMETRIC, 400)
+    br = connected_branch(SYMMETRIC, mesh, 1e-2, 1e6, observe=_observer(SYMMETRIC, mesh))
+    chi, tw = br.array("value"), np.abs(br.array("twist_held"))
+    small = chi <= 1.0
+    assert abs(np.polyfit(np.log(chi[small]), np.log(tw[small]), 1)[0] - 1) < 0.01
+    # local slopes, by differences of neighbouring points
+    lc, lt = np.log(chi), np.log(tw)
+    s = np.diff(lt) / np.diff(lc)
+    mid = 0.5 * (lc[1:] + lc[:-1])
+    at = lambda c: np.interp(math.log(c), mid, s)
+    assert 0.15 < at(1e5) < at(1e6) < 0.27
+    assert abs(at(1e6) - 0.25) < 0.02
+
+
+def test_generic_over_the_parameter():
+    """The same driver continues in alpha (a non-log parameter) through folds."""
+    p = RodParameters(chi=3000.0, alpha=math.radians(150), G=0.0)
+    mesh = rod_mesh(p, 100)
+    from rodmodel import solve
+    start = solve(p, mesh=mesh)
+    cp = ContinuationProblem(rod_system(p, mesh), p.as_array(), 7, name="alpha")
+    br = continuation(cp, start.state, p.alpha, default_options(lam_min=math.radians(40),
+                                                                lam_max=math.radians(150)),
+                      direction=-1, observe=_observer(p, mesh))
+    # the folded state ends at a fold in alpha (hysteresis); the branch turns back
+    assert len(br.folds) >= 1
+    assert all(f.det_sign_changed for f in br.folds)
+    assert math.radians(60) < br.folds[0].value < math.radians(100)

@@ -1,0 +1,134 @@
+"""twirl trace / plot / paper: the HDF5 layout, atomic output, signals, bad input."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from rodmodel.cli import main
+
+TRACE = ["trace", "--alpha", "90", "--chi-max", "1e4", "--nodes", "100", "--quiet"]
+BRANCH_SETS = ("chi", "z_end", "x_end", "y_end", "twist_held", "twist_free", "moment_held",
+               "r_perp_max", "arclength", "newton_iterations", "residual_norm")
+
+
+@pytest.fixture(scope="module")
+def trace_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("trace") / "t.h5"
+    assert main(TRACE + ["-o", str(path), "--profile-stride", "5"]) == 0
+    return path
+
+
+def test_layout_readable_with_plain_h5py(trace_file):
+    with h5py.File(trace_file, "r") as f:
+        for a in ("alpha_deg", "l1", "gravity", "gamma", "rho", "kappa_r", "nodes", "xtol",
+                  "ftol", "version", "command_line"):
+            assert a in f.attrs
+        assert f.attrs["alpha_deg"] == 90.0 and f.attrs["nodes"] == 102
+        assert sorted(f["branches"]) == ["connected", "second"]
+        for name, g in f["branches"].items():
+            n = g["chi"].shape[0]
+            for d in BRANCH_SETS:
+                assert g[d].shape == (n,), (name, d)
+            assert g.attrs["label"] in ("extended", "folded")
+            assert g.attrs["contains_rest"] == (name == "connected")
+            for d in ("chi", "z_end", "twist_held"):
+                assert d in g["folds"]
+            prof = g["profiles"]
+            idx = prof["index"][()]
+            assert prof["state"].shape == (idx.size, 102, 15)
+            assert prof["s"].shape == (102,)
+            assert idx[0] == 0 and idx[-1] == n - 1 and np.all(idx[1:-1] % 5 == 0)
+            # a stored profile is the point's state: its z_end matches
+            assert np.allclose(prof["state"][:, -1, 2], g["z_end"][idx], rtol=0, atol=1e-15)
+        assert f["branches/connected/folds/chi"].shape == (0,)
+        assert f["branches/second/folds/chi"].shape == (1,)
+
+
+def test_default_profiles_first_and_last_only(tmp_path):
+    out = tmp_path / "d.h5"
+    assert main(TRACE + ["-o", str(out)]) == 0
+    with h5py.File(out, "r") as f:
+        for g in f["branches"].values():
+            assert g["profiles/state"].shape[0] == 2
+
+
+def test_plot_writes_png(trace_file, tmp_path):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "f.png"
+    assert main(["plot", str(trace_file), "-o", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("content", [b"", b"not hdf5 at all", None])
+def test_plot_rejects_bad_files(tmp_path, capsys, content):
+    path = tmp_path / "bad.h5"
+    if content is None:
+        with h5py.File(path, "w") as f:
+            f.create_group("something_else")
+    else:
+        path.write_bytes(content)
+    assert main(["plot", str(path), "-o", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "bad.h5" in err
+    assert main(["plot", str(tmp_path / "missing.h5"), "-o", str(tmp_path / "x.png")]) == 2
+
+
+@pytest.mark.parametrize("extra,name", [
+    (["--chi-max", "1e-3"], "chi_max"),
+    (["--chi-min", "0"], "chi_min"),
+    (["--chi-max", "nan"], "--chi-max"),
+    (["--profile-stride", "-1"], "--profile-stride"),
+])
+def test_trace_bad_arguments(tmp_path, capsys, extra, name):
+    with pytest.raises(SystemExit) as e:
+        raise SystemExit(main(TRACE + extra + ["-o", str(tmp_path / "x.h5")]))
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and name in err
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_unwritable_output_fails_before_work(tmp_path, capsys):
+    t = time.perf_counter()
+    assert main(TRACE + ["-o", str(tmp_path / "no" / "such" / "dir.h5")]) == 2
+    assert time.perf_counter() - t < 1.0
+    assert "does not exist" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_interrupt_leaves_no_partial_file(tmp_path, sig):
+    out = tmp_path / "t.h5"
+    out.write_bytes(b"previous result")
+    cmd = [sys.executable, "-m", "rodmodel.cli", "trace", "--alpha", "90", "--chi-max", "1e6",
+           "--nodes", "3000", "-o", str(out)]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE)
+    os.set_blocking(proc.stderr.fileno(), False)
+    seen = b""
+    deadline = time.time() + 60
+    while b"connected" not in seen and time.time() < deadline:  # the progress bar is up
+        time.sleep(0.05)
+        seen += proc.stderr.read() or b""
+    assert b"connected" in seen
+    proc.send_signal(sig)
+    proc.wait(timeout=30)
+    assert proc.returncode == 130
+    assert out.read_bytes() == b"previous result"
+    assert os.listdir(tmp_path) == ["t.h5"]
+
+
+def test_kill_never_leaves_a_complete_looking_file(tmp_path):
+    out = tmp_path / "t.h5"
+    cmd = [sys.executable, "-m", "rodmodel.cli", "trace", "--alpha", "90", "--chi-max", "1e6",
+           "--nodes", "3000", "-o", str(out), "--quiet"]
+    proc = subprocess.Popen(cmd, stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+    time.sleep(3.0)
+    proc.kill()
+    proc.wait(timeout=30)
+    assert not out.exists()
+    for name in os.listdir(tmp_path):
+        assert ".tmp" in name
