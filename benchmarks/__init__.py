@@ -1,0 +1,1 @@
+"""Speed and accuracy benchmarks of twirl (not part of the installed package)."""

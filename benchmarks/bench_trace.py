@@ -1,0 +1,105 @@
+"""Wall time of `twirl trace` for the paper's rod, warm and cold numba cache.
+
+Measured:
+- the whole command (``twirl trace --alpha 87 --l1 0.6667 --gravity 6.79
+  --chi-max 10000 --nodes 400``) in a subprocess: warm = the numba cache of
+  the package already filled (median of 5); cold = NUMBA_CACHE_DIR pointing
+  at a fresh empty folder, so every kernel compiles (median of 3);
+- the same trace in this process with the kernels loaded (median of 5),
+  its continuation steps, and the share of that time spent in the bordered
+  staircase factorization and solve (timed by wrapping StaircaseLU).
+
+Usage: python benchmarks/bench_trace.py [--quick]
+Writes benchmarks/results/trace.json.
+"""
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+CMD = ["trace", "--alpha", "87", "--l1", "0.6667", "--gravity", "6.79", "--chi-max", "10000",
+       "--nodes", "400", "--quiet"]
+
+
+def run_cli(env_extra=None):
+    env = dict(os.environ, **(env_extra or {}))
+    with tempfile.TemporaryDirectory() as d:
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "rodmodel.cli", *CMD, "-o",
+                        os.path.join(d, "t.h5")], check=True, env=env,
+                       stdout=subprocess.DEVNULL)
+        return time.perf_counter() - t
+
+
+def in_process(repeats):
+    import relax.staircase as st
+    from rodmodel import RodParameters
+    from rodmodel.trace import trace
+    params = RodParameters(chi=0.0, alpha=math.radians(87), l1=0.6667, G=6.79)
+    trace(params, 1e4, nodes=400)  # load the kernels
+    spent = {"factor": 0.0, "solve": 0.0}
+    init, solve1 = st.StaircaseLU.__init__, st.StaircaseLU._solve1
+
+    def timed_init(self, *a, **k):
+        t = time.perf_counter()
+        init(self, *a, **k)
+        spent["factor"] += time.perf_counter() - t
+
+    def timed_solve(self, b):
+        t = time.perf_counter()
+        x = solve1(self, b)
+        spent["solve"] += time.perf_counter() - t
+        return x
+    times, shares = [], []
+    for _ in range(repeats):
+        spent.update(factor=0.0, solve=0.0)
+        st.StaircaseLU.__init__, st.StaircaseLU._solve1 = timed_init, timed_solve
+        try:
+            t = time.perf_counter()
+            result = trace(params, 1e4, nodes=400)
+            times.append(time.perf_counter() - t)
+        finally:
+            st.StaircaseLU.__init__, st.StaircaseLU._solve1 = init, solve1
+        shares.append((spent["factor"] + spent["solve"]) / times[-1])
+    # every continuation run of the trace, the second-branch search included
+    points = sum(len(b.branch) for b in result.branches)
+    iters = sum(int(np.sum(b.branch.newton_iterations)) for b in result.branches)
+    return statistics.median(times), statistics.median(shares), points, iters, result
+
+
+def main():
+    quick = "--quick" in sys.argv
+    run_cli()  # fill the cache
+    warm = [run_cli() for _ in range(2 if quick else 5)]
+    cold = []
+    for _ in range(1 if quick else 3):
+        with tempfile.TemporaryDirectory() as cache:
+            cold.append(run_cli({"NUMBA_CACHE_DIR": cache}))
+    t_in, share, points, iters, result = in_process(2 if quick else 5)
+    folds = [(b.name, f.value, f.values["z_end"]) for b in result.branches for f in b.branch.folds]
+    rec = dict(command="twirl " + " ".join(CMD), warm_cli_s=statistics.median(warm),
+               warm_cli_all=warm, cold_cli_s=statistics.median(cold), cold_cli_all=cold,
+               trace_in_process_s=t_in, stored_points=points, corrector_iterations=iters,
+               ms_per_stored_point=1e3 * t_in / points, linear_solve_share=share,
+               folds=folds, machine=dict(cpus=os.cpu_count(), python=sys.version.split()[0]),
+               date=time.strftime("%Y-%m-%d %H:%M"))
+    print(f"twirl trace (paper's rod, N = 400): warm {rec['warm_cli_s']:.2f} s "
+          f"(median of {len(warm)}), cold {rec['cold_cli_s']:.1f} s (median of {len(cold)})")
+    print(f"in process: {t_in:.3f} s for {points} stored points of the two branches "
+          f"({iters} corrector iterations): {rec['ms_per_stored_point']:.2f} ms per point, "
+          f"{100 * share:.0f} % in the staircase factor + solve")
+    print(f"folds: {folds}")
+    os.makedirs(os.path.join(HERE, "results"), exist_ok=True)
+    with open(os.path.join(HERE, "results", "trace.json"), "w") as f:
+        json.dump(rec, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Independent peer formulations of the rod model, for cross-checks and benchmarks."""
