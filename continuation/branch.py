@@ -27,6 +27,13 @@ class Fold:
         the second, independent fold indicator.
     located : bool
         False when only detected (location off or not converged).
+    component : int
+        Which continuation variable turned (always 0 on a plain branch).
+    point : ndarray
+        All parameter values at the located point.
+    tangent : tuple
+        Unit tangent (state part, parameter part) at the located point; at
+        a fold of a plain branch its state part is the null vector of F_y.
     """
     lam: float
     value: float
@@ -36,6 +43,9 @@ class Fold:
     tangent_lam: float
     det_sign_changed: bool
     located: bool = True
+    component: int = 0
+    point: np.ndarray = None
+    tangent: tuple = None
 
 
 @dataclass

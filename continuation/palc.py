@@ -1,17 +1,20 @@
 """Pseudo-arclength continuation (Keller) on the bordered staircase.
 
-Unknowns x = (Y, lam), inner product <a, b> = theta^2 mean(a_Y b_Y) + a_lam b_lam.
+Unknowns x = (Y, lam) with lam the k free parameters, k - 1 extra scalar
+equations g (none for a plain branch; the null-vector normalization for a
+fold curve), inner product <a, b> = theta^2 mean(a_Y b_Y) + a_lam . b_lam.
 From a point x0 with unit tangent t0 and step ds the predictor is
 x0 + ds t0, and the corrector is Newton on::
 
-    [ F_Y    F_lam ] [dY  ]     [ F(Y, lam)                  ]
-    [ w t0_Y t0_lam] [dlam] = - [ <t0, x - x0> - ds          ]
+    [ F_Y     F_lam  ] [dY  ]     [ F(Y, lam)          ]
+    [ g_Y     g_lam  ] [dlam] = - [ g(Y, lam)          ]
+    [ w t0_Y  t0_lam ]            [ <t0, x - x0> - ds  ]
 
-with w = theta^2 / N: the staircase F_Y bordered by one column and one
-row, solved by relax.StaircaseLU, which stays regular at folds where F_Y
-alone is singular.  The new tangent solves the same bordered matrix with
-right-hand side (0, 1), normalized; its sign makes <t0, t1> > 0, so the
-branch is followed through folds without turning back.
+with w = theta^2 / N: the staircase F_Y bordered by k columns and k rows,
+solved by relax.StaircaseLU, which stays regular at folds where F_Y alone is
+singular.  The new tangent solves the same bordered matrix with right-hand
+side (0, ..., 0, 1), normalized; so <t0, t1> > 0 and the branch is followed
+through folds without turning back.
 """
 import math
 
@@ -36,7 +39,7 @@ def _weights(N, theta):
 
 
 def _dot(a, b, w):
-    return w * float(a[0].ravel() @ b[0].ravel()) + a[1] * b[1]
+    return w * float(a[0].ravel() @ b[0].ravel()) + float(a[1] @ b[1])
 
 
 def _normalize(t, w):
@@ -44,10 +47,17 @@ def _normalize(t, w):
     return (t[0] / nrm, t[1] / nrm)
 
 
-def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
-    """Newton on F(Y, lam) = 0 with one linear constraint.
+def _fix(Y, k, i):
+    """The constraint row lam_i = value."""
+    e = np.zeros(k)
+    e[i] = 1.0
+    return (np.zeros_like(Y), e)
 
-    The constraint is ``w row_Y . Y + row_lam lam = target`` with
+
+def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
+    """Newton on F(Y, lam) = 0, g(Y, lam) = 0 with one linear constraint.
+
+    The constraint is ``w row_Y . Y + row_lam . lam = target`` with
     row = (row_Y, row_lam) in the weighted inner product.  Once a correction
     is below `opts.chord_below` the factorization is kept (chord steps): one
     more Newton step would cost a factorization to gain what the chord step
@@ -58,36 +68,49 @@ def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
     linearization.
     """
     N = Y.size
+    k = cp.k
     w = _weights(N, opts.theta)
-    cY = (w * row[0]).reshape(1, N)
-    clam = np.array([[row[1]]])
     Y = np.array(Y, dtype=float)
+    lam = np.array(lam, dtype=float)
     shape = Y.shape
+    C = np.empty((k, N))
+    D = np.empty((k, k))
+    C[k - 1] = w * row[0].ravel()
+    D[k - 1] = row[1]
     prev = np.inf
     lu = None
     fresh = True
-    rhs = np.empty(N + 1)
+    rhs = np.empty(N + k)
+
+    def factor(Y, lam):
+        R, Lb, S, T, Rb, Rl, g, GY, Gl = cp.linearize(Y, lam)
+        if not (np.all(np.isfinite(R)) and np.all(np.isfinite(Rl))):
+            return None, R, g
+        C[:k - 1] = GY
+        D[:k - 1] = Gl
+        try:
+            return StaircaseLU(Lb, S, T, Rb, Rl, C, D, workspace=cp.workspace), R, g
+        except SingularMatrixError:
+            return None, R, g
+
     for it in range(1, opts.max_corrector + 1):
         if fresh:
-            R, Lb, S, T, Rb, Rl = cp.linearize(Y, lam)
-            if not (np.all(np.isfinite(R)) and np.all(np.isfinite(Rl))):
-                return None
-            try:
-                lu = StaircaseLU(Lb, S, T, Rb, Rl.reshape(N, 1), cY, clam,
-                                 workspace=cp.workspace)
-            except SingularMatrixError:
+            lu, R, g = factor(Y, lam)
+            if lu is None:
                 return None
         else:
-            R = cp.residual(Y, lam)
+            R, g = cp.residual(Y, lam)
             if not np.all(np.isfinite(R)):
                 return None
-        g = float(cY[0] @ Y.ravel()) + row[1] * lam - target
         rhs[:N] = -R
-        rhs[N] = -g
+        rhs[N:N + k - 1] = -g
+        rhs[N + k - 1] = -(float(C[k - 1] @ Y.ravel()) + float(row[1] @ lam) - target)
         d = lu.solve(rhs)
         dY = d[:N].reshape(shape)
+        dl = d[N:]
         scale = np.maximum(1.0, np.max(np.abs(Y), axis=0))
-        nrm = math.sqrt(float(np.mean((dY / scale) ** 2)) + (d[N] / max(1.0, abs(lam))) ** 2)
+        nrm = math.sqrt(float(np.mean((dY / scale) ** 2))
+                        + float(np.sum((dl / np.maximum(1.0, np.abs(lam))) ** 2)))
         if not math.isfinite(nrm):
             return None
         if it > 2 and nrm > 0.5 * prev:
@@ -97,34 +120,33 @@ def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
             continue
         prev = nrm
         Y = Y + dY
-        lam = lam + float(d[N])
+        lam = lam + dl
         fresh = nrm > opts.chord_below
         if nrm <= opts.xtol:
-            R = cp.residual(Y, lam)
-            rn = float(np.max(np.abs(R)))
+            R, g = cp.residual(Y, lam)
+            rn = max(float(np.max(np.abs(R))), float(np.max(np.abs(g), initial=0.0)))
             if rn > opts.ftol * float(np.max(np.maximum(1.0, np.max(np.abs(Y), axis=0)))):
                 continue
             if exact_tangent:
-                _, Lb, S, T, Rb, Rl = cp.linearize(Y, lam)
-                try:
-                    lu = StaircaseLU(Lb, S, T, Rb, Rl.reshape(N, 1), cY, clam,
-                                     workspace=cp.workspace)
-                except SingularMatrixError:
+                lu, _, _ = factor(Y, lam)
+                if lu is None:
                     return None
-            e = np.zeros(N + 1)
-            e[N] = 1.0
+            e = np.zeros(N + k)
+            e[-1] = 1.0
             tv = lu.solve(e)
-            t = _normalize((tv[:N].reshape(shape), float(tv[N])), w)
+            t = _normalize((tv[:N].reshape(shape), tv[N:].copy()), w)
             return _Point(Y, lam, t, lu.inner_sign, it, rn)
     return None
 
 
-def initial_point(cp, Y0, lam0, direction, opts):
-    """Correct Y0 at fixed lam0 and take the tangent pointing to `direction` in lam."""
-    pt = correct(cp, Y0, lam0, (np.zeros_like(Y0), 1.0), lam0, opts)
+def initial_point(cp, Y0, lam0, direction, opts, index=0):
+    """Correct Y0 with lam_index fixed (the others free) and take the tangent
+    whose lam_index component has the sign of `direction`."""
+    lam0 = np.atleast_1d(np.asarray(lam0, dtype=float))
+    pt = correct(cp, Y0, lam0, _fix(Y0, cp.k, index), lam0[index], opts)
     if pt is None:
         return None
-    if pt.t[1] * direction < 0:
+    if pt.t[1][index] * direction < 0:
         pt.t = (-pt.t[0], -pt.t[1])
     return pt
 
@@ -133,14 +155,14 @@ def _step(cp, pt, ds, opts, w):
     """Predictor and corrector from pt by ds."""
     Yp = pt.Y + ds * pt.t[0]
     lp = pt.lam + ds * pt.t[1]
-    target = _dot(pt.t, (Yp, lp), w)
-    return correct(cp, Yp, lp, pt.t, target, opts)
+    return correct(cp, Yp, lp, pt.t, _dot(pt.t, (Yp, lp), w), opts)
 
 
-def _land(cp, pt, bound, opts):
-    """The point of the branch at lam = bound, from the secant through pt."""
-    sigma = (bound - pt.lam) / pt.t[1]
-    new = correct(cp, pt.Y + sigma * pt.t[0], bound, (np.zeros_like(pt.Y), 1.0), bound, opts)
+def _land(cp, pt, i, bound, opts):
+    """The point of the branch where lam_i = bound, from the tangent at pt."""
+    sigma = (bound - pt.lam[i]) / pt.t[1][i]
+    new = correct(cp, pt.Y + sigma * pt.t[0], pt.lam + sigma * pt.t[1], _fix(pt.Y, cp.k, i),
+                  bound, opts)
     if new is not None:
         w = _weights(pt.Y.size, opts.theta)
         new.t = _normalize(new.t, w)
@@ -149,18 +171,19 @@ def _land(cp, pt, bound, opts):
     return new
 
 
-def locate_fold(cp, a, b, opts):
-    """The fold between points a and b (tangent lam-components of opposite sign).
+def locate_turn(cp, a, b, opts, i=0):
+    """The turning point in lam_i between points a and b, whose tangents'
+    lam_i components have opposite signs (a fold, for a plain branch).
 
     Regula falsi (Illinois variant) on sigma, the distance along a's tangent:
     the point x(sigma) is corrected on the hyperplane <t_a, x - x_a> = sigma
-    and g(sigma) = dlam/ds there, with the tangent oriented by t_a.  Returns
-    (point, converged).
+    and g(sigma) = dlam_i/ds there, with the tangent oriented by t_a.
+    Returns (point, converged).
     """
     w = _weights(a.Y.size, opts.theta)
-    s0, g0 = 0.0, a.t[1]
+    s0, g0 = 0.0, a.t[1][i]
     s1 = _dot(a.t, (b.Y - a.Y, b.lam - a.lam), w)
-    g1 = b.t[1] if _dot(a.t, b.t, w) > 0 else -b.t[1]
+    g1 = b.t[1][i] if _dot(a.t, b.t, w) > 0 else -b.t[1][i]
     best, side = b, 0
     for _ in range(60):
         s = s1 - g1 * (s1 - s0) / (g1 - g0)
@@ -169,7 +192,7 @@ def locate_fold(cp, a, b, opts):
         pt = correct(cp, Yp, lp, a.t, _dot(a.t, (Yp, lp), w), opts, exact_tangent=True)
         if pt is None:
             return best, False
-        g = pt.t[1]
+        g = pt.t[1][i]
         best = pt
         if abs(g) <= opts.fold_tol or abs(s1 - s0) <= 1e-15 * max(1.0, abs(s)):
             return pt, True
@@ -184,37 +207,58 @@ def locate_fold(cp, a, b, opts):
     return best, False
 
 
+def locate_fold(cp, a, b, opts):
+    """The fold of a one-parameter branch between points a and b."""
+    return locate_turn(cp, a, b, opts, 0)
+
+
+def _bounds(opts, k):
+    lo = np.broadcast_to(np.asarray(opts.lam_min, dtype=float), (k,))
+    hi = np.broadcast_to(np.asarray(opts.lam_max, dtype=float), (k,))
+    return lo, hi
+
+
 def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_stride=0,
-                 name="branch", progress=None):
-    """Trace the branch of `cp` through (Y0, lam0) in the direction of lam.
+                 name="branch", progress=None, index=0):
+    """Trace the solution curve of `cp` through (Y0, lam0).
 
     Parameters
     ----------
-    cp : ContinuationProblem
+    cp : ContinuationProblem or any problem with the same interface
+        (`k` free parameters, ``k - 1`` extra equations).
     Y0 : ndarray, shape (M, n)
-        A solution, or a good guess, at lam0 (corrected first at fixed lam0).
-    lam0 : float
-        Start value of the continuation variable.
+        A solution, or a good guess, at lam0 (corrected first with lam_index
+        fixed).
+    lam0 : float or array of k floats
+        Start values of the continuation variables.
     options : ContinuationOptions
+        `lam_min`, `lam_max` may be scalars or one value per variable.
     direction : {+1, -1}
-        Initial direction of lam.
+        Initial direction of lam_index.
     observe : callable, optional
         ``observe(Y, p) -> dict`` of scalar observables stored per point.
     profile_stride : int
         Keep the node unknowns of every k-th point (0: first and last only).
     name : str
     progress : callable, optional
-        Called with the parameter value of each accepted point; True stops.
+        Called with the parameter value(s) of each accepted point; True stops.
+    index : int
+        Which variable `direction` refers to.
 
     Returns
     -------
     Branch
+        Turning points of every variable are in `folds` (their `component`
+        says which variable turned).
     """
     opts = options or ContinuationOptions()
+    k = cp.k
+    lo, hi = _bounds(opts, k)
     br = Branch(name=name, param_name=cp.name)
-    pt = initial_point(cp, np.array(Y0, dtype=float), lam0, direction, opts)
+    pt = initial_point(cp, np.array(Y0, dtype=float), lam0, direction, opts, index)
     if pt is None:
-        br.stop_reason = f"corrector failed at the start ({cp.name} = {cp.value_of(lam0):.6g})"
+        at = np.atleast_1d(cp.value_of(np.atleast_1d(lam0)))
+        br.stop_reason = f"corrector failed at the start ({cp.name} = {_fmt(at)})"
         return br
     w = _weights(pt.Y.size, opts.theta)
     s_total = 0.0
@@ -226,73 +270,98 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
             br.stop_reason = f"step budget ({opts.max_steps} steps) used"
             break
         steps += 1
-        bound = opts.lam_max if pt.t[1] > 0 else opts.lam_min
-        ds_try = min(ds, opts.dlam_max / abs(pt.t[1])) if pt.t[1] != 0 else ds
+        ds_try = ds
+        ti = pt.t[1][index]
+        if ti != 0 and math.isfinite(opts.dlam_max):
+            ds_try = min(ds, opts.dlam_max / abs(ti))
         new = _step(cp, pt, ds_try, opts, w)
-        landed = False
-        if new is not None and (new.lam - bound) * pt.t[1] >= 0:
-            new = _land(cp, pt, bound, opts)
-            landed = new is not None
+        landed = None
+        if new is not None:
+            for i in range(k):
+                bound = hi[i] if pt.t[1][i] > 0 else lo[i]
+                if math.isfinite(bound) and (new.lam[i] - bound) * pt.t[1][i] >= 0:
+                    new = _land(cp, pt, i, bound, opts)
+                    landed = (i, bound) if new is not None else None
+                    break
         ok = new is not None and _dot(pt.t, new.t, w) >= opts.min_cos
         if not ok:
             br.steps_rejected += 1
-            if ds <= opts.ds_min:
-                at = cp.value_of(pt.lam)
-                br.stop_reason = (f"minimum step: corrector failed at {cp.name} = {at:.6g}")
+            if ds_try <= opts.ds_min:
+                br.stop_reason = (f"minimum step: corrector failed at {cp.name} = "
+                                  f"{_fmt(np.atleast_1d(cp.value_of(pt.lam)))}")
                 break
             ds = max(opts.ds_min, ds_try * opts.shrink)
             continue
-        ds_taken = math.sqrt(_dot((new.Y - pt.Y, new.lam - pt.lam),
-                                  (new.Y - pt.Y, new.lam - pt.lam), w))
-        s_total += ds_taken
-        if new.t[1] * pt.t[1] < 0:
-            _fold(br, cp, pt, new, opts, observe)
-        elif new.det_sign != pt.det_sign:
+        dx = (new.Y - pt.Y, new.lam - pt.lam)
+        s_total += math.sqrt(_dot(dx, dx, w))
+        turned = [i for i in range(k) if new.t[1][i] * pt.t[1][i] < 0]
+        for i in turned:
+            _fold(br, cp, pt, new, opts, observe, i)
+        if not turned and new.det_sign != pt.det_sign:
             br.indicator_mismatches.append(len(br.lam) - 1)
         _record(br, cp, new, s_total, observe, False, profile_stride)
         pt = new
-        if progress is not None and progress(cp.value_of(pt.lam)):
+        if progress is not None and progress(_scalar(cp.value_of(pt.lam), k)):
             br.stop_reason = "stopped by the caller"
             break
-        if landed:
-            side = "upper" if bound == opts.lam_max else "lower"
-            br.stop_reason = f"reached the {side} bound {cp.name} = {cp.value_of(bound):.6g}"
+        if landed is not None:
+            i, bound = landed
+            side = "upper" if bound == hi[i] else "lower"
+            br.stop_reason = (f"reached the {side} bound {_name(cp, i)} = "
+                              f"{np.atleast_1d(cp.value_of(pt.lam))[i]:.6g}")
             break
         if new.iterations <= 3:
             ds = min(opts.ds_max, ds * opts.grow)
         elif new.iterations >= 6:
-            ds = max(opts.ds_min, ds * 0.7)
+            ds = max(opts.ds_min, ds_try * 0.7)
     if not br.state_index or br.state_index[-1] != len(br.lam) - 1:
         br.states.append(pt.Y)
         br.state_index.append(len(br.lam) - 1)
     br.last_state, br.last_tangent = pt.Y, pt.t
-    br.last_lam = pt.lam
+    br.last_lam = _scalar(pt.lam, k)
     return br
 
 
+def _scalar(x, k):
+    x = np.atleast_1d(x)
+    return float(x[0]) if k == 1 else np.array(x, dtype=float)
+
+
+def _fmt(values):
+    return ", ".join(f"{v:.6g}" for v in values)
+
+
+def _name(cp, i):
+    names = getattr(cp, "names", None)
+    return names[i] if names else cp.name
+
+
 def _record(br, cp, pt, s, observe, first, stride=0):
-    br.lam.append(pt.lam)
-    br.value.append(cp.value_of(pt.lam))
+    k = cp.k
+    br.lam.append(_scalar(pt.lam, k))
+    br.value.append(_scalar(cp.value_of(pt.lam), k))
     br.arclength.append(s)
-    br.tangent_lam.append(pt.t[1])
+    br.tangent_lam.append(_scalar(pt.t[1], k))
     br.det_sign.append(pt.det_sign)
     br.newton_iterations.append(pt.iterations)
     br.residual_norm.append(pt.residual)
     if observe is not None:
-        for k, v in observe(pt.Y, cp.params(pt.lam)).items():
-            br.values.setdefault(k, []).append(v)
+        for key, v in observe(pt.Y, cp.params(pt.lam)).items():
+            br.values.setdefault(key, []).append(v)
     i = len(br.lam) - 1
     if first or (stride and i % stride == 0):
         br.states.append(pt.Y)
         br.state_index.append(i)
 
 
-def _fold(br, cp, a, b, opts, observe):
+def _fold(br, cp, a, b, opts, observe, i):
     det_changed = a.det_sign != b.det_sign
     if opts.locate_folds:
-        f, located = locate_fold(cp, a, b, opts)
+        f, located = locate_turn(cp, a, b, opts, i)
     else:
-        f, located = (a if abs(a.t[1]) < abs(b.t[1]) else b), False
+        f, located = (a if abs(a.t[1][i]) < abs(b.t[1][i]) else b), False
     vals = observe(f.Y, cp.params(f.lam)) if observe is not None else {}
-    br.folds.append(Fold(f.lam, cp.value_of(f.lam), vals, f.Y, len(br.lam) - 1, abs(f.t[1]),
-                         det_changed, located))
+    value = np.atleast_1d(cp.value_of(f.lam))
+    br.folds.append(Fold(_scalar(f.lam, cp.k), float(value[i]), vals, f.Y, len(br.lam) - 1,
+                         abs(float(f.t[1][i])), det_changed, located, component=i,
+                         point=value.copy(), tangent=(f.t[0], f.t[1].copy())))

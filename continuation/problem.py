@@ -1,4 +1,14 @@
-"""One parameter of a relax system made an unknown."""
+"""Parameters of a relax system made unknowns of a continuation problem.
+
+A continuation problem has `k` free variables lam and ``k - 1`` extra
+scalar equations g besides the system's own F = 0.  Its interface, used by
+`palc`:
+
+``residual(Y, lam) -> (R, g)``
+``linearize(Y, lam) -> (R, Lb, S, T, Rb, R_lam, g, g_Y, g_lam)``
+    R_lam (N, k), g_Y (k - 1, N), g_lam (k - 1, k).
+``value_of(lam)``, ``params(lam)``, ``k``, ``name``, ``workspace``.
+"""
 import math
 
 import numpy as np
@@ -29,14 +39,18 @@ class ContinuationProblem:
     predictor and the rate of the corrector, never the converged points.
     """
 
+    k = 1
+
     def __init__(self, system, p, index, log=False, name=None):
         self.system = system
         self.p = np.array(p, dtype=float)
         self.index = int(index)
         self.log = bool(log)
         self.name = name or f"p[{index}]"
+        self.names = [self.name]
         # the corrector is done with one factorization before the next
         self.workspace = Workspace()
+        self._no_g = (np.zeros(0), np.zeros((0, system.size)), np.zeros((0, 1)))
 
     def lam_of(self, value):
         """Continuation variable of a parameter value."""
@@ -47,8 +61,9 @@ class ContinuationProblem:
         return float(value)
 
     def value_of(self, lam):
-        """Parameter value of a continuation variable."""
-        return math.exp(lam) if self.log else float(lam)
+        """Parameter value of a continuation variable (scalar or (1,) array)."""
+        lam = float(np.asarray(lam).reshape(-1)[0])
+        return math.exp(lam) if self.log else lam
 
     def params(self, lam):
         p = self.p.copy()
@@ -56,13 +71,15 @@ class ContinuationProblem:
         return p
 
     def residual(self, Y, lam):
-        return self.system.residual(Y, self.params(lam))
+        return self.system.residual(Y, self.params(lam)), self._no_g[0]
 
     def linearize(self, Y, lam):
-        """``(R, Lb, S, T, Rb, R_lam)``: residual, staircase blocks, dR/dlam."""
+        """``(R, Lb, S, T, Rb, R_lam, g, g_Y, g_lam)`` with no extra equations."""
         R, Lb, S, T, Rb = self.system.linearize(Y, self.params(lam))
-        return R, Lb, S, T, Rb, self.dresidual(Y, lam)
+        return (R, Lb, S, T, Rb, self.dresidual(Y, lam).reshape(-1, 1)) + self._no_g
 
     def dresidual(self, Y, lam):
+        lam = float(np.asarray(lam).reshape(-1)[0])
         d = 1e-6 * max(1.0, abs(lam))
-        return (self.residual(Y, lam + d) - self.residual(Y, lam - d)) / (2.0 * d)
+        return (self.system.residual(Y, self.params(lam + d))
+                - self.system.residual(Y, self.params(lam - d))) / (2.0 * d)

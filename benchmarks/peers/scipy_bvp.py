@@ -226,8 +226,10 @@ class PeerResult:
         solve_bvp.
     z_end, x_end, y_end, twist_held, twist_free, moment_held, r_perp_max :
         observables named as in MODEL.md.
-    solves : int
-        solve_bvp calls spent to reach this point (set by `trace_peer`).
+    solves, trace_wall : int, float
+        solve_bvp calls (failures included) and their total seconds spent
+        to reach this point from the previous requested value (set by
+        `trace_peer`; 1 and `wall` for a lone solve).
     """
     params: object
     tol: float
@@ -235,6 +237,7 @@ class PeerResult:
     bvp: object = field(repr=False)
     wall: float
     solves: int = 1
+    trace_wall: float = None
     values: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -243,6 +246,8 @@ class PeerResult:
         self.niter = int(getattr(b, "niter", -1))
         self.success = bool(b.success)
         self.status = int(b.status)
+        if self.trace_wall is None:
+            self.trace_wall = self.wall
         self.message = str(b.message)
         self.values = _observables(self.params, b)
         for k, v in self.values.items():
@@ -353,8 +358,8 @@ def trace_peer(params, chi_values, tol=1e-6, max_nodes=MAX_NODES, bc_tol=None,
     Returns the list of PeerResult at the requested values that were
     reached; if a value cannot be reached, the failed attempt (success
     False) ends the list.  Each result's `solves` counts the solve_bvp calls
-    spent since the previous requested value, failures included, and `wall`
-    their total time.
+    spent since the previous requested value, failures included, and
+    `trace_wall` their total time (`wall` is the last call's).
     """
     p = _as_params(params)
     chi_values = [float(c) for c in chi_values]
@@ -383,10 +388,10 @@ def trace_peer(params, chi_values, tol=1e-6, max_nodes=MAX_NODES, bc_tol=None,
                 halvings += 1
                 step *= 0.5
                 if halvings > max_halvings:
-                    res.solves, res.wall = calls, wall
+                    res.solves, res.trace_wall = calls, wall
                     out.append(res)
                     return out
-        prev.solves, prev.wall = calls, wall
+        prev.solves, prev.trace_wall = calls, wall
         out.append(prev)
     return out
 
