@@ -294,6 +294,10 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
             continue
         dx = (new.Y - pt.Y, new.lam - pt.lam)
         s_total += math.sqrt(_dot(dx, dx, w))
+        if hasattr(cp, "renormalize"):
+            # problems with a normalization row may move it with the curve
+            new.Y, tY = cp.renormalize(new.Y, new.t[0])
+            new.t = _normalize((tY, new.t[1]), w)
         turned = [i for i in range(k) if new.t[1][i] * pt.t[1][i] < 0]
         for i in turned:
             _fold(br, cp, pt, new, opts, observe, i)
