@@ -53,10 +53,24 @@ class Mesh:
         self.breaks = breaks
         self.intervals = tuple(intervals)
         self.s = np.concatenate(pieces)
+        # position of every node within its segment, for moving the breaks
+        self._t = np.concatenate([(pc - pc[0]) / (pc[-1] - pc[0]) for pc in pieces])
+        self._seg = np.concatenate([np.full(m + 1, i) for i, m in enumerate(intervals)])
         self.segment_nodes = slices
         self.interfaces = np.array([sl.stop - 1 for sl in slices[:-1]], dtype=np.int64)
         self.h = np.diff(self.s)
         self.h[self.interfaces] = 0.0
+
+    def at(self, breaks):
+        """Node positions and pair widths with the segment ends moved to
+        `breaks` (same number of segments and nodes): ``(s, h)``."""
+        b = np.asarray(breaks, dtype=float)
+        if b.shape != self.breaks.shape or np.any(np.diff(b) <= 0):
+            raise ValueError("breaks must keep the number of segments and increase")
+        s = b[self._seg] + (b[self._seg + 1] - b[self._seg]) * self._t
+        h = np.diff(s)
+        h[self.interfaces] = 0.0
+        return s, h
 
     @classmethod
     def uniform(cls, breaks, spacing_nodes):

@@ -33,6 +33,9 @@ class BVProblem:
         The kernels described in the module docstring.
     name : str
         For messages.
+    breaks : callable, optional
+        ``breaks(p)``: segment ends as a function of the parameters, when
+        interface positions are parameters (the mesh then moves with them).
     """
     n: int
     n_left: int
@@ -41,6 +44,7 @@ class BVProblem:
     left: object
     right: object
     name: str = "problem"
+    breaks: object = None
 
 
 class BoxSystem:
@@ -83,9 +87,14 @@ class BoxSystem:
             Rb = np.empty((n - nl, n))
             S = T = self._noJ
             J = self._noJ
-        _box.midpoints(self.mesh.s, Y, self._sm, self._Ym)
+        s, h = self.mesh.s, self.mesh.h
+        if pb.breaks is not None:
+            b = pb.breaks(p)
+            if not np.array_equal(b, self.mesh.breaks):
+                s, h = self.mesh.at(b)
+        _box.midpoints(s, Y, self._sm, self._Ym)
         pb.rhs(self._sm, self._Ym, p, self._f, J, want_jac)
-        _box.box_pairs(self.mesh.h, Y, self._f, J, E, S, T, want_jac)
+        _box.box_pairs(h, Y, self._f, J, E, S, T, want_jac)
         pb.left(Y[0], p, R[:nl], Lb, want_jac)
         pb.right(Y[-1], p, Rr, Rb, want_jac)
         dummy = np.empty((n, n))

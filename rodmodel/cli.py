@@ -200,12 +200,72 @@ def _cmd_trace(args):
 
 
 def _cmd_plot(args):
-    from .io import read_trace
-    from .plots import plot_trace
+    import h5py
+    from .io import read_phase, read_trace
+    from .plots import plot_phase, plot_trace
     _check_output(args.output, "-o")
-    attrs, branches = read_trace(args.input)
-    plot_trace(attrs, branches, args.output)
+    try:
+        with h5py.File(args.input, "r") as f:
+            kind = f.attrs.get("kind", "")
+    except (OSError, ValueError):
+        kind = ""
+    if kind == "twirl phase":
+        plot_phase(*read_phase(args.input), args.output)
+    else:
+        attrs, branches = read_trace(args.input)
+        plot_trace(attrs, branches, args.output)
     print(f"wrote {args.output}")
+    return 0
+
+
+def run_phase(params, args, out, plot=None):
+    """Phase diagram, written atomically to `out`, optionally plotted."""
+    from .io import read_phase, write_phase
+    from .phase import phase
+    _Signals.check()
+    result = phase(params, alpha_min=math.radians(args.alpha_min),
+                   alpha_max=math.radians(args.alpha_max), chi_max=args.chi_max,
+                   nodes=args.nodes, jobs=args.jobs)
+    _Signals.check()
+    write_phase(out, result)
+    for c in result.fold_curves:
+        print(f"{c.name}: {len(c.chi)} points, alpha {math.degrees(c.first.min()):.4g} .. "
+              f"{math.degrees(c.first.max()):.4g} deg, chi {c.chi.min():.4g} .. "
+              f"{c.chi.max():.4g}; {'; '.join(c.stop_reasons)}")
+    for cu in result.cusps:
+        print(f"cusp: alpha = {math.degrees(cu.point[0]):.8g} deg, chi = {cu.point[1]:.8g}, "
+              f"z_end = {cu.values['z_end']:.6f}")
+    if not result.cusps:
+        print("cusp: none in range")
+    from .phase import point_on_curve
+    for c in result.fold_curves:
+        hits = sorted(math.degrees(q[0]) for q in point_on_curve(c, 1, args.chi_max))
+        if len(hits) >= 2:
+            print(f"bistable at chi = {args.chi_max:g}: alpha in [{hits[0]:.6g}, "
+                  f"{hits[-1]:.6g}] deg")
+    for note in result.notes:
+        print(f"note: {note}")
+    if plot:
+        from .plots import plot_phase
+        plot_phase(*read_phase(out), plot)
+    return result
+
+
+def _cmd_phase(args):
+    from .parameters import RodParameters
+    if not 0 <= args.alpha_min < args.alpha_max <= 180:
+        raise ValueError(f"--alpha-min {args.alpha_min:g}, --alpha-max {args.alpha_max:g}: "
+                         "allowed 0 <= alpha-min < alpha-max <= 180 degrees")
+    if args.jobs < 1:
+        raise ValueError(f"--jobs = {args.jobs} is out of range: allowed >= 1")
+    params = _parameters(args)
+    _check_output(args.output, "-o")
+    if args.plot:
+        _check_output(args.plot, "--plot")
+        from .plots import _pyplot
+        _pyplot()
+    run_phase(params, args, args.output, args.plot)
+    print(f"wrote {args.output}" + (f" and {args.plot}" if args.plot else ""))
     return 0
 
 
@@ -271,6 +331,23 @@ def build_parser():
                    help="store the whole state of every k-th point (default: first and last)")
     _add_trace_arguments(p)
     p.set_defaults(func=_cmd_trace)
+
+    from .phase import DEFAULT_PHASE_NODES
+    p = sub.add_parser("phase", help="fold curves, cusp and alpha sweeps into HDF5")
+    p.add_argument("--l1", type=_real, default=2.0 / 3.0, help="kink position (default 2/3)")
+    p.add_argument("--gravity", type=_real, default=0.0, help="G (default 0)")
+    p.add_argument("--gamma", type=_real, default=1.0, help="C/A (default 1)")
+    p.add_argument("--rho", type=_real, default=0.5, help="drag anisotropy (default 0.5)")
+    p.add_argument("--kappa-r", type=_real, default=0.0, help="rotational drag (default 0)")
+    p.add_argument("--alpha-min", type=_real, default=30.0, help="degrees (default 30)")
+    p.add_argument("--alpha-max", type=_real, default=150.0, help="degrees (default 150)")
+    p.add_argument("--chi-max", type=_real, default=1e4, help="largest chi (default 1e4)")
+    p.add_argument("--nodes", type=_positive_int, default=DEFAULT_PHASE_NODES,
+                   help=f"mesh points (default {DEFAULT_PHASE_NODES})")
+    p.add_argument("--jobs", type=int, default=1, help="parallel processes for the sweeps")
+    p.add_argument("-o", "--output", required=True, help="HDF5 file to write")
+    p.add_argument("--plot", help="also write this PNG")
+    p.set_defaults(func=_cmd_phase, alpha=90.0)
 
     p = sub.add_parser("plot", help="figures of a trace file")
     p.add_argument("input", help="HDF5 file written by twirl trace")

@@ -68,3 +68,64 @@ def read_trace(path):
 
 
 __all__ = ["write_trace", "read_trace", "TraceFileError", "OBSERVABLES"]
+
+
+def write_phase(path, result):
+    """Write a `PhaseResult` atomically to `path` (layout in the README)."""
+    with atomic_h5(path) as f:
+        f.attrs.update(root_attributes(result.params, result.mesh.nodes, result.options))
+        f.attrs.update(kind="twirl phase", notes="; ".join(result.notes),
+                       alpha_min_deg=math.degrees(result.alpha_min),
+                       alpha_max_deg=math.degrees(result.alpha_max), chi_max=result.chi_max,
+                       seed_alpha_deg=math.degrees(result.seed_alpha))
+        f.attrs.pop("alpha_deg", None)
+        g = f.create_group("fold_curves")
+        for c in result.fold_curves:
+            cg = g.create_group(c.name)
+            first = np.degrees(c.first) if c.first_name == "alpha" else c.first
+            cg.create_dataset("alpha_deg" if c.first_name == "alpha" else c.first_name,
+                              data=first)
+            cg.create_dataset("chi", data=c.chi)
+            cg.create_dataset("z_end", data=c.z_end)
+            cg.attrs["stop_reasons"] = "; ".join(c.stop_reasons)
+            t = cg.create_group("turns")
+            t.create_dataset("component", data=np.array([x.component for x in c.turns], int))
+            t.create_dataset("alpha_deg", data=np.degrees([x.point[0] for x in c.turns]))
+            t.create_dataset("chi", data=np.array([x.point[1] for x in c.turns], float))
+        if result.cusps:
+            cu = result.cusps[0]
+            cgp = f.create_group("cusp")
+            cgp.attrs.update(alpha_deg=math.degrees(cu.point[0]), chi=float(cu.point[1]),
+                             z_end=float(cu.values.get("z_end", np.nan)))
+        s = f.create_group("alpha_sweeps")
+        for sw in result.sweeps:
+            grp = s.require_group(f"{sw['chi']:g}").create_group(f"from_{sw['start']}")
+            grp.create_dataset("alpha_deg", data=np.degrees(sw["alpha"]))
+            grp.create_dataset("z_end", data=sw["z_end"])
+            grp.create_dataset("twist_held", data=sw["twist_held"])
+            grp.attrs.update(stop_reason=sw["stop_reason"], start_label=sw["start_label"])
+            fo = grp.create_group("folds")
+            fo.create_dataset("alpha_deg", data=np.degrees([x[0] for x in sw["folds"]]))
+            fo.create_dataset("z_end", data=np.array([x[1] for x in sw["folds"]], float))
+            fo.create_dataset("det_sign_changed", data=np.array([x[3] for x in sw["folds"]],
+                                                                bool))
+
+
+def read_phase(path):
+    """``(attrs, curves, cusp, sweeps)`` of a phase file as plain arrays."""
+    try:
+        f = h5py.File(path, "r")
+    except (OSError, ValueError) as e:
+        raise TraceFileError(f"cannot read {path!r} as HDF5: {e}") from None
+    with f:
+        if "fold_curves" not in f or "alpha_sweeps" not in f:
+            raise TraceFileError(f"{path!r} is not a twirl phase file")
+        attrs = dict(f.attrs)
+        curves = {k: {d: np.asarray(v[d]) for d in ("alpha_deg", "chi", "z_end")}
+                  for k, v in f["fold_curves"].items()}
+        cusp = dict(f["cusp"].attrs) if "cusp" in f else None
+        sweeps = {}
+        for chi, g in f["alpha_sweeps"].items():
+            sweeps[float(chi)] = {b: {d: np.asarray(v[d]) for d in ("alpha_deg", "z_end")}
+                                  for b, v in g.items()}
+    return attrs, curves, cusp, sweeps

@@ -4,11 +4,17 @@ import numpy as np
 from relax import BoxSystem, BVProblem, Mesh
 
 from . import _kernels
-from .parameters import _rest_frames
+from .parameters import KINK0, NKINKS, _rest_frames
+
+def _breaks(p):
+    """Segment ends [0, kink positions..., 1] from the parameter array."""
+    nk = int(p[NKINKS])
+    return np.concatenate([[0.0], p[KINK0:KINK0 + 2 * nk:2], [1.0]])
+
 
 ROD = BVProblem(n=_kernels.N_STATE, n_left=_kernels.N_LEFT, rhs=_kernels.rhs,
                 interface=_kernels.kink, left=_kernels.clamp, right=_kernels.free_end,
-                name="kinked rod")
+                name="kinked rod", breaks=_breaks)
 
 OBSERVABLES = ("z_end", "x_end", "y_end", "twist_held", "twist_free", "moment_held",
                "r_perp_max")

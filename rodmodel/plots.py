@@ -86,3 +86,54 @@ def plot_trace(attrs, branches, path, title=None):
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
+    """Fig. 4 of the paper: left the (alpha, chi) plane with the fold curves
+    (dashed), the bistable region shaded and the cusp; right z_end against
+    alpha at several chi from the sweeps."""
+    plt = _pyplot()
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.4))
+    chi_max = float(attrs.get("chi_max", 1e4))
+    amin, amax = float(attrs.get("alpha_min_deg", 30)), float(attrs.get("alpha_max_deg", 150))
+    for name, c in curves.items():
+        a, chi = c["alpha_deg"], c["chi"]
+        ax1.fill(np.concatenate([a, [a[-1], a[0]]]), np.concatenate([chi, [chi_max, chi_max]]),
+                 color="C2", alpha=0.25, lw=0, label="bistable" if name.endswith("_0") else None)
+        ax1.plot(a, chi, "--", color="k", lw=1.5, label="fold curve" if name.endswith("_0")
+                 else None)
+    if cusp:
+        ax1.plot([cusp["alpha_deg"]], [cusp["chi"]], "r*", ms=13,
+                 label=f"cusp ({cusp['alpha_deg']:.2f} deg, chi = {cusp['chi']:.0f})")
+    ax1.set_yscale("log")
+    ax1.set_xlim(amin, amax)
+    ax1.set_ylim(min([c["chi"].min() for c in curves.values()] + [chi_max]) / 3, chi_max)
+    ylo = ax1.get_ylim()[0]
+    ax1.text(amin + 0.12 * (amax - amin), ylo * 2, "extends", fontsize=12)
+    ax1.text(amax - 0.25 * (amax - amin), ylo * 2, "folds", fontsize=12)
+    if curves:
+        c0 = next(iter(curves.values()))
+        ax1.text(np.mean(c0["alpha_deg"]), chi_max / 2.2, "bistable", ha="center", fontsize=12)
+    ax1.set_xlabel(r"kink angle $\alpha$ (deg)")
+    ax1.set_ylabel(r"$\chi$")
+    ax1.set_title("(a) phase diagram")
+    ax1.legend(fontsize=8, loc="lower right")
+    for i, (chi, bs) in enumerate(sorted(sweeps.items())):
+        for j, (b, d) in enumerate(sorted(bs.items())):
+            ax2.plot(d["alpha_deg"], d["z_end"], "-" if j == 0 else ":", color=f"C{i}",
+                     label=f"chi = {chi:g}" if j == 0 else None)
+    l1 = float(attrs.get("l1", 2 / 3))
+    for zref, txt in [(1.0, "fully extended"), (2 * l1 - 1, "fully folded")]:
+        ax2.axhline(zref, color="0.6", lw=0.8, ls=":")
+        ax2.text(0.01, zref, txt, transform=ax2.get_yaxis_transform(), va="bottom",
+                 fontsize=8, color="0.4")
+    ax2.set_xlabel(r"kink angle $\alpha$ (deg)")
+    ax2.set_ylabel(r"$z_{end}$")
+    ax2.set_title("(b) alpha sweeps (solid from extended, dotted from folded)")
+    ax2.legend(fontsize=8, loc="center left")
+    fig.suptitle(title or (f"l1 = {l1:.4g}, G = {float(attrs.get('gravity', 0)):.4g}, "
+                           f"N = {int(attrs.get('nodes', 0))}"), fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -346,14 +346,25 @@ def solve_peer(params, tol=1e-6, guess=None, t=None, max_nodes=MAX_NODES, bc_tol
 
 
 def trace_peer(params, chi_values, tol=1e-6, max_nodes=MAX_NODES, bc_tol=None,
-               max_halvings=12, t=None):
+               max_growth=2.0, max_halvings=12, t=None):
     """Natural-parameter continuation in chi through `chi_values` (increasing).
 
-    The first value is solved from the rest state; every later solve starts
-    from the previous converged solution on its own mesh.  When a step
-    fails, it is halved geometrically (in log chi) and retried from the last
-    converged point, at most `max_halvings` times per step; the reduced step
-    is then kept until the next requested value is reached.
+    The first value is solved from the rest state (on `t`, default 51
+    nodes); every later solve starts from the previous converged solution
+    on its own mesh.  Steps are geometric in chi, never past the next
+    requested value: a failed step is halved (in log chi) and retried from
+    the last converged point, at most `max_halvings` times in a row; after a
+    success the step grows by 1.5.
+
+    A step also fails when solve_bvp would let the mesh grow by more than
+    `max_growth` (it is then given ``max_nodes = max_growth * nodes``; None
+    disables the guard).  Reason: solve_bvp's inner Newton stops after 4
+    Jacobians, and from a guess that is too far it returns unconverged
+    collocation residuals, above 100 tol on every interval, so 2 nodes are
+    inserted in every interval (the mesh triples) and nodes are never
+    removed; left alone, the mesh triples at every step of a coarse trace
+    at tight tol (16201 nodes at chi = 562 for tol = 1e-8, then SuperLU runs
+    out of memory).
 
     Returns the list of PeerResult at the requested values that were
     reached; if a value cannot be reached, the failed attempt (success
@@ -372,21 +383,25 @@ def trace_peer(params, chi_values, tol=1e-6, max_nodes=MAX_NODES, bc_tol=None,
     if not first.success:
         return out
     prev = first
+    step = math.log(chi_values[1] / chi_values[0]) if len(chi_values) > 1 else 0.0
     for target in chi_values[1:]:
-        chi, step = prev.params.chi, math.log(target / prev.params.chi)
         calls, wall, halvings = 0, 0.0, 0
-        while chi < target:
-            trial = min(target, chi * math.exp(step))
-            if trial >= target * (1 - 1e-14):
+        while prev.params.chi < target:
+            chi = prev.params.chi
+            trial = chi * math.exp(step)
+            if trial >= target * (1 - 1e-12):
                 trial = target
-            res = solve_peer(_as_params(p, chi=trial), tol, prev, None, max_nodes, bc_tol)
+            cap = max_nodes if max_growth is None else min(max_nodes,
+                                                            int(max_growth * prev.nodes))
+            res = solve_peer(_as_params(p, chi=trial), tol, prev, None, cap, bc_tol)
             calls += 1
             wall += res.wall
             if res.success:
-                prev, chi = res, trial
+                prev, halvings = res, 0
+                step *= 1.5
             else:
                 halvings += 1
-                step *= 0.5
+                step = 0.5 * min(step, math.log(trial / chi))
                 if halvings > max_halvings:
                     res.solves, res.trace_wall = calls, wall
                     out.append(res)

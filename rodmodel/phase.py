@@ -1,0 +1,223 @@
+"""The phase diagram in (alpha, chi): fold curves, the cusp, alpha sweeps.
+
+The boundary of the bistable region is made of fold curves, so it is
+computed as such: a fold found by a one-parameter trace in chi (at
+`alpha_seed`) starts a fold curve, continued in (alpha, log chi) both ways
+to the parameter bounds with the extended system of `continuation.codim2`.
+The cusp, where the two folds of an S-shaped branch merge, is a regular
+point of that curve, so both sides of the bistable region come out as one
+curve; it is where the curve turns back in both parameters at once (both
+components of its tangent vanish), located like a fold.  Sweeps in alpha at
+fixed chi, from an extended rod at alpha_min and a folded one at
+alpha_max, show the hysteresis loops whose ends lie on the fold curves.
+"""
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from continuation import ContinuationProblem, continuation
+from continuation.codim2 import FoldProblem
+from continuation.palc import _fix, correct
+
+from .model import observables, rod_mesh, rod_system
+from .parameters import CHI, KINK0
+from .trace import _trace_from_rest, default_options, label_of, trace
+
+PARAMETERS = {"alpha": (KINK0 + 1, False), "l1": (KINK0, False), "chi": (CHI, True)}
+CUSP_TOL = 1e-6
+DEFAULT_SWEEPS = (500.0, 1500.0, 3000.0, 1e4)
+DEFAULT_PHASE_NODES = 200
+
+
+@dataclass
+class FoldCurve:
+    """A fold curve in (first, chi) with the states' z_end along it.
+
+    `first` holds the first parameter (alpha in radians, or l1), `chi` the
+    rotation rate; `turns` the located points where the curve turns back in
+    a parameter, `cusps` those where it turns in both (cusps).
+    """
+    name: str
+    first_name: str
+    first: np.ndarray
+    chi: np.ndarray
+    z_end: np.ndarray
+    turns: list
+    cusps: list
+    stop_reasons: list
+    problem: object = None
+    points: list = field(default_factory=list, repr=False)
+
+
+def fold_problem(params, mesh, first="alpha"):
+    """The extended system of the rod for folds in (first, chi)."""
+    i0, lg0 = PARAMETERS[first]
+    return FoldProblem(rod_system(params, mesh), params.as_array(), (i0, CHI),
+                       log=(lg0, True), names=(first, "chi"))
+
+
+def fold_curve(params, mesh, fold, first="alpha", first_bounds=(0.0, math.pi),
+               chi_bounds=(10.0, 1e4), options=None, name="fold_curve_0"):
+    """Continue the fold `fold` (of a trace in chi at fixed `first`) in
+    (first, chi) both ways to the bounds; one curve through any cusp."""
+    fp = fold_problem(params, mesh, first)
+    Z0, fp.ell = FoldProblem.start(fold.state, fold.tangent[0])
+    i0 = PARAMETERS[first][0]
+    lam0 = np.array([params.as_array()[i0], math.log(fold.value)])
+    opts = replace(options or default_options(dlam_max=0.1), ds_max=0.5,
+                   lam_min=[first_bounds[0], math.log(chi_bounds[0])],
+                   lam_max=[first_bounds[1], math.log(chi_bounds[1])])
+    obs = lambda Z, p: {"z_end": float(Z[-1, 2])}
+    halves = []
+    for direction in (-1, 1):
+        fp.ell = FoldProblem.start(fold.state, fold.tangent[0])[1]
+        halves.append(continuation(fp, Z0, lam0, opts, direction=direction, observe=obs,
+                                   profile_stride=1, name=f"{name}{direction:+d}"))
+    back, ahead = halves
+    value = np.array(back.value[::-1] + ahead.value[1:])
+    z = np.array(back.values["z_end"][::-1] + ahead.values["z_end"][1:])
+    points = list(zip(back.states[::-1], back.lam[::-1])) + list(zip(ahead.states[1:],
+                                                                     ahead.lam[1:]))
+    turns = back.folds + ahead.folds
+    cusps = _cusps(turns)
+    return FoldCurve(name, first, value[:, 0], value[:, 1], z, turns, cusps,
+                     [back.stop_reason, ahead.stop_reason], fp, points)
+
+
+def _cusps(turns):
+    """Turning points where the tangent's other component vanishes as well."""
+    out, seen = [], []
+    for f in turns:
+        other = abs(float(f.tangent[1][1 - f.component]))
+        if other < CUSP_TOL and f.located:
+            if any(np.allclose(f.point, q, rtol=1e-8, atol=0) for q in seen):
+                continue
+            seen.append(f.point)
+            out.append(f)
+    return out
+
+
+def point_on_curve(curve, fixed, value):
+    """The fold of `curve` where parameter `fixed` (0: first, 1: chi) equals
+    `value`, corrected from the nearest stored segment; (first, chi, z_end)
+    or None."""
+    fp = curve.problem
+    x = curve.first if fixed == 0 else curve.chi
+    target = value if fixed == 0 else math.log(value)
+    xs = x if fixed == 0 else np.log(x)
+    hits = np.nonzero((xs[:-1] - target) * (xs[1:] - target) <= 0)[0]
+    out = []
+    for i in hits:
+        seg = _segment_state(curve, i)
+        if seg is None:
+            continue
+        (Za, la), (Zb, lb) = seg
+        w = (target - la[fixed]) / (lb[fixed] - la[fixed]) if lb[fixed] != la[fixed] else 0.0
+        Z = Za + w * (Zb - Za)
+        lam = la + w * (lb - la)
+        fp.ell = FoldProblem.start(Z[:, :fp.n], Z[:, fp.n:])[1]
+        pt = correct(fp, Z, lam, _fix(Z, 2, fixed), target, replace(default_options()))
+        if pt is not None:
+            v = fp.value_of(pt.lam)
+            out.append((float(v[0]), float(v[1]), float(pt.Y[-1, 2])))
+    return out
+
+
+def _segment_state(curve, i):
+    pts = curve.points
+    if len(pts) < i + 2:
+        return None
+    return pts[i], pts[i + 1]
+
+
+def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2):
+    """Continuation in alpha at fixed chi from an extended rod at alpha_min
+    (``start="extended"``) or a folded one at alpha_max, through the folds
+    of the hysteresis loop, to the other bound."""
+    a0 = alpha_min if start == "extended" else alpha_max
+    rod = params.replace(alpha=a0)
+    ref = _trace_from_rest(rod, mesh, min(chi_min, chi / 10), chi, default_options(
+        dlam_max=float("inf")), None, 0, None, "search")
+    pa = rod.replace(chi=chi)
+    cp = ContinuationProblem(rod_system(pa, mesh), pa.as_array(), KINK0 + 1, name="alpha")
+    obs = lambda Y, p: {k: v for k, v in observables(pa, mesh, Y).items()
+                        if k in ("z_end", "twist_held")}
+    opts = default_options(lam_min=alpha_min, lam_max=alpha_max, dlam_max=math.radians(2.0))
+    br = continuation(cp, ref.last_state, a0, opts, direction=1 if start == "extended" else -1,
+                      observe=obs, name=start)
+    br.start_label = label_of(ref.last_state[-1, 2], params)
+    return br
+
+
+def _sweep_job(args):
+    params, nodes, chi, start, amin, amax = args
+    br = alpha_sweep(params, rod_mesh(params, nodes), chi, start, amin, amax)
+    return dict(chi=chi, start=start, alpha=np.array(br.value), z_end=br.array("z_end"),
+                twist_held=br.array("twist_held"), stop_reason=br.stop_reason,
+                start_label=br.start_label,
+                folds=[(f.value, f.values["z_end"], f.values["twist_held"], f.det_sign_changed)
+                       for f in br.folds])
+
+
+@dataclass
+class PhaseResult:
+    params: object
+    mesh: object
+    alpha_min: float
+    alpha_max: float
+    chi_max: float
+    seed_alpha: float
+    fold_curves: list
+    cusps: list
+    sweeps: list
+    notes: list
+    options: object
+
+
+def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_max=1e4,
+          nodes=DEFAULT_PHASE_NODES, sweeps=DEFAULT_SWEEPS, jobs=1, seed_alpha=math.pi / 2,
+          chi_floor=10.0, mesh=None):
+    """Fold curves, cusp and alpha sweeps of the rod `params` (its alpha and
+    chi are ignored).
+
+    Returns
+    -------
+    PhaseResult
+    """
+    if not 0 <= alpha_min < alpha_max <= math.pi:
+        raise ValueError("alpha_min, alpha_max out of range: allowed 0 <= alpha_min < "
+                         "alpha_max <= 180 deg")
+    if not math.isfinite(chi_max) or chi_max <= chi_floor:
+        raise ValueError(f"chi_max = {chi_max} is out of range: allowed {chi_floor:g} < "
+                         f"chi_max < inf")
+    mesh = mesh if mesh is not None else rod_mesh(params, nodes)
+    notes = []
+    jobs_args = [(params, nodes, float(c), s, alpha_min, alpha_max)
+                 for c in sweeps for s in ("extended", "folded")]
+    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
+    futures = [pool.submit(_sweep_job, a) for a in jobs_args] if pool else None
+    try:
+        seed = trace(params.replace(alpha=seed_alpha), chi_max, nodes=nodes, mesh=mesh)
+        folds = [f for b in seed.branches for f in b.branch.folds if f.located]
+        curves = []
+        for f in folds:
+            if any(point_on_curve(c, 0, seed_alpha) and
+                   any(abs(q[1] / f.value - 1) < 1e-6 for q in point_on_curve(c, 0, seed_alpha))
+                   for c in curves):
+                continue
+            curves.append(fold_curve(params.replace(alpha=seed_alpha), mesh, f,
+                                     first_bounds=(alpha_min, alpha_max),
+                                     chi_bounds=(chi_floor, chi_max),
+                                     name=f"fold_curve_{len(curves)}"))
+        if not folds:
+            notes.append(f"no fold at alpha = {math.degrees(seed_alpha):g} deg up to "
+                         f"chi = {chi_max:g}: no fold curve")
+        sweeps_out = [fu.result() for fu in futures] if pool else             [_sweep_job(a) for a in jobs_args]
+    finally:
+        if pool:
+            pool.shutdown(cancel_futures=True)
+    cusps = [c for cv in curves for c in cv.cusps]
+    return PhaseResult(params, mesh, alpha_min, alpha_max, chi_max, seed_alpha, curves, cusps,
+                       sweeps_out, notes, default_options())
