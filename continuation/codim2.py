@@ -128,6 +128,16 @@ class FoldProblem:
         out[2 * nl + 2 * n * (M - 1) + nr:] = RV[-nr:] if nr else []
         return out
 
+    @staticmethod
+    def _lower_block(A, dA):
+        """[[A, 0], [dA, A]] on the last two axes."""
+        r, c = A.shape[-2:]
+        out = np.zeros(A.shape[:-2] + (2 * r, 2 * c))
+        out[..., :r, :c] = A
+        out[..., r:, :c] = dA
+        out[..., r:, c:] = A
+        return out
+
     def _g(self, V):
         return np.array([float(np.sum(self.ell * V)) - 1.0])
 
@@ -149,13 +159,8 @@ class FoldProblem:
         _, Lm, Sm, Tm, Rm = self.system.linearize(Y - eps * V, p)
         dL, dS, dT, dR = [(a - b) / (2 * eps) for a, b in ((Lp, Lm), (Sp, Sm), (Tp, Tm),
                                                             (Rp, Rm))]
-        Lb2 = np.block([[Lb, np.zeros_like(Lb)], [dL, Lb]])
-        Rb2 = np.block([[Rb, np.zeros_like(Rb)], [dR, Rb]])
-        Z0 = np.zeros_like(S)
-        S2 = np.concatenate([np.concatenate([S, Z0], axis=2), np.concatenate([dS, S], axis=2)],
-                            axis=1)
-        T2 = np.concatenate([np.concatenate([T, Z0], axis=2), np.concatenate([dT, T], axis=2)],
-                            axis=1)
+        Lb2, S2, T2, Rb2 = [self._lower_block(a, b) for a, b in ((Lb, dL), (S, dS), (T, dT),
+                                                                 (Rb, dR))]
         Rl = np.empty((self.size, 2))
         lam = np.asarray(lam, dtype=float)
         for c in range(2):

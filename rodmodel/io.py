@@ -103,7 +103,8 @@ def write_phase(path, result):
             grp.create_dataset("alpha_deg", data=np.degrees(sw["alpha"]))
             grp.create_dataset("z_end", data=sw["z_end"])
             grp.create_dataset("twist_held", data=sw["twist_held"])
-            grp.attrs.update(stop_reason=sw["stop_reason"], start_label=sw["start_label"])
+            grp.attrs.update(stop_reason=sw["stop_reason"], start_label=sw["start_label"],
+                             end_label=sw.get("end_label", ""))
             fo = grp.create_group("folds")
             fo.create_dataset("alpha_deg", data=np.degrees([x[0] for x in sw["folds"]]))
             fo.create_dataset("z_end", data=np.array([x[1] for x in sw["folds"]], float))

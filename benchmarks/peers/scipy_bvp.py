@@ -346,7 +346,7 @@ def solve_peer(params, tol=1e-6, guess=None, t=None, max_nodes=MAX_NODES, bc_tol
 
 
 def trace_peer(params, chi_values, tol=1e-6, max_nodes=MAX_NODES, bc_tol=None,
-               max_growth=2.0, max_halvings=12, t=None):
+               max_growth=1.5, max_halvings=12, t=None):
     """Natural-parameter continuation in chi through `chi_values` (increasing).
 
     The first value is solved from the rest state (on `t`, default 51
