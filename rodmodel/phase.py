@@ -194,8 +194,9 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
                          f"chi_max < inf")
     mesh = mesh if mesh is not None else rod_mesh(params, nodes)
     notes = []
-    jobs_args = [(params, nodes, float(c), s, alpha_min, alpha_max)
-                 for c in sweeps for s in ("extended", "folded")]
+    # sweeps from the extended end first; one from the folded end only where
+    # the first did not already arrive there folded (then it is the same curve)
+    jobs_args = [(params, nodes, float(c), "extended", alpha_min, alpha_max) for c in sweeps]
     pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
     futures = [pool.submit(_sweep_job, a) for a in jobs_args] if pool else None
     try:
@@ -214,7 +215,14 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
         if not folds:
             notes.append(f"no fold at alpha = {math.degrees(seed_alpha):g} deg up to "
                          f"chi = {chi_max:g}: no fold curve")
-        sweeps_out = [fu.result() for fu in futures] if pool else             [_sweep_job(a) for a in jobs_args]
+        sweeps_out = ([fu.result() for fu in futures] if pool
+                      else [_sweep_job(a) for a in jobs_args])
+        more = [(params, nodes, s["chi"], "folded", alpha_min, alpha_max) for s in sweeps_out
+                if not (s["stop_reason"].startswith("reached the upper")
+                        and label_of(s["z_end"][-1], params) == "folded")]
+        sweeps_out += list(pool.map(_sweep_job, more)) if pool else [_sweep_job(a) for a in more]
+        for s in sweeps_out:
+            s["end_label"] = label_of(s["z_end"][-1], params)
     finally:
         if pool:
             pool.shutdown(cancel_futures=True)
