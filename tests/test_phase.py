@@ -1,0 +1,104 @@
+"""Fold curves in two parameters, the cusp, and the alpha sweeps."""
+import math
+
+import numpy as np
+import pytest
+
+from continuation.codim2 import FoldProblem
+from relax import Mesh
+from rodmodel import RodParameters, rod_mesh, rod_system
+from rodmodel.phase import fold_curve, phase, point_on_curve
+from rodmodel.trace import trace
+
+G0 = RodParameters(chi=0.0, alpha=math.pi / 2, G=0.0)
+
+
+def fd(fun, x, h=1e-6):
+    cols = []
+    for q in range(x.size):
+        e = np.zeros_like(x)
+        e[q] = h * max(1.0, abs(x[q]))
+        cols.append((fun(x + e) - fun(x - e)) / (2 * e[q]))
+    return np.array(cols).T
+
+
+def test_extended_system_jacobian_against_differences():
+    """Blocks (with the directional second derivatives) and the parameter
+    columns of the fold system against central differences of its residual."""
+    from relax import staircase_to_sparse
+    p = RodParameters(chi=300.0, alpha=1.4, G=2.0, Gamma=0.8, rho=0.6)
+    mesh = Mesh(p.breaks, [3, 2])
+    fp = FoldProblem(rod_system(p, mesh), p.as_array(), (7, 0), log=(False, True))
+    rng = np.random.default_rng(0)
+    from rodmodel import rest_state
+    Y = rest_state(p, mesh) + 0.05 * rng.standard_normal((mesh.nodes, 15))
+    V = rng.standard_normal((mesh.nodes, 15))
+    Z, fp.ell = FoldProblem.start(Y, V)
+    lam = np.array([1.4, math.log(300.0)])
+    R, Lb, S, T, Rb, Rl, g, gY, gl = fp.linearize(Z, lam)
+    A = staircase_to_sparse(Lb, S, T, Rb).toarray()
+    An = fd(lambda x: fp.residual(x.reshape(Z.shape), lam)[0], Z.ravel().copy())
+    assert np.max(np.abs(A - An)) < 1e-6 * max(1.0, np.max(np.abs(An)))
+    Ln = fd(lambda l: fp.residual(Z, l)[0], lam.copy())
+    assert np.max(np.abs(Rl - Ln)) < 1e-6 * max(1.0, np.max(np.abs(Ln)))
+    gn = fd(lambda x: fp.residual(x.reshape(Z.shape), lam)[1], Z.ravel().copy())
+    assert np.allclose(gY, gn, atol=1e-8)
+
+
+@pytest.fixture(scope="module")
+def diagram():
+    return phase(G0, nodes=100, sweeps=(1500.0, 1e4))
+
+
+def test_fold_curve_matches_one_parameter_folds(diagram):
+    curve = diagram.fold_curves[0]
+    for a in (85.0, 90.0, 95.0):
+        folds = [f.value for b in trace(G0.replace(alpha=math.radians(a)), 1e4,
+                                        mesh=diagram.mesh).branches for f in b.branch.folds]
+        on_curve = [q[1] for q in point_on_curve(curve, 0, math.radians(a))]
+        assert len(folds) == 1 and on_curve
+        for c in on_curve:
+            assert abs(c / folds[0] - 1) < 1e-6, (a, c, folds)
+
+
+def test_one_curve_through_the_cusp(diagram):
+    assert len(diagram.fold_curves) == 1 and len(diagram.cusps) == 1
+    cusp = diagram.cusps[0]
+    # both tangent components vanish there: the curve reverses in the plane
+    assert np.max(np.abs(cusp.tangent[1])) < 1e-6
+    assert 95 < math.degrees(cusp.point[0]) < 110 and 500 < cusp.point[1] < 1500
+    curve = diagram.fold_curves[0]
+    # both ends at chi_max, the cusp the lowest chi: one curve bounds the region
+    assert curve.chi[0] == pytest.approx(1e4) and curve.chi[-1] == pytest.approx(1e4)
+    assert cusp.point[1] == pytest.approx(curve.chi.min(), rel=1e-3)
+    # the boundary is not monotone in alpha: the curve also turns back in alpha alone
+    assert any(t.component == 0 and abs(t.tangent[1][1]) > 0.1 for t in curve.turns)
+
+
+def test_hysteresis_ends_lie_on_the_fold_curve(diagram):
+    curve = diagram.fold_curves[0]
+    checked = 0
+    for sw in diagram.sweeps:
+        crossings = [q[0] for q in point_on_curve(curve, 1, sw["chi"])]
+        assert len(sw["folds"]) == len(crossings) == 2
+        for f in sw["folds"]:
+            assert min(abs(f[0] / c - 1) for c in crossings) < 1e-5
+            assert f[3]  # det(F_y) changed sign too
+            checked += 1
+    assert checked == 4
+
+
+def test_fold_curve_in_l1_and_chi():
+    """Nothing is specific to alpha: the kink position is continued instead
+    (the mesh moves with it)."""
+    mesh = rod_mesh(G0, 100)
+    r = trace(G0, 1e4, mesh=mesh)
+    fold = r.branches[1].branch.folds[0]
+    curve = fold_curve(G0, mesh, fold, first="l1", first_bounds=(0.55, 0.75),
+                       chi_bounds=(10.0, 1e4))
+    assert curve.first.min() < 0.6 < curve.first.max()
+    (l1, chi, z), *_ = point_on_curve(curve, 0, 0.6)
+    p06 = G0.replace(l1=0.6)
+    mesh06 = Mesh(p06.breaks, mesh.intervals)
+    folds = [f.value for b in trace(p06, 1e4, mesh=mesh06).branches for f in b.branch.folds]
+    assert min(abs(chi / f - 1) for f in folds) < 1e-6
