@@ -2,6 +2,7 @@
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 
@@ -109,7 +110,6 @@ def _cmd_solve(args):
 
 def _check_output(path, flag):
     """Fail before any work if `path` cannot be written."""
-    import os
     d = os.path.dirname(os.path.abspath(path)) or "."
     if not os.path.isdir(d):
         raise ValueError(f"{flag} {path!r}: directory {d!r} does not exist")
@@ -277,7 +277,6 @@ def _slope(chi, tw, lo, hi):
 
 
 def _cmd_paper(args):
-    import os
     from .parameters import RodParameters
     os.makedirs(args.output, exist_ok=True)
     _check_output(os.path.join(args.output, "fig3.h5"), "-o")
@@ -296,6 +295,17 @@ def _cmd_paper(args):
     print(f"twist slope on the connected branch: {_slope(chi, tw, 1e-2, 1.0):.4f} for chi in "
           f"[1e-2, 1], {_slope(chi, tw, 1e3, 1e4):.4f} for chi in [1e3, 1e4]")
     print(f"wrote {h5} and {png}")
+    from .phase import DEFAULT_PHASE_NODES
+    for tag, G in (("fig4", 0.0), ("fig4_gravity", 6.79)):
+        print(f"\nFig. 4{' with the experiment' + chr(39) + 's gravity' if G else ''}: "
+              f"l1 = 2/3, G = {G:g}, alpha = 30 .. 150 deg, chi up to 1e4, "
+              f"N = {DEFAULT_PHASE_NODES}")
+        pa = argparse.Namespace(alpha_min=30.0, alpha_max=150.0, chi_max=1e4,
+                                nodes=DEFAULT_PHASE_NODES, jobs=args.jobs)
+        out = os.path.join(args.output, f"{tag}.h5")
+        png = os.path.join(args.output, f"{tag}.png")
+        run_phase(params.replace(G=G), pa, out, png)
+        print(f"wrote {out} and {png}")
     return 0
 
 
@@ -354,8 +364,9 @@ def build_parser():
     p.add_argument("-o", "--output", required=True, help="PNG to write")
     p.set_defaults(func=_cmd_plot)
 
-    p = sub.add_parser("paper", help="reproduce the paper's Fig. 3 (HDF5 and PNG)")
+    p = sub.add_parser("paper", help="reproduce the paper's Figs. 3 and 4 (HDF5 and PNG)")
     p.add_argument("-o", "--output", default="paper", help="directory (default ./paper)")
+    p.add_argument("--jobs", type=int, default=1, help="parallel processes for the sweeps")
     _add_trace_arguments(p)
     p.set_defaults(func=_cmd_paper)
     return parser

@@ -129,7 +129,7 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
                  fontsize=8, color="0.4")
     ax2.set_xlabel(r"kink angle $\alpha$ (deg)")
     ax2.set_ylabel(r"$z_{end}$")
-    ax2.set_title("(b) alpha sweeps (solid from extended, dotted from folded)")
+    ax2.set_title("(b) sweeps in alpha at fixed chi (hysteresis)")
     ax2.legend(fontsize=8, loc="center left")
     fig.suptitle(title or (f"l1 = {l1:.4g}, G = {float(attrs.get('gravity', 0)):.4g}, "
                            f"N = {int(attrs.get('nodes', 0))}"), fontsize=10)
