@@ -48,7 +48,7 @@ import scipy.linalg as sla  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
 
-from relax.staircase import StaircaseLU, staircase_to_sparse  # noqa: E402
+from relax.staircase import StaircaseLU, Workspace, staircase_to_sparse  # noqa: E402
 from rodmodel import RodParameters, rod_mesh, rod_system, solve  # noqa: E402
 
 PARAMS = RodParameters(chi=1000.0, alpha=np.radians(87), l1=2 / 3, G=6.79)
@@ -117,8 +117,11 @@ def bench_size(coarse, N, repeats, rng):
     for k in (1, 2):
         B, C, D = (rng.standard_normal(shape) for shape in ((size, k), (k, size), (k, k)))
         border[k] = (B, C, D, rng.standard_normal(size + k))
+    ws = Workspace()
     calls = {
         "ours": lambda: StaircaseLU(Lb, S, T, Rb).solve(b),
+        # as inside Newton: the factor arrays are reused between iterations
+        "ours_workspace": lambda: StaircaseLU(Lb, S, T, Rb, workspace=ws).solve(b),
         "ours_factor": lambda: StaircaseLU(Lb, S, T, Rb),
         "ours_solve": lambda: lu.solve(b),
         "band_build": lambda: band_storage(A, kl, ku),
@@ -146,6 +149,9 @@ def bench_size(coarse, N, repeats, rng):
         banded_nonzero=t_band_nz, band_build=t["band_build"], splu=t_splu, banded_over_ours=t_band / t_ours,
         banded_nonzero_over_ours=t_band_nz / t_ours, splu_over_ours=t_splu / t_ours,
         ours_us_per_node=1e6 * t_ours / mesh.nodes,
+        ours_workspace=t["ours_workspace"],
+        ours_workspace_us_per_node=1e6 * t["ours_workspace"] / mesh.nodes,
+        banded_over_ours_workspace=t_band / t["ours_workspace"],
         relerr_banded_vs_ours=rel(x_ours, x_band), relerr_splu_vs_ours=rel(x_ours, x_splu),
         relerr_banded_nonzero_vs_ours=rel(x_ours, x_band_nz),
         rel_residual_ours=float(np.linalg.norm(A @ x_ours - b) / np.linalg.norm(b)),
@@ -214,6 +220,11 @@ def main():
               f"{r['banded_nonzero']:9.3g} {r['banded_nonzero_over_ours']:9.2f} "
               f"{r['band_build']:9.3g} {r['border_k1']['ratio_to_k0']:8.2f} "
               f"{r['border_k2']['ratio_to_k0']:8.2f}  ({r['kl_nonzero']}, {r['ku_nonzero']})")
+    print(f"\n{'N':>7} {'ours+ws':>9} {'band/ours+ws':>12} {'us/node':>8}  (factor arrays "
+          f"reused, as in Newton)")
+    for r in rows:
+        print(f"{r['N']:>7} {r['ours_workspace']:9.3g} {r['banded_over_ours_workspace']:12.2f} "
+              f"{r['ours_workspace_us_per_node']:8.2f}")
     r = rows[0]
     print(f"\nband widths kl={r['kl']}, ku={r['ku']} (structural); row exchanges "
           f"{r['row_exchanges']} of {r['pivot_steps']} pivot steps at N={r['N']}")
