@@ -2,8 +2,8 @@
 nodes, solved by a bordered staircase LU.  Knows nothing about rods."""
 from .mesh import Mesh
 from .newton import NewtonResult, newton
-from .problem import BoxSystem, BVProblem
+from .problem import SCHEMES, BoxSystem, BVProblem, make_system
 from .staircase import SingularMatrixError, StaircaseLU, Workspace, staircase_to_sparse
 
-__all__ = ["Mesh", "BVProblem", "BoxSystem", "newton", "NewtonResult",
+__all__ = ["Mesh", "BVProblem", "BoxSystem", "make_system", "SCHEMES", "newton", "NewtonResult",
            "StaircaseLU", "SingularMatrixError", "Workspace", "staircase_to_sparse"]

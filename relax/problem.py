@@ -112,3 +112,17 @@ class BoxSystem:
     def linearize(self, Y, p):
         """Residual and staircase blocks ``(R, Lb, S, T, Rb)``."""
         return self._fill(np.ascontiguousarray(Y, dtype=float), p, True)
+
+
+SCHEMES = ("box", "gauss2", "gauss3")
+
+
+def make_system(problem, mesh, scheme="box"):
+    """The discretization of `problem` on `mesh` by `scheme`: ``box``
+    (implicit midpoint, order 2), ``gauss2`` (order 4) or ``gauss3`` (order 6)."""
+    if scheme == "box":
+        return BoxSystem(problem, mesh)
+    if scheme in ("gauss2", "gauss3"):
+        from .gauss import GaussSystem
+        return GaussSystem(problem, mesh, int(scheme[-1]))
+    raise ValueError(f"scheme = {scheme!r} is not one of {SCHEMES}")

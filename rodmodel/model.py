@@ -1,7 +1,7 @@
 """The kinked rod as a relax problem: mesh, rest state, observables."""
 import numpy as np
 
-from relax import BoxSystem, BVProblem, Mesh
+from relax import BVProblem, Mesh, make_system
 
 from . import _kernels
 from .parameters import KINK0, NKINKS, _rest_frames
@@ -25,9 +25,9 @@ def rod_mesh(params, nodes):
     return Mesh.uniform(params.breaks, nodes)
 
 
-def rod_system(params, mesh):
-    """The box discretization of the rod on `mesh`."""
-    return BoxSystem(ROD, mesh)
+def rod_system(params, mesh, scheme="box"):
+    """The discretization of the rod on `mesh` by `scheme` (box, gauss2, gauss3)."""
+    return make_system(ROD, mesh, scheme)
 
 
 def rest_state(params, mesh):

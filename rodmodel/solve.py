@@ -67,9 +67,9 @@ class RodSolution:
         return self.mesh.nodes
 
 
-def solve_at(params, mesh, Y0, **newton_options):
+def solve_at(params, mesh, Y0, scheme="box", **newton_options):
     """Newton at `params` from the guess Y0 on `mesh`; a `relax.NewtonResult`."""
-    return newton(rod_system(params, mesh), Y0, params.as_array(), **newton_options)
+    return newton(rod_system(params, mesh, scheme), Y0, params.as_array(), **newton_options)
 
 
 class BranchNotFound(RuntimeError):
@@ -80,7 +80,7 @@ BRANCHES = ("connected", "second")
 
 
 def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=CHI_START,
-          **newton_options):
+          scheme="box", **newton_options):
     """Steady state of the rod at ``params.chi``.
 
     ``branch="connected"``: the state on the branch through the rest state.
@@ -104,6 +104,9 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
         uniform one of `nodes` points; for refinement studies.
     chi_start : float
         Where continuation starts.
+    scheme : {"box", "gauss2", "gauss3"}
+        Discretization: box (implicit midpoint, order 2) or Gauss-Legendre
+        collocation with 2 or 3 stages (orders 4 and 6).
     **newton_options
         Passed to `relax.newton` (xtol, ftol, max_iter, lambda_min).
 
@@ -135,17 +138,18 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
         guess = rest_state(params, mesh)
     else:
         from .trace import connected_branch, label_of, other_state
-        br = connected_branch(params, mesh, min(chi_start, chi), chi)
+        br = connected_branch(params, mesh, min(chi_start, chi), chi, scheme=scheme)
         if abs(br.last_lam - math.log(chi)) > 1e-12 * max(1.0, abs(math.log(chi))):
             raise ConvergenceError(f"could not reach chi = {chi:g} on the connected branch: "
                                    f"{br.stop_reason}", None, br.value[-1] if br.value else None)
         guess = br.last_state
         if branch == "second":
             want = "extended" if label_of(guess[-1, 2], params) == "folded" else "folded"
-            guess, why = other_state(params, mesh, chi, want, min(chi_start, chi))
+            guess, why = other_state(params, mesh, chi, want, min(chi_start, chi),
+                                     scheme=scheme)
             if guess is None:
                 raise BranchNotFound(f"no second state at chi = {chi:g}: {why}")
-    result = solve_at(params, mesh, guess, **newton_options)
+    result = solve_at(params, mesh, guess, scheme, **newton_options)
     if not result.converged:
         raise ConvergenceError(f"Newton at chi = {chi:g}: {result.message}", result, chi)
     return _solution(params, mesh, result)

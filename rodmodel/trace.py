@@ -77,6 +77,7 @@ class TraceResult:
     options: ContinuationOptions
     branches: list = field(default_factory=list)
     notes: list = field(default_factory=list)
+    scheme: str = "box"
 
 
 def label_of(z_end, params):
@@ -89,14 +90,15 @@ def _observer(params, mesh):
     return lambda Y, p: _observables(params, mesh, Y)
 
 
-def _chi_problem(params, mesh):
-    return ContinuationProblem(rod_system(params, mesh), params.as_array(), CHI, log=True,
+def _chi_problem(params, mesh, scheme="box"):
+    return ContinuationProblem(rod_system(params, mesh, scheme), params.as_array(), CHI, log=True,
                                name="chi")
 
 
-def _trace_from_rest(params, mesh, chi_min, chi_max, opts, observe, stride, progress, name):
-    start = solve(params.replace(chi=chi_min), mesh=mesh)
-    cp = _chi_problem(params, mesh)
+def _trace_from_rest(params, mesh, chi_min, chi_max, opts, observe, stride, progress, name,
+                     scheme="box"):
+    start = solve(params.replace(chi=chi_min), mesh=mesh, scheme=scheme)
+    cp = _chi_problem(params, mesh, scheme)
     o = _with_bounds(opts, math.log(chi_min), math.log(chi_max))
     return continuation(cp, start.state, math.log(chi_min), o, direction=1, observe=observe,
                         profile_stride=stride, name=name, progress=progress)
@@ -115,13 +117,13 @@ def _reached(br, lam):
 
 
 def connected_branch(params, mesh, chi_min, chi_max, opts=None, observe=None, stride=0,
-                     progress=None):
+                     progress=None, scheme="box"):
     """The branch through the rest state, from chi_min to chi_max."""
     return _trace_from_rest(params, mesh, chi_min, chi_max, opts or default_options(),
-                            observe, stride, progress, "connected")
+                            observe, stride, progress, "connected", scheme)
 
 
-def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None):
+def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None, scheme="box"):
     """A `want` (``folded`` or ``extended``) state of the rod at chi, found
     by continuation in alpha from a rod that is unambiguously so.
 
@@ -136,7 +138,7 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None):
     far = params.replace(alpha=alpha_far)
     try:
         far_br = _trace_from_rest(far, mesh, min(chi_min, chi), chi, opts, None, 0,
-                                  hook("search chi"), "search")
+                                  hook("search chi"), "search", scheme)
     except ConvergenceError as e:
         return None, f"the reference rod did not converge ({e})"
     if not _reached(far_br, math.log(chi)) or \
@@ -144,7 +146,8 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None):
         return None, (f"the reference rod at {math.degrees(alpha_far):g} deg did not end "
                       f"{want} at chi = {chi:g}")
     pa = far.replace(chi=chi)
-    cpa = ContinuationProblem(rod_system(pa, mesh), pa.as_array(), KINK0 + 1, name="alpha")
+    cpa = ContinuationProblem(rod_system(pa, mesh, scheme), pa.as_array(), KINK0 + 1,
+                              name="alpha")
     lo, hi = sorted((alpha_far, params.alpha))
     alpha_br = continuation(cpa, far_br.last_state, alpha_far, _with_bounds(opts, lo, hi),
                             direction=1 if params.alpha > alpha_far else -1,
@@ -157,7 +160,7 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None):
 
 
 def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None,
-          profile_stride=0, progress=None, mesh=None):
+          profile_stride=0, progress=None, mesh=None, scheme="box"):
     """Trace the branch connected to rest and, if there is one, the second branch.
 
     Parameters
@@ -177,6 +180,8 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
         chi, or alpha in radians in phase ``search alpha``; True stops.
     mesh : relax.Mesh, optional
         Use this mesh instead of the uniform one of `nodes` points.
+    scheme : {"box", "gauss2", "gauss3"}
+        Discretization (orders 2, 4, 6).
 
     Returns
     -------
@@ -194,18 +199,18 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
     opts = options or default_options()
     mesh = mesh if mesh is not None else rod_mesh(params, nodes)
     observe = _observer(params, mesh)
-    out = TraceResult(params, mesh, chi_min, chi_max, opts)
+    out = TraceResult(params, mesh, chi_min, chi_max, opts, scheme=scheme)
     hook = (lambda phase: (lambda v: progress(phase, v))) if progress else (lambda phase: None)
 
     conn = connected_branch(params, mesh, chi_min, chi_max, opts, observe, profile_stride,
-                            hook("connected"))
+                            hook("connected"), scheme)
     conn_label = label_of(conn.array("z_end")[-1], params)
     out.branches.append(RodBranch("connected", conn_label, True, conn))
     if not _reached(conn, math.log(chi_max)):
         out.notes.append(f"connected branch stopped before chi_max: {conn.stop_reason}")
         return out
     want = "extended" if conn_label == "folded" else "folded"
-    state, why = other_state(params, mesh, chi_max, want, chi_min, opts, hook)
+    state, why = other_state(params, mesh, chi_max, want, chi_min, opts, hook, scheme)
     if state is None:
         out.notes.append(f"no second branch: {why}")
         return out
@@ -213,7 +218,7 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
         out.notes.append(f"no second branch at chi = {chi_max:g}: the {want} state is the "
                          f"connected branch's end")
         return out
-    second = continuation(_chi_problem(params, mesh), state, math.log(chi_max),
+    second = continuation(_chi_problem(params, mesh, scheme), state, math.log(chi_max),
                           _with_bounds(opts, math.log(chi_min), math.log(chi_max)),
                           direction=-1, observe=observe, profile_stride=profile_stride,
                           name="second", progress=hook("second"))
