@@ -73,18 +73,33 @@ def stage_points(s, h, c, active, sp):
 
 
 @njit(cache=True)
-def stage_newton(h, active, Y, Ys, F, J, A):
-    """One Newton step on the stage equations of every active interval.
+def _build_w(W, hj, A, J, j):
+    """W = I - h (a_il J_l) of interval j."""
+    s = A.shape[0]
+    n = J.shape[2]
+    for i in range(s):
+        for r in range(n):
+            for l in range(s):
+                a = -hj * A[i, l]
+                for q in range(n):
+                    W[i * n + r, l * n + q] = a * J[j, l, r, q]
+            W[i * n + r, i * n + r] += 1.0
 
-    Ys : (M-1, s, n) stage values, updated in place; F (M-1, s, n) and
-    J (M-1, s, n, n) are f and df/dy at the current stages.  Returns the
-    largest correction, relative to max(1, |Y_i|) per entry.
+
+@njit(cache=True)
+def stage_newton(h, active, Y, Ys, F, J, A, Wlu, piv, refactor):
+    """One (simplified) Newton step on the stage equations of every active
+    interval.
+
+    Ys : (M-1, s, n) stage values, updated in place; F (M-1, s, n) is f at
+    the current stages.  With `refactor`, W is built from J (M-1, s, n, n)
+    at the current stages and factored into Wlu, piv; otherwise the factors
+    already there are used (a chord step).  Returns the largest correction,
+    relative to max(1, |Y_i|) per entry.
     """
     M1, s, n = Ys.shape
     m = s * n
-    W = np.empty((m, m))
     g = np.empty(m)
-    piv = np.empty(m, np.int64)
     worst = 0.0
     for j in range(M1):
         if not active[j]:
@@ -96,14 +111,11 @@ def stage_newton(h, active, Y, Ys, F, J, A):
                 for l in range(s):
                     acc -= hj * A[i, l] * F[j, l, r]
                 g[i * n + r] = -acc
-                for l in range(s):
-                    a = -hj * A[i, l]
-                    for q in range(n):
-                        W[i * n + r, l * n + q] = a * J[j, l, r, q]
-                W[i * n + r, i * n + r] += 1.0
-        if not _lu(W, piv):
-            return np.inf
-        _lu_solve(W, piv, g)
+        if refactor:
+            _build_w(Wlu[j], hj, A, J, j)
+            if not _lu(Wlu[j], piv[j]):
+                return np.inf
+        _lu_solve(Wlu[j], piv[j], g)
         for i in range(s):
             for r in range(n):
                 d = g[i * n + r]
@@ -115,13 +127,13 @@ def stage_newton(h, active, Y, Ys, F, J, A):
 
 
 @njit(cache=True)
-def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac):
+def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv):
     """Interval rows E_j = y_{j+1} - y_j - h sum_i b_i f(Y_i) and, when
-    `want_jac`, the condensed blocks S_j = -I - h [b_i J_i] W^-1 (1 x I), T_j = I."""
+    `want_jac`, the condensed blocks S_j = -I - h [b_i J_i] W^-1 (1 x I),
+    T_j = I; W (at the converged stages) is left factored in Wlu, piv for
+    the chord steps of later calls."""
     M1, s, n = F.shape
     m = s * n
-    W = np.empty((m, m))
-    piv = np.empty(m, np.int64)
     X = np.empty(m)
     for j in range(M1):
         if not active[j]:
@@ -134,14 +146,9 @@ def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac):
             E[j, r] = acc
         if not want_jac:
             continue
-        for i in range(s):
-            for r in range(n):
-                for l in range(s):
-                    a = -hj * A[i, l]
-                    for q in range(n):
-                        W[i * n + r, l * n + q] = a * J[j, l, r, q]
-                W[i * n + r, i * n + r] += 1.0
-        _lu(W, piv)
+        W = Wlu[j]
+        _build_w(W, hj, A, J, j)
+        _lu(W, piv[j])
         for r in range(n):
             for q in range(n):
                 S[j, r, q] = 0.0
@@ -153,7 +160,7 @@ def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac):
             for i in range(s):
                 for r in range(n):
                     X[i * n + r] = 1.0 if r == q else 0.0
-            _lu_solve(W, piv, X)
+            _lu_solve(W, piv[j], X)
             for r in range(n):
                 acc = 0.0
                 for i in range(s):

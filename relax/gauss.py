@@ -59,6 +59,9 @@ class GaussSystem:
         self._J = np.empty((M - 1, s, n, n))
         self._Ys = None
         self._Ykey = None
+        self._Wlu = np.empty((M - 1, s * n, s * n))
+        self._piv = np.empty((M - 1, s * n), np.int64)
+        self._have_lu = False
 
     @property
     def size(self):
@@ -87,15 +90,25 @@ class GaussSystem:
             # warm start: the last converged stages, shifted with the nodes
             Ys = self._Ys + (Y[:-1] - self._Ykey)[:, None, :]
         Ys = np.ascontiguousarray(Ys)
+        # chord steps with the W factored at the last converged stages; a
+        # fresh factorization only when they contract slowly
+        refactor = not self._have_lu
+        prev = np.inf
         for _ in range(self.max_stage_iter):
-            self._eval(sp, Ys, p, True)
-            worst = _gauss.stage_newton(h, self.active, Y, Ys, self._F, self._J, self.A)
+            self._eval(sp, Ys, p, refactor)
+            worst = _gauss.stage_newton(h, self.active, Y, Ys, self._F, self._J, self.A,
+                                        self._Wlu, self._piv, refactor)
             if not np.isfinite(worst):
+                self._have_lu = False
                 raise StageError("stage equations singular or not finite")
             if worst <= self.stage_tol:
                 break
+            refactor = worst > 0.1 * prev
+            prev = worst
         else:
+            self._have_lu = False
             raise StageError(f"stage equations did not converge (last correction {worst:.1e})")
+        self._have_lu = True
         self._Ys, self._Ykey = Ys, Y[:-1].copy()
         return Ys
 
@@ -116,7 +129,7 @@ class GaussSystem:
             return R, Lb, np.full((M - 1, n, n), np.nan), np.full((M - 1, n, n), np.nan), Rb
         self._eval(self._sp, Ys, p, want_jac)
         _gauss.gauss_pairs(h, self.active, Y, self._F, self._J, self.A, self.b, E, S, T,
-                           want_jac)
+                           want_jac, self._Wlu, self._piv)
         pb.left(Y[0], p, R[:nl], Lb, want_jac)
         pb.right(Y[-1], p, R[nl + n * (M - 1):], Rb, want_jac)
         dummy = np.empty((n, n))

@@ -1,0 +1,117 @@
+"""Accuracy and time of the scipy solve_bvp peer against our solver.
+
+What is measured
+----------------
+Two cases: the paper's rod at chi = 1000 (alpha = 87 deg, G = 6.79) and the
+connected (extended) branch at chi = 5000 for alpha = 90 deg, G = 0
+(l1 = 2/3, Gamma = 1, rho = 1/2, kappa_r = 0 in both).
+
+Reference: our box scheme on the 1600-node mesh `rod_mesh(p, 1600)` and on
+its `refined(2)`, Richardson-extrapolated (fine + (fine - coarse) / 3).
+
+Peer: `trace_peer` from chi = 1e-2 with 4 requested values per decade, at
+solve_bvp tol = 1e-4, 1e-6, 1e-8, 1e-10 (bc_tol = tol).  For each: z_end,
+twist_held, their differences from the reference, the final mesh size, the
+number of solve_bvp calls, the wall time of the whole trace and of its last
+call.  Our `solve(p, nodes=N)` (which also continues from chi = 1e-2) is
+timed the same way, N = 1600 and 3200.  Times are medians over the repeats
+(the machine is shared); kernels are compiled before timing.
+
+Run:  python benchmarks/peers/compare_scipy.py [--repeats 3] [--tols 1e-4,1e-6]
+Writes benchmarks/peers/scipy_compare.json.
+"""
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(os.path.dirname(HERE))
+if ROOT not in sys.path:
+    sys.path.insert(0, ROOT)
+
+from benchmarks.peers import scipy_bvp as sb  # noqa: E402
+from rodmodel import RodParameters, rod_mesh, solve  # noqa: E402
+
+CASES = {
+    "paper_chi1000": dict(chi=1000.0, alpha=87.0, G=6.79),
+    "connected90_chi5000": dict(chi=5000.0, alpha=90.0, G=0.0),
+}
+
+
+def reference(p, repeats):
+    mesh = rod_mesh(p, 1600)
+    coarse, fine = solve(p, mesh=mesh), solve(p, mesh=mesh.refined(2))
+    ref = {k: getattr(fine, k) + (getattr(fine, k) - getattr(coarse, k)) / 3
+           for k in ("z_end", "twist_held")}
+    ours = {}
+    for n in (1600, 3200):
+        times, s = [], None
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            s = solve(p, nodes=n)
+            times.append(time.perf_counter() - t0)
+        ours[str(n)] = dict(z_end=s.z_end, twist_held=s.twist_held,
+                            dz=s.z_end - ref["z_end"], dtwist=s.twist_held - ref["twist_held"],
+                            wall=statistics.median(times))
+    return ref, ours
+
+
+def peer_run(p, tol, repeats):
+    totals, lasts, res = [], [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        trace = sb.trace_peer(p, sb.geometric_chi(p.chi), tol=tol)
+        totals.append(time.perf_counter() - t0)
+        res = trace[-1]
+        lasts.append(res.wall)
+        if not res.success:
+            break
+    return dict(success=res.success, chi=res.params.chi, message=res.message,
+                z_end=res.z_end, twist_held=res.twist_held, nodes=res.nodes,
+                solves=sum(r.solves for r in trace), trace_wall=statistics.median(totals),
+                last_wall=statistics.median(lasts), repeats=len(totals))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--tols", default="1e-4,1e-6,1e-8,1e-10")
+    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--out", default=os.path.join(HERE, "scipy_compare.json"))
+    args = ap.parse_args(argv)
+    tols = [float(x) for x in args.tols.split(",")]
+    # compile our kernels before timing
+    solve(RodParameters(chi=10.0), nodes=100)
+    out = {}
+    for name in args.cases.split(","):
+        c = CASES[name]
+        p = RodParameters(chi=c["chi"], alpha=np.radians(c["alpha"]), l1=2 / 3, G=c["G"])
+        ref, ours = reference(p, args.repeats)
+        print(f"{name}: reference z_end = {ref['z_end']:.12f}, twist_held = {ref['twist_held']:.12f}")
+        for n, o in ours.items():
+            print(f"  ours  N={n:>5}  dz = {o['dz']:+.2e}  dtwist = {o['dtwist']:+.2e}  "
+                  f"wall {o['wall']:.2f} s")
+        rows = {}
+        for tol in tols:
+            r = peer_run(p, tol, args.repeats)
+            r["dz"] = r["z_end"] - ref["z_end"]
+            r["dtwist"] = r["twist_held"] - ref["twist_held"]
+            rows[repr(tol)] = r
+            print(f"  peer tol={tol:.0e}  {'ok' if r['success'] else 'FAILED'}  "
+                  f"z_end = {r['z_end']:.12f} ({r['dz']:+.2e})  "
+                  f"twist_held = {r['twist_held']:.12f} ({r['dtwist']:+.2e})  "
+                  f"nodes {r['nodes']}  calls {r['solves']}  trace {r['trace_wall']:.2f} s  "
+                  f"last {r['last_wall']:.2f} s  (x{r['repeats']})", flush=True)
+        out[name] = dict(case=c, reference=ref, ours=ours, peer=rows)
+    with open(args.out, "w") as fh:
+        json.dump(out, fh, indent=1)
+    print("wrote", args.out)
+
+
+if __name__ == "__main__":
+    main()
