@@ -72,6 +72,18 @@ class Mesh:
         h[self.interfaces] = 0.0
         return s, h
 
+    def transfer(self, Y, other):
+        """Values Y (nodes x n) on this mesh, linearly interpolated segment by
+        segment onto `other` (same segments): a starting guess there."""
+        if other.segments != self.segments:
+            raise ValueError("meshes must have the same segments")
+        out = np.empty((other.nodes, Y.shape[1]))
+        for a, b in zip(self.segment_nodes, other.segment_nodes):
+            ta, tb = self._t[a], other._t[b]
+            for k in range(Y.shape[1]):
+                out[b, k] = np.interp(tb, ta, Y[a, k])
+        return out
+
     @classmethod
     def uniform(cls, breaks, spacing_nodes):
         """Segments with about `spacing_nodes` intervals per unit length.

@@ -11,6 +11,9 @@ import numpy as np
 from .model import OBSERVABLES
 
 
+SCHEME_CHOICES = ("box", "gauss2", "gauss3")
+
+
 class _Parser(argparse.ArgumentParser):
     """Errors as one line on stderr and exit code 2, never a traceback."""
 
@@ -85,14 +88,19 @@ def _cmd_solve(args):
     from .solve import BranchNotFound, ConvergenceError, solve
     params = _parameters(args)
     try:
-        sol = solve(params, nodes=args.nodes, branch=args.branch)
+        sol = solve(params, nodes=args.nodes, branch=args.branch, scheme=args.scheme,
+                    rtol=args.rtol, error_estimate=args.error_estimate)
     except (ConvergenceError, BranchNotFound) as e:
         sys.stderr.write(f"twirl solve: {e}\n")
         return 1
     record = dict(parameters=_parameter_record(params), branch=args.branch)
     record.update({k: getattr(sol, k) for k in OBSERVABLES})
     record.update(converged=sol.converged, newton_iterations=sol.newton_iterations,
-                  residual_norm=sol.residual_norm, nodes=sol.nodes)
+                  residual_norm=sol.residual_norm, nodes=sol.nodes, scheme=sol.scheme)
+    if sol.error_estimate is not None:
+        record["error_estimate"] = sol.error_estimate
+    if sol.richardson is not None:
+        record["richardson"] = sol.richardson
     if args.json:
         print(json.dumps(record))
     else:
@@ -105,6 +113,10 @@ def _cmd_solve(args):
         print(f"  {'newton_iterations':<18s} {sol.newton_iterations}")
         print(f"  {'residual_norm':<18s} {sol.residual_norm:.3e}")
         print(f"  {'nodes':<18s} {sol.nodes}")
+        print(f"  {'scheme':<18s} {sol.scheme}")
+        if sol.error_estimate is not None:
+            print("  estimated errors: " + ", ".join(f"{k} {v:.1e}" for k, v in
+                                                     sol.error_estimate.items()))
     return 0
 
 
@@ -164,6 +176,7 @@ def run_trace(params, args, out, plot=None, quiet=False):
     hook, bar = _progress(args)
     try:
         result = trace(params, args.chi_max, chi_min=args.chi_min, nodes=args.nodes,
+                       scheme=args.scheme,
                        profile_stride=args.profile_stride, progress=hook)
     finally:
         if bar is not None:
@@ -310,9 +323,12 @@ def _cmd_paper(args):
 
 
 def _add_trace_arguments(p):
-    from .trace import DEFAULT_TRACE_NODES
+    from .trace import DEFAULT_TRACE_NODES, DEFAULT_TRACE_SCHEME
     p.add_argument("--nodes", type=_positive_int, default=DEFAULT_TRACE_NODES,
                    help=f"mesh points in all (default {DEFAULT_TRACE_NODES})")
+    p.add_argument("--scheme", choices=SCHEME_CHOICES, default=DEFAULT_TRACE_SCHEME,
+                   help=f"discretization (default {DEFAULT_TRACE_SCHEME}: about 1e-8 relative "
+                   "error up to chi = 1e4 with the default nodes)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -328,6 +344,13 @@ def build_parser():
                    help=f"mesh points in all, spacing about 1/N (default {DEFAULT_NODES})")
     p.add_argument("--branch", choices=("connected", "second"), default="connected",
                    help="the branch through rest, or the other stable state (default connected)")
+    p.add_argument("--scheme", choices=SCHEME_CHOICES, default=None,
+                   help="box (order 2, default), gauss2 (4) or gauss3 (6)")
+    p.add_argument("--rtol", type=_real, default=None,
+                   help="relative accuracy target for z_end and twist_held: picks scheme and "
+                   "mesh (overrides --nodes)")
+    p.add_argument("--error-estimate", action="store_true",
+                   help="estimate the error of every observable from the halved mesh")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_solve)
 

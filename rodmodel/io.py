@@ -28,6 +28,7 @@ def write_trace(path, result):
                                        result.chi_min, result.chi_max))
         f.attrs["notes"] = "; ".join(result.notes)
         f.attrs["kind"] = "twirl trace"
+        f.attrs["scheme"] = result.scheme
         g = f.create_group("branches")
         for rb in result.branches:
             grp = write_branch(g.create_group(rb.name), rb.branch, "chi", rb.stable())

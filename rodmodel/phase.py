@@ -200,7 +200,8 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
     futures = [pool.submit(_sweep_job, a) for a in jobs_args] if pool else None
     try:
-        seed = trace(params.replace(alpha=seed_alpha), chi_max, nodes=nodes, mesh=mesh)
+        seed = trace(params.replace(alpha=seed_alpha), chi_max, nodes=nodes, mesh=mesh,
+                     scheme="box")
         folds = [f for b in seed.branches for f in b.branch.folds if f.located]
         curves = []
         for f in folds:

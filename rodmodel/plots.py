@@ -80,7 +80,7 @@ def plot_trace(attrs, branches, path, title=None):
                     f"G = {float(attrs.get('gravity', np.nan)):.4g}, "
                     f"Gamma = {float(attrs.get('gamma', np.nan)):.3g}, "
                     f"rho = {float(attrs.get('rho', np.nan)):.3g}, "
-                    f"N = {int(attrs.get('nodes', 0))}")
+                    f"N = {int(attrs.get('nodes', 0))}, {attrs.get('scheme', 'box')}")
     fig.suptitle(sup, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -132,7 +132,7 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
     ax2.set_title("(b) sweeps in alpha at fixed chi (hysteresis)")
     ax2.legend(fontsize=8, loc="center left")
     fig.suptitle(title or (f"l1 = {l1:.4g}, G = {float(attrs.get('gravity', 0)):.4g}, "
-                           f"N = {int(attrs.get('nodes', 0))}"), fontsize=10)
+                           f"N = {int(attrs.get('nodes', 0))}, {attrs.get('scheme', 'box')}"), fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -44,6 +44,12 @@ class RodSolution:
         Residual max-norm at every Newton iterate of the last solve.
     z_end, x_end, y_end, twist_held, twist_free, moment_held, r_perp_max : float
         Observables named as in MODEL.md.
+    scheme : str
+        The discretization used.
+    error_estimate : dict or None
+        Estimated absolute error per observable (see `solve`).
+    richardson : dict or None
+        Box scheme only: the Richardson-extrapolated observables.
     """
     params: RodParameters
     mesh: object
@@ -53,6 +59,10 @@ class RodSolution:
     residual_norm: float
     residual_history: list
     values: dict = field(repr=False)
+    scheme: str = "box"
+    error_estimate: dict = None
+    richardson: dict = None
+    rtol: float = None
 
     def __post_init__(self):
         for k, v in self.values.items():
@@ -79,8 +89,20 @@ class BranchNotFound(RuntimeError):
 BRANCHES = ("connected", "second")
 
 
+ORDERS = {"box": 2, "gauss2": 4, "gauss3": 6}
+# pilot meshes of the accuracy-driven solve, and the scheme for a tolerance
+# (from benchmarks/bench_work_precision.py: the cheapest scheme at each error)
+PILOT_NODES = {"box": 100, "gauss2": 24, "gauss3": 16}
+TARGETED = ("z_end", "twist_held")
+
+
+def scheme_for(rtol):
+    """The cheapest scheme for a relative tolerance (see the README)."""
+    return "box" if rtol >= 1e-4 else ("gauss2" if rtol >= 1e-6 else "gauss3")
+
+
 def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=CHI_START,
-          scheme="box", **newton_options):
+          scheme=None, error_estimate=False, rtol=None, **newton_options):
     """Steady state of the rod at ``params.chi``.
 
     ``branch="connected"``: the state on the branch through the rest state.
@@ -104,9 +126,20 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
         uniform one of `nodes` points; for refinement studies.
     chi_start : float
         Where continuation starts.
-    scheme : {"box", "gauss2", "gauss3"}
-        Discretization: box (implicit midpoint, order 2) or Gauss-Legendre
-        collocation with 2 or 3 stages (orders 4 and 6).
+    scheme : {"box", "gauss2", "gauss3"}, optional
+        Discretization: box (implicit midpoint, order 2, the default) or
+        Gauss-Legendre collocation with 2 or 3 stages (orders 4 and 6).
+    error_estimate : bool
+        Also solve on the mesh with every interval halved (Newton from the
+        interpolated solution) and report in `error_estimate` the estimated
+        error of every observable, |q_N - q_2N| 2^p / (2^p - 1) for a scheme
+        of order p; for the box scheme `richardson` holds the extrapolated
+        values q_2N + (q_2N - q_N) / 3.
+    rtol : float, optional
+        Accuracy target instead of a mesh: the scheme (`scheme_for`) and
+        the mesh are chosen so that the estimated relative error of
+        `z_end` and `twist_held` is below rtol, from a pilot pair of small
+        meshes; `nodes` is then ignored.
     **newton_options
         Passed to `relax.newton` (xtol, ftol, max_iter, lambda_min).
 
@@ -129,6 +162,65 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
         raise ValueError(f"nodes = {nodes!r} is out of range: allowed an integer 8 <= nodes <= 1e7")
     if branch not in BRANCHES:
         raise ValueError(f"branch = {branch!r} is not one of {BRANCHES}")
+    if scheme is not None and scheme not in ORDERS:
+        raise ValueError(f"scheme = {scheme!r} is not one of {tuple(ORDERS)}")
+    if rtol is not None:
+        if isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or \
+                not 1e-13 <= rtol < 1:
+            raise ValueError(f"rtol = {rtol!r} is out of range: allowed 1e-13 <= rtol < 1")
+        return _solve_to_rtol(params, branch, chi_start, scheme or scheme_for(rtol), rtol,
+                              newton_options)
+    scheme = scheme or "box"
+    sol = _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options)
+    if error_estimate:
+        fine = refine(sol, sol.mesh.refined(2), **newton_options)
+        _estimate(sol, fine)
+    return sol
+
+
+def refine(sol, mesh, **newton_options):
+    """The solution on another mesh (same segments), by Newton from `sol`
+    interpolated onto it."""
+    result = solve_at(sol.params, mesh, sol.mesh.transfer(sol.state, mesh), sol.scheme,
+                      **newton_options)
+    if not result.converged:
+        raise ConvergenceError(f"Newton on the refined mesh: {result.message}", result,
+                               sol.params.chi)
+    return _solution(sol.params, mesh, result, sol.scheme)
+
+
+def _estimate(sol, fine):
+    """Errors of sol's observables from the solution on the halved mesh."""
+    p = ORDERS[sol.scheme]
+    f = 2.0 ** p / (2.0 ** p - 1.0)
+    sol.error_estimate = {k: abs(getattr(sol, k) - getattr(fine, k)) * f for k in OBSERVABLES}
+    if sol.scheme == "box":
+        sol.richardson = {k: getattr(fine, k) + (getattr(fine, k) - getattr(sol, k)) / 3.0
+                          for k in OBSERVABLES}
+
+
+def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
+    p = ORDERS[scheme]
+    pilot = _solve_on(params, PILOT_NODES[scheme], branch, None, chi_start, scheme,
+                      newton_options)
+    mesh1 = pilot.mesh.refined(2)
+    sol = refine(pilot, mesh1, **newton_options)
+    err = {k: abs(getattr(sol, k) - getattr(pilot, k)) / (2.0 ** p - 1.0) for k in TARGETED}
+    rel = max(err[k] / max(abs(getattr(sol, k)), 1e-300) for k in TARGETED)
+    # aim at half the target: the estimate is itself only accurate to O(h)
+    shrink = (rel / (0.5 * rtol)) ** (1.0 / p)
+    if shrink > 1.0:
+        from relax import Mesh
+        mesh2 = Mesh(mesh1.breaks, [int(math.ceil(m * shrink)) for m in mesh1.intervals])
+        sol = refine(sol, mesh2, **newton_options)
+        ratio = max(a / b for a, b in zip(mesh2.intervals, mesh1.intervals))
+        err = {k: e / ratio ** p for k, e in err.items()}
+    sol.error_estimate = err
+    sol.rtol = rtol
+    return sol
+
+
+def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
     if mesh is None:
         mesh = rod_mesh(params, int(nodes))
     elif not np.allclose(mesh.breaks, params.breaks, rtol=0, atol=1e-15):
@@ -152,15 +244,15 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
     result = solve_at(params, mesh, guess, scheme, **newton_options)
     if not result.converged:
         raise ConvergenceError(f"Newton at chi = {chi:g}: {result.message}", result, chi)
-    return _solution(params, mesh, result)
+    return _solution(params, mesh, result, scheme)
 
 
-def _solution(params, mesh, result):
+def _solution(params, mesh, result, scheme="box"):
     Y = result.y
     if not np.all(np.isfinite(Y)):
         raise ConvergenceError("solution not finite", result, params.chi)
     return RodSolution(params, mesh, Y, True, result.iterations, result.residual_norm,
-                       list(result.residual_history), observables(params, mesh, Y))
+                       list(result.residual_history), observables(params, mesh, Y), scheme)
 
 
 __all__ = ["solve", "solve_at", "RodSolution", "ConvergenceError", "BranchNotFound",

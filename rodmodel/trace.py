@@ -27,7 +27,10 @@ from .solve import ConvergenceError, solve
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
-DEFAULT_TRACE_NODES = 400
+DEFAULT_TRACE_NODES = 40
+# the cheapest setting for about 1e-8 relative error up to chi = 1e4
+# (benchmarks/bench_work_precision.py): 6th-order Gauss collocation on 40 nodes
+DEFAULT_TRACE_SCHEME = "gauss3"
 SAME_STATE_RTOL = 1e-6
 
 
@@ -160,7 +163,7 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None, sch
 
 
 def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None,
-          profile_stride=0, progress=None, mesh=None, scheme="box"):
+          profile_stride=0, progress=None, mesh=None, scheme=DEFAULT_TRACE_SCHEME):
     """Trace the branch connected to rest and, if there is one, the second branch.
 
     Parameters
@@ -181,7 +184,8 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
     mesh : relax.Mesh, optional
         Use this mesh instead of the uniform one of `nodes` points.
     scheme : {"box", "gauss2", "gauss3"}
-        Discretization (orders 2, 4, 6).
+        Discretization (orders 2, 4, 6); the defaults (gauss3 on 40 nodes)
+        give observables and folds to about 1e-8 relative up to chi = 1e4.
 
     Returns
     -------

@@ -16,7 +16,7 @@ PAPER = RodParameters(chi=0.0, alpha=math.radians(87), G=6.79)
 @pytest.fixture(scope="module")
 def traced():
     """Both cases of the acceptance list at N = 200, every state kept."""
-    return {name: trace(p, 1e4, nodes=200, profile_stride=1)
+    return {name: trace(p, 1e4, nodes=200, profile_stride=1, scheme="box")
             for name, p in [("symmetric", SYMMETRIC), ("paper", PAPER)]}
 
 
@@ -75,8 +75,8 @@ def test_points_on_both_sides_of_the_fold_are_solutions(traced):
 def test_fold_location_independent_of_the_path():
     """Different step sizes reach the fold from different points; the
     located fold agrees to 1e-9 relative in chi."""
-    r1 = trace(SYMMETRIC, 1e4, nodes=100)
-    r2 = trace(SYMMETRIC, 1e4, nodes=100, options=default_options(ds_max=0.05, dlam_max=0.1))
+    r1 = trace(SYMMETRIC, 1e4, nodes=100, scheme="box")
+    r2 = trace(SYMMETRIC, 1e4, nodes=100, scheme="box", options=default_options(ds_max=0.05, dlam_max=0.1))
     f1, f2 = r1.branches[1].branch.folds[0], r2.branches[1].branch.folds[0]
     assert len(r2.branches[1].branch) > 1.5 * len(r1.branches[1].branch)
     assert abs(f1.value / f2.value - 1) < 1e-9
@@ -87,7 +87,7 @@ def test_fold_converges_second_order():
     mesh = rod_mesh(SYMMETRIC, 100)
     folds = []
     for _ in range(3):
-        folds.append(trace(SYMMETRIC, 1e4, mesh=mesh).branches[1].branch.folds[0].value)
+        folds.append(trace(SYMMETRIC, 1e4, mesh=mesh, scheme="box").branches[1].branch.folds[0].value)
         mesh = mesh.refined(2)
     order = math.log2((folds[0] - folds[1]) / (folds[1] - folds[2]))
     assert abs(order - 2) < 0.1, (folds, order)

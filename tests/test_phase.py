@@ -54,7 +54,7 @@ def test_fold_curve_matches_one_parameter_folds(diagram):
     curve = diagram.fold_curves[0]
     for a in (85.0, 90.0, 95.0):
         folds = [f.value for b in trace(G0.replace(alpha=math.radians(a)), 1e4,
-                                        mesh=diagram.mesh).branches for f in b.branch.folds]
+                                        mesh=diagram.mesh, scheme="box").branches for f in b.branch.folds]
         on_curve = [q[1] for q in point_on_curve(curve, 0, math.radians(a))]
         assert len(folds) == 1 and on_curve
         for c in on_curve:
@@ -92,7 +92,7 @@ def test_fold_curve_in_l1_and_chi():
     """Nothing is specific to alpha: the kink position is continued instead
     (the mesh moves with it)."""
     mesh = rod_mesh(G0, 100)
-    r = trace(G0, 1e4, mesh=mesh)
+    r = trace(G0, 1e4, mesh=mesh, scheme="box")
     fold = r.branches[1].branch.folds[0]
     curve = fold_curve(G0, mesh, fold, first="l1", first_bounds=(0.55, 0.75),
                        chi_bounds=(10.0, 1e4))
@@ -100,5 +100,5 @@ def test_fold_curve_in_l1_and_chi():
     (l1, chi, z), *_ = point_on_curve(curve, 0, 0.6)
     p06 = G0.replace(l1=0.6)
     mesh06 = Mesh(p06.breaks, mesh.intervals)
-    folds = [f.value for b in trace(p06, 1e4, mesh=mesh06).branches for f in b.branch.folds]
+    folds = [f.value for b in trace(p06, 1e4, mesh=mesh06, scheme="box").branches for f in b.branch.folds]
     assert min(abs(chi / f - 1) for f in folds) < 1e-6

@@ -11,7 +11,7 @@ import pytest
 
 from rodmodel.cli import main
 
-TRACE = ["trace", "--alpha", "90", "--chi-max", "1e4", "--nodes", "100", "--quiet"]
+TRACE = ["trace", "--alpha", "90", "--chi-max", "1e4", "--nodes", "40", "--quiet"]
 BRANCH_SETS = ("chi", "z_end", "x_end", "y_end", "twist_held", "twist_free", "moment_held",
                "r_perp_max", "arclength", "newton_iterations", "residual_norm")
 
@@ -28,7 +28,8 @@ def test_layout_readable_with_plain_h5py(trace_file):
         for a in ("alpha_deg", "l1", "gravity", "gamma", "rho", "kappa_r", "nodes", "xtol",
                   "ftol", "version", "command_line"):
             assert a in f.attrs
-        assert f.attrs["alpha_deg"] == 90.0 and f.attrs["nodes"] == 102
+        assert f.attrs["alpha_deg"] == 90.0 and f.attrs["nodes"] == 42
+        assert f.attrs["scheme"] == "gauss3"
         assert sorted(f["branches"]) == ["connected", "second"]
         for name, g in f["branches"].items():
             n = g["chi"].shape[0]
@@ -40,8 +41,8 @@ def test_layout_readable_with_plain_h5py(trace_file):
                 assert d in g["folds"]
             prof = g["profiles"]
             idx = prof["index"][()]
-            assert prof["state"].shape == (idx.size, 102, 15)
-            assert prof["s"].shape == (102,)
+            assert prof["state"].shape == (idx.size, 42, 15)
+            assert prof["s"].shape == (42,)
             assert idx[0] == 0 and idx[-1] == n - 1 and np.all(idx[1:-1] % 5 == 0)
             # a stored profile is the point's state: its z_end matches
             assert np.allclose(prof["state"][:, -1, 2], g["z_end"][idx], rtol=0, atol=1e-15)
@@ -105,7 +106,7 @@ def test_interrupt_leaves_no_partial_file(tmp_path, sig):
     out = tmp_path / "t.h5"
     out.write_bytes(b"previous result")
     cmd = [sys.executable, "-m", "rodmodel.cli", "trace", "--alpha", "90", "--chi-max", "1e6",
-           "--nodes", "3000", "-o", str(out)]
+           "--nodes", "400", "-o", str(out)]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE)
     os.set_blocking(proc.stderr.fileno(), False)
     seen = b""
@@ -124,7 +125,7 @@ def test_interrupt_leaves_no_partial_file(tmp_path, sig):
 def test_kill_never_leaves_a_complete_looking_file(tmp_path):
     out = tmp_path / "t.h5"
     cmd = [sys.executable, "-m", "rodmodel.cli", "trace", "--alpha", "90", "--chi-max", "1e6",
-           "--nodes", "3000", "-o", str(out), "--quiet"]
+           "--nodes", "400", "-o", str(out), "--quiet"]
     proc = subprocess.Popen(cmd, stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
     time.sleep(3.0)
     proc.kill()

@@ -42,7 +42,7 @@ from scipy.integrate import solve_bvp
 
 N_LEG = 15
 N = 2 * N_LEG
-MAX_NODES = 50_000
+MAX_NODES = 20_000  # SuperLU ran out of memory on 48601 nodes (1.46e6 unknowns)
 DEFAULT_GUESS_NODES = 51
 
 _NAMES = ("chi", "alpha", "l1", "G", "Gamma", "rho", "kappa_r")
