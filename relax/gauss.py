@@ -25,7 +25,7 @@ def tableau(s):
         A = np.empty((s, s))
         for l in range(s):
             others = np.delete(c, l)
-            coef = np.poly(others) / np.prod(c[l] - others)
+            coef = np.atleast_1d(np.poly(others)) / np.prod(c[l] - others)
             prim = np.polyint(coef)
             A[:, l] = np.polyval(prim, c) - np.polyval(prim, 0.0)
         TABLEAUS[s] = (c, A, b)

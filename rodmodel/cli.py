@@ -301,7 +301,7 @@ def _cmd_paper(args):
     h5 = os.path.join(args.output, "fig3.h5")
     png = os.path.join(args.output, "fig3.png")
     print("Fig. 3: alpha = 87 deg, l1 = 2/3, G = 6.79, Gamma = 1, rho = 1/2, "
-          f"chi = 1e-2 .. 1e4, N = {args.nodes}")
+          f"chi = 1e-2 .. 1e4, N = {args.nodes}, scheme {args.scheme}")
     result = run_trace(params, args, h5, png)
     conn = result.branches[0].branch
     chi, tw = conn.array("value"), conn.array("twist_held")

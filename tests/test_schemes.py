@@ -1,0 +1,111 @@
+"""Box, Richardson and Gauss collocation: observed orders, invariants,
+error estimates and the accuracy target."""
+import math
+
+import numpy as np
+import pytest
+
+from relax.gauss import tableau
+from rodmodel import RodParameters, rod_mesh, solve
+from rodmodel.solve import refine
+
+CASE_A = RodParameters(chi=1000.0, alpha=math.radians(87), G=6.79)
+CASE_C = RodParameters(chi=1e5, alpha=math.pi / 2, G=0.0)
+
+
+def orders(values):
+    d = np.diff(np.asarray(values))
+    return np.log2(np.abs(d[:-1] / d[1:]))
+
+
+def sequence(params, scheme, nodes, levels):
+    """Solutions on meshes halved `levels - 1` times (Newton from the last)."""
+    sol = solve(params, nodes=nodes, scheme=scheme)
+    out = [sol]
+    for _ in range(levels - 1):
+        out.append(refine(out[-1], out[-1].mesh.refined(2)))
+    return out
+
+
+@pytest.fixture(scope="module")
+def pilot_c():
+    return solve(CASE_C, nodes=60, scheme="gauss3")
+
+
+def test_tableau_is_gauss():
+    for s in (1, 2, 3):
+        c, A, b = tableau(s)
+        # order conditions of a 2s-order collocation method
+        for k in range(1, 2 * s + 1):
+            assert abs(b @ c ** (k - 1) - 1 / k) < 1e-14
+        for k in range(1, s + 1):
+            assert np.allclose(A @ c ** (k - 1), c ** k / k, atol=1e-14)
+
+
+@pytest.mark.parametrize("scheme,nodes,want", [("box", 100, 2), ("gauss2", 24, 4),
+                                                ("gauss3", 12, 6)])
+def test_orders_case_a(scheme, nodes, want):
+    sols = sequence(CASE_A, scheme, nodes, 4)
+    for name in ("z_end", "twist_held"):
+        o = orders([getattr(s, name) for s in sols])
+        assert np.all(np.abs(o - want) < 0.2), (scheme, name, o)
+
+
+def test_richardson_is_fourth_order():
+    sols = sequence(CASE_A, "box", 100, 5)
+    for name in ("z_end", "twist_held"):
+        v = np.array([getattr(s, name) for s in sols])
+        rich = v[1:] + (v[1:] - v[:-1]) / 3
+        o = orders(rich)
+        assert np.all(np.abs(o - 4) < 0.2), (name, o)
+
+
+@pytest.mark.parametrize("scheme,nodes,want", [("box", 200, 2), ("gauss2", 192, 4),
+                                                ("gauss3", 40, 6)])
+def test_orders_case_c(pilot_c, scheme, nodes, want):
+    start = refine(pilot_c, rod_mesh(CASE_C, nodes)) if scheme == "gauss3" else None
+    if start is None:
+        from rodmodel.solve import solve_at, _solution
+        mesh = rod_mesh(CASE_C, nodes)
+        res = solve_at(CASE_C, mesh, pilot_c.mesh.transfer(pilot_c.state, mesh), scheme)
+        assert res.converged
+        start = _solution(CASE_C, mesh, res, scheme)
+    sols = [start]
+    for _ in range(3):
+        sols.append(refine(sols[-1], sols[-1].mesh.refined(2)))
+    for name in ("z_end", "twist_held"):
+        o = orders([getattr(s, name) for s in sols])
+        assert np.all(np.abs(o - want) < 0.2), (scheme, name, o)
+
+
+@pytest.mark.parametrize("scheme", ["gauss2", "gauss3"])
+def test_invariants_every_scheme(scheme):
+    sol = solve(CASE_A.replace(Gamma=0.7), nodes=30, scheme=scheme)
+    Y = sol.state
+    assert np.max(np.abs(np.linalg.norm(Y[:, 3:6], axis=1) - 1)) < 1e-13
+    assert np.max(np.abs(np.linalg.norm(Y[:, 6:9], axis=1) - 1)) < 1e-13
+    assert np.max(np.abs(np.einsum("ij,ij->i", Y[:, 3:6], Y[:, 6:9]))) < 1e-13
+    mu = np.einsum("ij,ij->i", Y[:, 12:15], Y[:, 3:6])
+    for sl in sol.mesh.segment_nodes:
+        assert np.ptp(mu[sl]) < 1e-11
+
+
+def test_error_estimates_are_right():
+    ref = solve(CASE_A, nodes=120, scheme="gauss3")
+    for scheme, nodes in (("box", 200), ("gauss2", 30), ("gauss3", 14)):
+        sol = solve(CASE_A, nodes=nodes, scheme=scheme, error_estimate=True)
+        for name in ("z_end", "twist_held"):
+            true = abs(getattr(sol, name) - getattr(ref, name))
+            est = sol.error_estimate[name]
+            assert 0.7 * true < est < 1.4 * true, (scheme, name, true, est)
+    box = solve(CASE_A, nodes=200, error_estimate=True)
+    assert abs(box.richardson["z_end"] - ref.z_end) < 1e-3 * box.error_estimate["z_end"]
+
+
+@pytest.mark.parametrize("rtol", [1e-6, 1e-8])
+def test_accuracy_target_is_met(rtol):
+    ref = solve(CASE_A, nodes=120, scheme="gauss3")
+    sol = solve(CASE_A, rtol=rtol)
+    for name in ("z_end", "twist_held"):
+        assert abs(getattr(sol, name) / getattr(ref, name) - 1) < rtol
+        assert sol.error_estimate[name] < rtol * abs(getattr(sol, name))
