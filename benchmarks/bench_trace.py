@@ -25,14 +25,16 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CMD = ["trace", "--alpha", "87", "--l1", "0.6667", "--gravity", "6.79", "--chi-max", "10000",
-       "--nodes", "400", "--quiet"]
+       "--nodes", "400", "--scheme", "box", "--quiet"]
+# the default settings (gauss3 on 40 nodes, about 1e-8)
+CMD_DEFAULT = CMD[:-5] + ["--quiet"]
 
 
-def run_cli(env_extra=None):
+def run_cli(env_extra=None, cmd=CMD):
     env = dict(os.environ, **(env_extra or {}))
     with tempfile.TemporaryDirectory() as d:
         t = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "rodmodel.cli", *CMD, "-o",
+        subprocess.run([sys.executable, "-m", "rodmodel.cli", *cmd, "-o",
                         os.path.join(d, "t.h5")], check=True, env=env,
                        stdout=subprocess.DEVNULL)
         return time.perf_counter() - t
@@ -43,7 +45,7 @@ def in_process(repeats):
     from rodmodel import RodParameters
     from rodmodel.trace import trace
     params = RodParameters(chi=0.0, alpha=math.radians(87), l1=0.6667, G=6.79)
-    trace(params, 1e4, nodes=400)  # load the kernels
+    trace(params, 1e4, nodes=400, scheme="box")  # load the kernels
     spent = {"factor": 0.0, "solve": 0.0}
     init, solve1 = st.StaircaseLU.__init__, st.StaircaseLU._solve1
 
@@ -63,7 +65,7 @@ def in_process(repeats):
         st.StaircaseLU.__init__, st.StaircaseLU._solve1 = timed_init, timed_solve
         try:
             t = time.perf_counter()
-            result = trace(params, 1e4, nodes=400)
+            result = trace(params, 1e4, nodes=400, scheme="box")
             times.append(time.perf_counter() - t)
         finally:
             st.StaircaseLU.__init__, st.StaircaseLU._solve1 = init, solve1
@@ -83,12 +85,16 @@ def main():
         with tempfile.TemporaryDirectory() as cache:
             cold.append(run_cli({"NUMBA_CACHE_DIR": cache}))
     t_in, share, points, iters, result = in_process(2 if quick else 5)
+    run_cli(cmd=CMD_DEFAULT)
+    default = [run_cli(cmd=CMD_DEFAULT) for _ in range(2 if quick else 5)]
     folds = [(b.name, f.value, f.values["z_end"]) for b in result.branches for f in b.branch.folds]
     rec = dict(command="twirl " + " ".join(CMD), warm_cli_s=statistics.median(warm),
                warm_cli_all=warm, cold_cli_s=statistics.median(cold), cold_cli_all=cold,
                trace_in_process_s=t_in, stored_points=points, corrector_iterations=iters,
                ms_per_stored_point=1e3 * t_in / points, linear_solve_share=share,
                folds=folds, machine=dict(cpus=os.cpu_count(), python=sys.version.split()[0]),
+               default_command="twirl " + " ".join(CMD_DEFAULT),
+               default_warm_cli_s=statistics.median(default), load=os.getloadavg(),
                date=time.strftime("%Y-%m-%d %H:%M"))
     print(f"twirl trace (paper's rod, N = 400): warm {rec['warm_cli_s']:.2f} s "
           f"(median of {len(warm)}), cold {rec['cold_cli_s']:.1f} s (median of {len(cold)})")
@@ -96,6 +102,8 @@ def main():
           f"({iters} corrector iterations): {rec['ms_per_stored_point']:.2f} ms per point, "
           f"{100 * share:.0f} % in the staircase factor + solve")
     print(f"folds: {folds}")
+    print(f"default settings (gauss3, 40 nodes): warm {rec['default_warm_cli_s']:.2f} s "
+          f"(median of {len(default)}); load average {rec['load'][0]:.2f}")
     os.makedirs(os.path.join(HERE, "results"), exist_ok=True)
     with open(os.path.join(HERE, "results", "trace.json"), "w") as f:
         json.dump(rec, f, indent=1)

@@ -87,6 +87,8 @@ def _parameter_record(params):
 def _cmd_solve(args):
     from .solve import BranchNotFound, ConvergenceError, solve
     params = _parameters(args)
+    if args.rtol is not None and not 1e-13 <= args.rtol < 1:
+        raise ValueError(f"--rtol = {args.rtol:g} is out of range: allowed 1e-13 <= rtol < 1")
     try:
         sol = solve(params, nodes=args.nodes, branch=args.branch, scheme=args.scheme,
                     rtol=args.rtol, error_estimate=args.error_estimate)
