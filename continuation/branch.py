@@ -53,7 +53,8 @@ class Branch:
     """Points of a branch, in the order they were traced.
 
     Every stored point is a converged corrector solution.  Per point: `lam`,
-    `value` (parameter), `arclength`, `tangent_lam` (dlam/ds),
+    `value` (parameter), `arclength`, `step_size` (the predictor step that
+    reached it; nan where it landed on a bound), `tangent_lam` (dlam/ds),
     `det_sign` (sign of det F_y), `newton_iterations`, `residual_norm` and
     the observables in `values`.  `states` holds the node unknowns of the
     points in `state_index` only (first, last and every `profile_stride`-th).
@@ -63,6 +64,7 @@ class Branch:
     lam: list = field(default_factory=list)
     value: list = field(default_factory=list)
     arclength: list = field(default_factory=list)
+    step_size: list = field(default_factory=list)
     tangent_lam: list = field(default_factory=list)
     det_sign: list = field(default_factory=list)
     newton_iterations: list = field(default_factory=list)

@@ -263,6 +263,7 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
     w = _weights(pt.Y.size, opts.theta)
     s_total = 0.0
     _record(br, cp, pt, 0.0, observe, True)
+    br.step_size.append(0.0)
     ds = opts.ds
     steps = 0
     while True:
@@ -304,6 +305,7 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
         if not turned and new.det_sign != pt.det_sign:
             br.indicator_mismatches.append(len(br.lam) - 1)
         _record(br, cp, new, s_total, observe, False, profile_stride)
+        br.step_size.append(ds_try if landed is None else float("nan"))
         pt = new
         if progress is not None and progress(_scalar(cp.value_of(pt.lam), k)):
             br.stop_reason = "stopped by the caller"
