@@ -408,7 +408,8 @@ def main(argv=None):
     try:
         return args.func(args)
     except ValueError as e:
-        sys.stderr.write(f"twirl {args.command}: error: {e}\n")
+        # one line, whatever the library's message held
+        sys.stderr.write(f"twirl {args.command}: error: {' '.join(str(e).split())[:400]}\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write(f"twirl {args.command}: interrupted; no output written\n")

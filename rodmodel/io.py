@@ -50,7 +50,7 @@ def read_trace(path):
     try:
         f = h5py.File(path, "r")
     except (OSError, ValueError) as e:
-        raise TraceFileError(f"cannot read {path!r} as HDF5: {e}") from None
+        raise TraceFileError(f"cannot read {path!r} as HDF5: {type(e).__name__}") from None
     with f:
         if "branches" not in f:
             raise TraceFileError(f"{path!r} is not a twirl trace file (no /branches group)")
@@ -118,7 +118,7 @@ def read_phase(path):
     try:
         f = h5py.File(path, "r")
     except (OSError, ValueError) as e:
-        raise TraceFileError(f"cannot read {path!r} as HDF5: {e}") from None
+        raise TraceFileError(f"cannot read {path!r} as HDF5: {type(e).__name__}") from None
     with f:
         if "fold_curves" not in f or "alpha_sweeps" not in f:
             raise TraceFileError(f"{path!r} is not a twirl phase file")

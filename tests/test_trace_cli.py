@@ -133,3 +133,40 @@ def test_kill_never_leaves_a_complete_looking_file(tmp_path):
     assert not out.exists()
     for name in os.listdir(tmp_path):
         assert ".tmp" in name
+
+
+PHASE = ["phase", "--nodes", "60"]
+
+
+@pytest.mark.parametrize("extra,name", [
+    (["--alpha-min", "100", "--alpha-max", "90"], "--alpha-min"),
+    (["--alpha-max", "200"], "--alpha-max"),
+    (["--jobs", "0"], "--jobs"),
+    (["--chi-max", "5"], "chi_max"),
+    (["--l1", "1.5"], "--l1"),
+    (["--gravity", "nan"], "--gravity"),
+    (["--nodes", "two"], "--nodes"),
+])
+def test_phase_bad_arguments(tmp_path, capsys, extra, name):
+    with pytest.raises(SystemExit) as e:
+        raise SystemExit(main(PHASE + extra + ["-o", str(tmp_path / "p.h5")]))
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and name in err
+    assert not (tmp_path / "p.h5").exists()
+
+
+def test_phase_unwritable_output(tmp_path, capsys):
+    assert main(PHASE + ["-o", str(tmp_path / "missing" / "p.h5")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_plot_rejects_a_foreign_hdf5_and_a_directory(tmp_path, capsys):
+    path = tmp_path / "foreign.h5"
+    with h5py.File(path, "w") as f:
+        f.create_dataset("x", data=np.arange(3))
+        f.create_group("branches").create_group("b")
+    assert main(["plot", str(path), "-o", str(tmp_path / "x.png")]) == 2
+    assert main(["plot", str(tmp_path), "-o", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 2
