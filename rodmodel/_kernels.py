@@ -14,6 +14,10 @@ import math
 
 from numba import njit
 
+from relax import jit
+
+jit.register(__name__)
+
 N_STATE = 15
 N_LEFT = 9
 

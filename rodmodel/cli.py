@@ -406,7 +406,16 @@ def main(argv=None):
     _Signals.pending = False
     previous = {s: signal.signal(s, _Signals.handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        return args.func(args)
+        try:
+            return args.func(args)
+        except Exception as e:
+            from relax import jit
+            if not jit.is_cache_failure(e):
+                raise
+            # an unreadable numba cache: compile in memory and run again
+            sys.stderr.write("twirl: numba cache unreadable; compiling without it\n")
+            jit.without_cache()
+            return args.func(args)
     except ValueError as e:
         # one line, whatever the library's message held
         sys.stderr.write(f"twirl {args.command}: error: {' '.join(str(e).split())[:400]}\n")

@@ -170,3 +170,28 @@ def test_plot_rejects_a_foreign_hdf5_and_a_directory(tmp_path, capsys):
     assert main(["plot", str(tmp_path), "-o", str(tmp_path / "x.png")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 2
+
+
+def test_corrupt_numba_cache_falls_back_to_compiling(tmp_path):
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    cmd = [sys.executable, "-m", "rodmodel.cli", "solve", "--chi", "10", "--nodes", "20",
+           "--json"]
+    first = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    assert first.returncode == 0
+    files = [p for p in cache.rglob("*") if p.is_file()]
+    assert files
+    for p in files:
+        p.write_bytes(b"garbage\n")
+    again = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert "compiling without it" in again.stderr
+    assert again.stdout == first.stdout
+
+
+def test_uncreatable_numba_cache_dir_is_harmless():
+    env = dict(os.environ, NUMBA_CACHE_DIR="/dev/null/numba-cache")
+    r = subprocess.run([sys.executable, "-m", "rodmodel.cli", "solve", "--chi", "10",
+                        "--nodes", "20"], env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
