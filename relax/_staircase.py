@@ -43,6 +43,8 @@ not been filled yet (left-over rows enter a panel with zeros there).
 import numpy as np
 from numba import njit
 
+from ._dense import _lu
+
 OK = 0
 SINGULAR_PANEL = 1
 SINGULAR_FINAL = 2
@@ -269,29 +271,15 @@ def staircase_factor(ntup, nltup, ktup, Lb, S, T, Rb, B, C, D, LU, U, piv, Wc):
 def _dense_slogdet(A, sign, logabsdet):
     """Multiply (sign, log|det|) by those of the square A (overwritten)."""
     m = A.shape[0]
+    piv = np.empty(m, np.int64)
+    if not _lu(A, piv):
+        return 0.0, -np.inf
     for c in range(m):
-        p = c
-        amax = abs(A[c, c])
-        for r in range(c + 1, m):
-            if abs(A[r, c]) > amax:
-                amax = abs(A[r, c])
-                p = r
-        if amax == 0.0:
-            return 0.0, -np.inf
-        if p != c:
+        if piv[c] != c:
             sign = -sign
-            for q in range(m):
-                tmp = A[c, q]
-                A[c, q] = A[p, q]
-                A[p, q] = tmp
-        d = A[c, c]
-        if d < 0.0:
+        if A[c, c] < 0.0:
             sign = -sign
-        logabsdet += np.log(abs(d))
-        for r in range(c + 1, m):
-            l = A[r, c] / d
-            for q in range(c + 1, m):
-                A[r, q] -= l * A[c, q]
+        logabsdet += np.log(abs(A[c, c]))
     return sign, logabsdet
 
 

@@ -11,6 +11,7 @@ is the one-stage Gauss method).
 import numpy as np
 
 from . import _gauss
+from .problem import ends_and_interfaces, nodes_at
 
 TABLEAUS = {}
 
@@ -67,14 +68,6 @@ class GaussSystem:
     def size(self):
         return self.n * self.M
 
-    def _mesh(self, p):
-        s, h = self.mesh.s, self.mesh.h
-        if self.problem.breaks is not None:
-            b = self.problem.breaks(p)
-            if not np.array_equal(b, self.mesh.breaks):
-                s, h = self.mesh.at(b)
-        return s, h
-
     def _eval(self, sp, Ys, p, want_jac):
         s = self.stages
         m = (self.M - 1) * s
@@ -114,7 +107,7 @@ class GaussSystem:
 
     def _fill(self, Y, p, want_jac):
         pb, nl, n, M = self.problem, self.n_left, self.n, self.M
-        s_nodes, h = self._mesh(p)
+        s_nodes, h = nodes_at(pb, self.mesh, p)
         _gauss.stage_points(s_nodes, h, self.c, self.active, self._sp)
         R = np.empty(n * M)
         E = R[nl:nl + n * (M - 1)].reshape(M - 1, n)
@@ -130,14 +123,7 @@ class GaussSystem:
         self._eval(self._sp, Ys, p, want_jac)
         _gauss.gauss_pairs(h, self.active, Y, self._F, self._J, self.A, self.b, E, S, T,
                            want_jac, self._Wlu, self._piv)
-        pb.left(Y[0], p, R[:nl], Lb, want_jac)
-        pb.right(Y[-1], p, R[nl + n * (M - 1):], Rb, want_jac)
-        dummy = np.empty((n, n))
-        for i, j in enumerate(self.mesh.interfaces):
-            if want_jac:
-                pb.interface(i, Y[j], Y[j + 1], p, E[j], S[j], T[j], True)
-            else:
-                pb.interface(i, Y[j], Y[j + 1], p, E[j], dummy, dummy, False)
+        ends_and_interfaces(pb, self.mesh, Y, p, R, Lb, S, T, Rb, want_jac)
         return R, Lb, S, T, Rb
 
     def residual(self, Y, p):

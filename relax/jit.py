@@ -8,7 +8,7 @@ compiles in memory instead.
 import os
 import traceback
 
-_MODULES = ["relax._staircase", "relax._box", "relax._gauss"]
+_MODULES = ["relax._staircase", "relax._box", "relax._gauss", "relax._dense"]
 
 
 def register(module_name):

@@ -47,6 +47,31 @@ class BVProblem:
     breaks: object = None
 
 
+def nodes_at(problem, mesh, p):
+    """Node positions and pair widths of `mesh` with its breaks where the
+    parameters put them (for problems whose interface positions move)."""
+    if problem.breaks is not None:
+        b = problem.breaks(p)
+        if not np.array_equal(b, mesh.breaks):
+            return mesh.at(b)
+    return mesh.s, mesh.h
+
+
+def ends_and_interfaces(problem, mesh, Y, p, R, Lb, S, T, Rb, want_jac):
+    """The end conditions and the conditions across the doubled nodes, into
+    their rows of R (and blocks), whatever the scheme of the intervals."""
+    nl, n, M = problem.n_left, problem.n, mesh.nodes
+    E = R[nl:nl + n * (M - 1)].reshape(M - 1, n)
+    problem.left(Y[0], p, R[:nl], Lb, want_jac)
+    problem.right(Y[-1], p, R[nl + n * (M - 1):], Rb, want_jac)
+    dummy = np.empty((n, n))
+    for i, j in enumerate(mesh.interfaces):
+        if want_jac:
+            problem.interface(i, Y[j], Y[j + 1], p, E[j], S[j], T[j], True)
+        else:
+            problem.interface(i, Y[j], Y[j + 1], p, E[j], dummy, dummy, False)
+
+
 class BoxSystem:
     """The box (implicit midpoint) scheme of a `BVProblem` on a `Mesh`.
 
@@ -75,34 +100,19 @@ class BoxSystem:
         pb, nl, n, M = self.problem, self.n_left, self.n, self.M
         R = np.empty(n * M)
         E = R[nl:nl + n * (M - 1)].reshape(M - 1, n)
-        Rr = R[nl + n * (M - 1):]
+        Lb = np.empty((nl, n))
+        Rb = np.empty((n - nl, n))
         if want_jac:
-            Lb = np.empty((nl, n))
-            Rb = np.empty((n - nl, n))
             S = np.empty((M - 1, n, n))
             T = np.empty((M - 1, n, n))
             J = self._J
         else:
-            Lb = np.empty((nl, n))
-            Rb = np.empty((n - nl, n))
-            S = T = self._noJ
-            J = self._noJ
-        s, h = self.mesh.s, self.mesh.h
-        if pb.breaks is not None:
-            b = pb.breaks(p)
-            if not np.array_equal(b, self.mesh.breaks):
-                s, h = self.mesh.at(b)
+            S = T = J = self._noJ
+        s, h = nodes_at(pb, self.mesh, p)
         _box.midpoints(s, Y, self._sm, self._Ym)
         pb.rhs(self._sm, self._Ym, p, self._f, J, want_jac)
         _box.box_pairs(h, Y, self._f, J, E, S, T, want_jac)
-        pb.left(Y[0], p, R[:nl], Lb, want_jac)
-        pb.right(Y[-1], p, Rr, Rb, want_jac)
-        dummy = np.empty((n, n))
-        for i, j in enumerate(self.mesh.interfaces):
-            if want_jac:
-                pb.interface(i, Y[j], Y[j + 1], p, E[j], S[j], T[j], True)
-            else:
-                pb.interface(i, Y[j], Y[j + 1], p, E[j], dummy, dummy, False)
+        ends_and_interfaces(pb, self.mesh, Y, p, R, Lb, S, T, Rb, want_jac)
         return R, Lb, S, T, Rb
 
     def residual(self, Y, p):

@@ -202,13 +202,18 @@ def run_trace(params, args, out, plot=None, quiet=False):
     return result
 
 
-def _cmd_trace(args):
-    params = _parameters(args)
+def _check_outputs(args):
+    """-o and --plot writable, and matplotlib there when a plot is asked for."""
     _check_output(args.output, "-o")
     if args.plot:
         _check_output(args.plot, "--plot")
         from .plots import _pyplot
         _pyplot()
+
+
+def _cmd_trace(args):
+    params = _parameters(args)
+    _check_outputs(args)
     run_trace(params, args, args.output, args.plot)
     print(f"wrote {args.output}" + (f" and {args.plot}" if args.plot else ""))
     return 0
@@ -274,11 +279,7 @@ def _cmd_phase(args):
     if args.jobs < 1:
         raise ValueError(f"--jobs = {args.jobs} is out of range: allowed >= 1")
     params = _parameters(args)
-    _check_output(args.output, "-o")
-    if args.plot:
-        _check_output(args.plot, "--plot")
-        from .plots import _pyplot
-        _pyplot()
+    _check_outputs(args)
     run_phase(params, args, args.output, args.plot)
     print(f"wrote {args.output}" + (f" and {args.plot}" if args.plot else ""))
     return 0

@@ -17,3 +17,13 @@ def random_frame_state(rng, m):
         q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
         y[k, 3:6], y[k, 6:9] = q[:, 0], q[:, 1]
     return y
+
+
+def fd(fun, x, h=1e-6):
+    """Central differences of fun (vector -> vector) at x, column by column."""
+    cols = []
+    for q in range(x.size):
+        e = np.zeros_like(x)
+        e[q] = h * max(1.0, abs(x[q]))
+        cols.append((fun(x + e) - fun(x - e)) / (2 * e[q]))
+    return np.array(cols).T

@@ -6,23 +6,13 @@ from relax import BoxSystem, Mesh
 from rodmodel import ROD, RodParameters, rest_state
 from rodmodel import _kernels as K
 
-from conftest import random_frame_state
+from conftest import fd, random_frame_state
 
 CASES = [
     dict(chi=50.0, alpha=1.3, G=3.0, Gamma=0.7, rho=0.5, kappa_r=0.02),
     dict(chi=800.0, alpha=2.9, G=-4.0, Gamma=2.5, rho=1.7, kappa_r=0.0),
     dict(chi=7.0, alpha=0.4, G=0.0, Gamma=1.0, rho=1.0, kappa_r=0.0),
 ]
-
-
-def fd(fun, x, h=1e-6):
-    """Central differences of fun (vector -> vector) at x."""
-    cols = []
-    for q in range(x.size):
-        e = np.zeros_like(x)
-        e[q] = h * max(1.0, abs(x[q]))
-        cols.append((fun(x + e) - fun(x - e)) / (2 * e[q]))
-    return np.array(cols).T
 
 
 def assert_close(Ja, Jn, tol=1e-6):

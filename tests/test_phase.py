@@ -10,16 +10,9 @@ from rodmodel import RodParameters, rod_mesh, rod_system
 from rodmodel.phase import fold_curve, phase, point_on_curve
 from rodmodel.trace import trace
 
+from conftest import fd
+
 G0 = RodParameters(chi=0.0, alpha=math.pi / 2, G=0.0)
-
-
-def fd(fun, x, h=1e-6):
-    cols = []
-    for q in range(x.size):
-        e = np.zeros_like(x)
-        e[q] = h * max(1.0, abs(x[q]))
-        cols.append((fun(x + e) - fun(x - e)) / (2 * e[q]))
-    return np.array(cols).T
 
 
 def test_extended_system_jacobian_against_differences():

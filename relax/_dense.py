@@ -1,0 +1,51 @@
+"""Small dense LU with partial pivoting (numba), for blocks inside kernels."""
+from numba import njit
+
+
+@njit(cache=True)
+def _lu(W, piv):
+    m = W.shape[0]
+    for c in range(m):
+        p = c
+        amax = abs(W[c, c])
+        for r in range(c + 1, m):
+            if abs(W[r, c]) > amax:
+                amax = abs(W[r, c])
+                p = r
+        piv[c] = p
+        if amax == 0.0:
+            return False
+        if p != c:
+            for q in range(m):
+                tmp = W[c, q]
+                W[c, q] = W[p, q]
+                W[p, q] = tmp
+        inv = 1.0 / W[c, c]
+        for r in range(c + 1, m):
+            l = W[r, c] * inv
+            W[r, c] = l
+            if l != 0.0:
+                for q in range(c + 1, m):
+                    W[r, q] -= l * W[c, q]
+    return True
+
+
+@njit(cache=True)
+def _lu_solve(W, piv, x):
+    m = W.shape[0]
+    for c in range(m):
+        p = piv[c]
+        if p != c:
+            tmp = x[c]
+            x[c] = x[p]
+            x[p] = tmp
+    for i in range(1, m):
+        acc = x[i]
+        for q in range(i):
+            acc -= W[i, q] * x[q]
+        x[i] = acc
+    for i in range(m - 1, -1, -1):
+        acc = x[i]
+        for q in range(i + 1, m):
+            acc -= W[i, q] * x[q]
+        x[i] = acc / W[i, i]
