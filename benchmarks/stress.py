@@ -14,7 +14,8 @@ would show as a chord much longer than the step).
 A failure is a crash, a hang (over --timeout seconds), an invalid stored
 point (residual above 1e-8, non-finite, invariant error above 1e-9) or a
 stop without a reason from the documented list:
-    reached the upper bound chi = ...
+    reached the upper bound chi = ...   (completed)
+    reached the lower bound chi = ...   (the branch folded back to chi_min)
     minimum step: corrector failed at chi = ...
     step budget (... steps) used
     corrector failed at the start (...)
@@ -40,7 +41,7 @@ L1S = [0.05, 0.2, 0.5, 2 / 3, 0.95]
 GS = [-5.0, 0.0, 6.79, 50.0]
 GAMMAS = [0.5, 1.0, 2.0]
 RHOS = [0.5, 1.0]
-REASONS = ("reached the upper bound", "minimum step", "step budget",
+REASONS = ("reached the upper bound", "reached the lower bound", "minimum step", "step budget",
            "corrector failed at the start", "could not start")
 
 
