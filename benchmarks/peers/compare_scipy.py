@@ -10,14 +10,18 @@ Reference: our box scheme on the 1600-node mesh `rod_mesh(p, 1600)` and on
 its `refined(2)`, Richardson-extrapolated (fine + (fine - coarse) / 3).
 
 Peer: `trace_peer` from chi = 1e-2 with 4 requested values per decade, at
-solve_bvp tol = 1e-4, 1e-6, 1e-8, 1e-10 (bc_tol = tol).  For each: z_end,
+solve_bvp tol = 1e-4, 1e-6, 1e-8 (bc_tol = tol); and tol = 1e-10 as one
+more solve_peer call from the end of the 1e-8 trace (a whole trace at
+1e-10 takes minutes at chi = 1000 and did not finish in 30 min at chi =
+5000, so this is what a user would do).  For each: z_end,
 twist_held, their differences from the reference, the final mesh size, the
 number of solve_bvp calls, the wall time of the whole trace and of its last
-call.  Our `solve(p, nodes=N)` (which also continues from chi = 1e-2) is
+call (for the polished rows, trace_wall includes the 1e-8 trace).  Our `solve(p, nodes=N)` (which also continues from chi = 1e-2) is
 timed the same way, N = 1600 and 3200.  Times are medians over the repeats
 (the machine is shared); kernels are compiled before timing.
 
-Run:  python benchmarks/peers/compare_scipy.py [--repeats 3] [--tols 1e-4,1e-6]
+Run:  python benchmarks/peers/compare_scipy.py [--repeats 3] [--tols 1e-4,1e-6,1e-8]
+          [--polish 1e-10] [--cases paper_chi1000,connected90_chi5000]
 Writes benchmarks/peers/scipy_compare.json.
 """
 import argparse
@@ -61,30 +65,38 @@ def reference(p, repeats):
     return ref, ours
 
 
-def peer_run(p, tol, repeats):
+def peer_run(p, tol, repeats, polish=None):
+    """Trace at tol; with `polish`, then one more call at that tol."""
     totals, lasts, res = [], [], None
     for _ in range(repeats):
         t0 = time.perf_counter()
         trace = sb.trace_peer(p, sb.geometric_chi(p.chi), tol=tol)
-        totals.append(time.perf_counter() - t0)
         res = trace[-1]
+        calls = sum(r.solves for r in trace)
+        if polish is not None and res.success:
+            res = sb.solve_peer(p, tol=polish, guess=res)
+            calls += 1
+        totals.append(time.perf_counter() - t0)
         lasts.append(res.wall)
         if not res.success:
             break
     return dict(success=res.success, chi=res.params.chi, message=res.message,
-                z_end=res.z_end, twist_held=res.twist_held, nodes=res.nodes,
-                solves=sum(r.solves for r in trace), trace_wall=statistics.median(totals),
+                trace_tol=tol, tol=res.tol, z_end=res.z_end, twist_held=res.twist_held,
+                nodes=res.nodes, solves=calls, trace_wall=statistics.median(totals),
                 last_wall=statistics.median(lasts), repeats=len(totals))
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--tols", default="1e-4,1e-6,1e-8,1e-10")
+    ap.add_argument("--tols", default="1e-4,1e-6,1e-8")
+    ap.add_argument("--polish", default="1e-10",
+                    help="tolerances reached by one call from the last --tols trace ('' for none)")
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--out", default=os.path.join(HERE, "scipy_compare.json"))
     args = ap.parse_args(argv)
     tols = [float(x) for x in args.tols.split(",")]
+    polish = [float(x) for x in args.polish.split(",") if x.strip()]
     # compile our kernels before timing
     solve(RodParameters(chi=10.0), nodes=100)
     out = {}
@@ -97,12 +109,14 @@ def main(argv=None):
             print(f"  ours  N={n:>5}  dz = {o['dz']:+.2e}  dtwist = {o['dtwist']:+.2e}  "
                   f"wall {o['wall']:.2f} s")
         rows = {}
-        for tol in tols:
-            r = peer_run(p, tol, args.repeats)
+        runs = [(t, None) for t in tols] + [(tols[-1], t) for t in polish]
+        for trace_tol, pol in runs:
+            r = peer_run(p, trace_tol, args.repeats, pol)
             r["dz"] = r["z_end"] - ref["z_end"]
             r["dtwist"] = r["twist_held"] - ref["twist_held"]
-            rows[repr(tol)] = r
-            print(f"  peer tol={tol:.0e}  {'ok' if r['success'] else 'FAILED'}  "
+            key = repr(trace_tol) if pol is None else f"{pol!r} from {trace_tol!r}"
+            rows[key] = r
+            print(f"  peer tol={key:>13}  {'ok' if r['success'] else 'FAILED'}  "
                   f"z_end = {r['z_end']:.12f} ({r['dz']:+.2e})  "
                   f"twist_held = {r['twist_held']:.12f} ({r['dtwist']:+.2e})  "
                   f"nodes {r['nodes']}  calls {r['solves']}  trace {r['trace_wall']:.2f} s  "

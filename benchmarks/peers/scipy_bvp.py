@@ -171,7 +171,7 @@ def make_bc(p):
     # t = 1: rows 15..29 kink, y2(1) - T y1(1)
     Jb = np.zeros((N, N))
     e = np.eye(3)
-    for k, (row, off) in enumerate([(15, R), (18, F), (21, M)]):
+    for row, off in ((15, R), (18, F), (21, M)):
         Jb[row:row + 3, Fr + off:Fr + off + 3] = e
         Jb[row:row + 3, H + off:H + off + 3] = -e
     Jb[24:27, Fr + D3:Fr + D3 + 3] = e
@@ -188,7 +188,7 @@ def make_bc(p):
         return Ja @ ya + Jb @ yb - target
 
     def bc_jac(ya, yb):
-        return Ja, Jb
+        return Ja.copy(), Jb.copy()
 
     return bc, bc_jac
 

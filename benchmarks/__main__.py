@@ -1,0 +1,75 @@
+"""Run every benchmark script, one after the other, each in its own process.
+
+    python -m benchmarks            (from the repository root)
+    python -m benchmarks --full     every script in full mode
+    python -m benchmarks --list     the scripts and the mode each runs in
+
+The scripts are benchmarks/bench_*.py, in the order of SCRIPTS (any other
+bench_*.py found runs after them); stress.py is a stress test, not a
+benchmark, and is not run.  Each prints its own summary, streamed here as
+it runs; at the end a table of exit codes and wall times, and the total.
+
+Budget: 10 minutes in all on the 2-core machine.  The full runs take about
+27 minutes together (linear_solve 4, terms 0.5, trace 4, phase 6,
+work_precision 8, trace_accuracy 3, scaling 2 minutes, measured under
+load), so by default every script runs with --quick except bench_terms,
+whose full run is short (MODES below); about 8 minutes in all.  --full runs
+them all in full mode.  Results go to benchmarks/results/ as usual (quick
+results overwrite full ones).
+"""
+import argparse
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+SCRIPTS = ["bench_linear_solve", "bench_terms", "bench_trace", "bench_phase",
+           "bench_work_precision", "bench_trace_accuracy", "bench_scaling"]
+# the flags each script gets by default: full ([]) where that fits the budget
+MODES = {name: ["--quick"] for name in SCRIPTS}
+MODES["bench_terms"] = []
+BUDGET_S = 600.0
+
+
+def scripts():
+    found = sorted(p.stem for p in HERE.glob("bench_*.py"))
+    return [s for s in SCRIPTS if s in found] + [s for s in found if s not in SCRIPTS]
+
+
+def main():
+    ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n")[0])
+    ap.add_argument("--full", action="store_true", help="every script in full mode")
+    ap.add_argument("--list", action="store_true", help="list the scripts and their modes")
+    args = ap.parse_args()
+    plan = [(s, [] if args.full else MODES.get(s, ["--quick"])) for s in scripts()]
+    if args.list:
+        for s, flags in plan:
+            print(f"{s:>22}  {'quick' if flags else 'full'}")
+        return 0
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + ([env["PYTHONPATH"]]
+                                                       if env.get("PYTHONPATH") else []))
+    done = []
+    t_all = time.perf_counter()
+    for s, flags in plan:
+        mode = "quick" if flags else "full"
+        print(f"\n{'=' * 78}\n{s} ({mode})\n{'=' * 78}", flush=True)
+        t = time.perf_counter()
+        rc = subprocess.run([sys.executable, str(HERE / f"{s}.py"), *flags], cwd=str(ROOT),
+                            env=env).returncode
+        done.append((s, mode, rc, time.perf_counter() - t))
+        print(f"-- {s}: exit {rc}, {done[-1][3]:.0f} s", flush=True)
+    total = time.perf_counter() - t_all
+    print(f"\n{'=' * 78}\n{'script':>22} {'mode':>5} {'exit':>4} {'wall s':>7}")
+    for s, mode, rc, dt in done:
+        print(f"{s:>22} {mode:>5} {rc:>4} {dt:7.0f}")
+    print(f"{'total':>22} {'':>5} {'':>4} {total:7.0f}   (budget {BUDGET_S:.0f} s: "
+          f"{'within' if total <= BUDGET_S else 'EXCEEDED'})")
+    return 0 if all(rc == 0 for _, _, rc, _ in done) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

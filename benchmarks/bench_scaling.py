@@ -1,0 +1,196 @@
+"""Cost per Newton iteration and peak memory against the mesh size, per scheme.
+
+One Newton solve (`solve_at`, default tolerances) of the paper's rod
+(alpha = 87 deg, l1 = 2/3, G = 6.79) at chi = 1000 on a uniform mesh of
+about N = 1e3, 1e4, 1e5 nodes, for box, gauss2 and gauss3, from the
+converged state (gauss3, 200 nodes) interpolated linearly onto the mesh.
+Reported: time / iterations, and that per node; the ratio of the per-node
+time at 1e5 to that at 1e3 (goal: within 1.5x); peak memory.
+
+Every run is a fresh subprocess (the numba cache already filled; a small
+solve of the same scheme first loads the kernels, untimed), which reports
+its resource.getrusage(RUSAGE_SELF).ru_maxrss: the peak resident memory of
+the whole process.  The baseline is the same process without the measured
+solve (imports, the 200-node state and the small warm-up solve).  Rounds:
+every round runs every case once (interleaved, same load), medians; the
+gauss2 and gauss3 solves at 1e5 take tens of seconds and run in the first
+round only.  At N = 1e4 a cProfile of one solve per scheme gives the share
+of the main kernels.  OpenBLAS is single-threaded (as everywhere here; the
+Newton solve does not use BLAS on long vectors anyway).
+
+Usage: python benchmarks/bench_scaling.py [--quick]
+  --quick: 2 rounds, gauss2 and gauss3 at 1e5 skipped (stated in the output).
+Writes benchmarks/results/scaling.json.
+"""
+import argparse
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from benchmarks._common import load  # noqa: E402
+
+OUT = ROOT / "benchmarks" / "results" / "scaling.json"
+SIZES = (1000, 10000, 100000)
+SCHEMES = ("box", "gauss2", "gauss3")
+SLOW = {("gauss2", 100000), ("gauss3", 100000)}  # first round only
+GOAL_RATIO, GOAL_MB = 1.5, 500.0
+
+_PROBE = r"""
+import json, math, resource, sys, time
+import numpy as np
+from relax import Mesh
+from rodmodel import RodParameters, rod_mesh
+from rodmodel.solve import solve_at
+state_file, scheme, N, profile = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4] == "1"
+d = np.load(state_file)
+p = RodParameters(chi=1000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
+src = Mesh(d["breaks"], [int(m) for m in d["intervals"]])
+small = rod_mesh(p, 50)
+solve_at(p, small, src.transfer(d["Y"], small), scheme)  # load the kernels
+out = dict(baseline_maxrss_kb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+if N:
+    mesh = rod_mesh(p, N)
+    Y0 = src.transfer(d["Y"], mesh)
+    if profile:
+        import cProfile, pstats
+        pr = cProfile.Profile()
+        pr.enable()
+    t = time.perf_counter()
+    r = solve_at(p, mesh, Y0, scheme)
+    dt = time.perf_counter() - t
+    if profile:
+        pr.disable()
+        st = pstats.Stats(pr)
+        import os
+        out["profile"] = sorted(((f"{os.path.basename(k[0])}:{k[2]}", v[2] / dt)
+                                 for k, v in st.stats.items()), key=lambda x: -x[1])[:6]
+    out.update(nodes=mesh.nodes, seconds=dt, iterations=r.iterations, converged=r.converged,
+               maxrss_kb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+print(json.dumps(out))
+"""
+
+
+def probe(state_file, scheme, N, profile=False):
+    r = subprocess.run([sys.executable, "-c", _PROBE, state_file, scheme, str(N),
+                        "1" if profile else "0"], cwd=str(ROOT), check=True,
+                       capture_output=True, text=True, env=dict(os.environ))
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true",
+                    help="2 rounds; gauss2 and gauss3 at 1e5 skipped")
+    args = ap.parse_args()
+    rounds = 2 if args.quick else 3
+    t_all = time.perf_counter()
+    from rodmodel import RodParameters, solve
+    p = RodParameters(chi=1000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
+    sol = solve(p, nodes=200, scheme="gauss3")
+    loads = [("start", load())]
+    cases = [(s, N) for N in SIZES for s in SCHEMES]
+    skipped = {}
+    if args.quick:
+        for c in SLOW:
+            skipped[f"{c[0]} {c[1]}"] = "skipped in --quick (tens of seconds per solve)"
+    runs = {c: [] for c in cases}
+    base = {s: [] for s in SCHEMES}
+    with tempfile.TemporaryDirectory() as d:
+        f = os.path.join(d, "state.npz")
+        np.savez(f, breaks=sol.mesh.breaks, intervals=np.array(sol.mesh.intervals), Y=sol.state)
+        for r in range(rounds):
+            for s in SCHEMES:
+                base[s].append(probe(f, s, 0)["baseline_maxrss_kb"])
+            for c in cases:
+                if f"{c[0]} {c[1]}" in skipped or (r and c in SLOW):
+                    continue
+                runs[c].append(probe(f, *c))
+            loads.append((f"after round {r + 1}", load()))
+        profiles = {s: probe(f, s, 10000, profile=True)["profile"] for s in SCHEMES}
+    loads.append(("end", load()))
+
+    rows = []
+    for (s, N), rs in runs.items():
+        if not rs:
+            rows.append(dict(scheme=s, N=N, skipped=skipped.get(f"{s} {N}")))
+            continue
+        per_it = [x["seconds"] / x["iterations"] for x in rs]
+        t_it = float(np.median(per_it))
+        rows.append(dict(scheme=s, N=N, nodes=rs[0]["nodes"], runs=len(rs),
+                         iterations=[x["iterations"] for x in rs],
+                         converged=all(x["converged"] for x in rs),
+                         seconds=[x["seconds"] for x in rs], s_per_iteration=t_it,
+                         us_per_node_iteration=1e6 * t_it / rs[0]["nodes"],
+                         peak_mb=max(x["maxrss_kb"] for x in rs) / 1024.0,
+                         baseline_mb=float(np.median(base[s])) / 1024.0))
+    summary = {}
+    for s in SCHEMES:
+        r3 = next(r for r in rows if r["scheme"] == s and r["N"] == 1000)
+        r5 = next(r for r in rows if r["scheme"] == s and r["N"] == 100000)
+        if "us_per_node_iteration" in r5:
+            ratio = r5["us_per_node_iteration"] / r3["us_per_node_iteration"]
+            summary[s] = dict(us_per_node_iteration_1e3=r3["us_per_node_iteration"],
+                              us_per_node_iteration_1e5=r5["us_per_node_iteration"],
+                              ratio_1e5_over_1e3=ratio, ratio_goal_met=ratio <= GOAL_RATIO,
+                              peak_mb_1e5=r5["peak_mb"], peak_above_baseline_mb_1e5=
+                              r5["peak_mb"] - r5["baseline_mb"],
+                              kb_per_node_1e5=1024 * (r5["peak_mb"] - r5["baseline_mb"]) /
+                              r5["nodes"], peak_goal_met=r5["peak_mb"] < GOAL_MB)
+        else:
+            summary[s] = dict(us_per_node_iteration_1e3=r3["us_per_node_iteration"],
+                              skipped_1e5=r5.get("skipped"))
+
+    print(f"one Newton solve at chi=1000 (paper's rod) from an interpolated converged state; "
+          f"fresh process per run, medians of up to {rounds} rounds")
+    print(f"{'scheme':>7} {'N':>7} {'its':>6} {'s/iter':>9} {'us/node/it':>10} {'peak MB':>8} "
+          f"{'base MB':>8} {'runs':>4}")
+    for r in rows:
+        if "skipped" in r:
+            print(f"{r['scheme']:>7} {r['N']:>7}  {r['skipped']}")
+            continue
+        its = ",".join(map(str, sorted(set(r["iterations"]))))
+        print(f"{r['scheme']:>7} {r['N']:>7} {its:>6} {r['s_per_iteration']:9.4f} "
+              f"{r['us_per_node_iteration']:10.2f} {r['peak_mb']:8.0f} {r['baseline_mb']:8.0f} "
+              f"{r['runs']:>4}")
+    print(f"\nper node per iteration, 1e5 vs 1e3 (goal <= {GOAL_RATIO}x); peak at 1e5 "
+          f"(goal < {GOAL_MB:.0f} MB)")
+    for s, v in summary.items():
+        if "ratio_1e5_over_1e3" in v:
+            print(f"{s:>7}: {v['us_per_node_iteration_1e3']:.2f} -> "
+                  f"{v['us_per_node_iteration_1e5']:.2f} us ({v['ratio_1e5_over_1e3']:.2f}x, "
+                  f"{'met' if v['ratio_goal_met'] else 'NOT met'}); peak {v['peak_mb_1e5']:.0f} MB "
+                  f"({v['kb_per_node_1e5']:.1f} kB/node above the baseline; "
+                  f"{'met' if v['peak_goal_met'] else 'NOT met'})")
+        else:
+            print(f"{s:>7}: {v['us_per_node_iteration_1e3']:.2f} us at 1e3; 1e5 "
+                  f"{v['skipped_1e5']}")
+    print("\nshare of one solve at N=1e4 (cProfile, own time):")
+    for s, pr in profiles.items():
+        print(f"{s:>7}: " + ", ".join(f"{name} {100 * x:.0f}%" for name, x in pr[:4]))
+    print("machine load: " + ", ".join(f"{n} {v[0]}" for n, v in loads))
+    rec = dict(quick=args.quick, date=time.strftime("%Y-%m-%d %H:%M"),
+               machine=dict(cpus=os.cpu_count(), python=platform.python_version()),
+               problem="paper's rod, chi=1000, alpha=87 deg, l1=2/3, G=6.79; Newton from the "
+                       "gauss3 200-node solution interpolated", rows=rows, summary=summary,
+               profile_1e4=profiles, goals=dict(ratio=GOAL_RATIO, peak_mb=GOAL_MB),
+               load=loads, rounds=rounds, wall_s=time.perf_counter() - t_all)
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(json.dumps(rec, indent=1, default=float))
+    print(f"wrote {OUT} ({time.perf_counter() - t_all:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
