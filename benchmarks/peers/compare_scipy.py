@@ -8,6 +8,9 @@ connected (extended) branch at chi = 5000 for alpha = 90 deg, G = 0
 
 Reference: our box scheme on the 1600-node mesh `rod_mesh(p, 1600)` and on
 its `refined(2)`, Richardson-extrapolated (fine + (fine - coarse) / 3).
+It differs from the 3200/6400 extrapolation by 1e-14 (z_end) and 7e-13
+(twist_held) at chi = 1000 and by 2e-13 and 8e-12 at chi = 5000: peer
+differences of that size are the reference's.
 
 Peer: `trace_peer` from chi = 1e-2 with 4 requested values per decade, at
 solve_bvp tol = 1e-4, 1e-6, 1e-8 (bc_tol = tol); and tol = 1e-10 as one
@@ -16,8 +19,9 @@ more solve_peer call from the end of the 1e-8 trace (a whole trace at
 5000, so this is what a user would do).  For each: z_end,
 twist_held, their differences from the reference, the final mesh size, the
 number of solve_bvp calls, the wall time of the whole trace and of its last
-call (for the polished rows, trace_wall includes the 1e-8 trace).  Our `solve(p, nodes=N)` (which also continues from chi = 1e-2) is
-timed the same way, N = 1600 and 3200.  Times are medians over the repeats
+call (for the polished rows, trace_wall includes the 1e-8 trace).  Our
+`solve(p, nodes=N)` (which also continues from chi = 1e-2) is timed the
+same way, N = 1600 and 3200.  Times are medians over the repeats
 (the machine is shared); kernels are compiled before timing.
 
 Run:  python benchmarks/peers/compare_scipy.py [--repeats 3] [--tols 1e-4,1e-6,1e-8]
@@ -104,7 +108,8 @@ def main(argv=None):
         c = CASES[name]
         p = RodParameters(chi=c["chi"], alpha=np.radians(c["alpha"]), l1=2 / 3, G=c["G"])
         ref, ours = reference(p, args.repeats)
-        print(f"{name}: reference z_end = {ref['z_end']:.12f}, twist_held = {ref['twist_held']:.12f}")
+        print(f"{name}: reference z_end = {ref['z_end']:.12f}, "
+              f"twist_held = {ref['twist_held']:.12f}")
         for n, o in ours.items():
             print(f"  ours  N={n:>5}  dz = {o['dz']:+.2e}  dtwist = {o['dtwist']:+.2e}  "
                   f"wall {o['wall']:.2f} s")

@@ -414,7 +414,9 @@ def trace_peer(params, chi_values, tol=1e-6, max_nodes=MAX_NODES, bc_tol=None,
 def geometric_chi(chi_max, chi_min=1e-2, per_decade=4):
     """Geometric chi values from chi_min to chi_max (both included)."""
     k = max(1, int(math.ceil(per_decade * math.log10(chi_max / chi_min))))
-    return list(chi_min * (chi_max / chi_min) ** (np.arange(k + 1) / k))
+    chi = chi_min * (chi_max / chi_min) ** (np.arange(k + 1) / k)
+    chi[0], chi[-1] = chi_min, chi_max
+    return [float(c) for c in chi]
 
 
 __all__ = ["rest_guess", "solve_peer", "trace_peer", "geometric_chi", "PeerResult",
