@@ -9,13 +9,14 @@ bench_*.py found runs after them); stress.py is a stress test, not a
 benchmark, and is not run.  Each prints its own summary, streamed here as
 it runs; at the end a table of exit codes and wall times, and the total.
 
-Budget: 10 minutes in all on the 2-core machine.  The full runs take about
-27 minutes together (linear_solve 4, terms 0.5, trace 4, phase 6,
-work_precision 8, trace_accuracy 3, scaling 2 minutes, measured under
-load), so by default every script runs with --quick except bench_terms,
-whose full run is short (MODES below); about 8 minutes in all.  --full runs
-them all in full mode.  Results go to benchmarks/results/ as usual (quick
-results overwrite full ones).
+Budget: 10 minutes in all on the 2-core shared machine.  All seven in full
+mode took 675 s (linear_solve 130, terms 14, trace 72, phase 80,
+work_precision 136, trace_accuracy 123, scaling 120 s; load about 2), and
+about twice that under a load of 4, so by default every script runs with
+--quick except bench_terms and bench_phase, whose full runs cost about as
+much as their quick ones (MODES below): 295 s measured with only terms in
+full mode.  --full runs them all in full mode.  Results go to
+benchmarks/results/ as usual (quick results overwrite full ones).
 """
 import argparse
 import os
@@ -31,6 +32,7 @@ SCRIPTS = ["bench_linear_solve", "bench_terms", "bench_trace", "bench_phase",
 # the flags each script gets by default: full ([]) where that fits the budget
 MODES = {name: ["--quick"] for name in SCRIPTS}
 MODES["bench_terms"] = []
+MODES["bench_phase"] = []
 BUDGET_S = 600.0
 
 

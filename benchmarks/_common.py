@@ -12,7 +12,6 @@ import math
 import os
 import statistics
 import sys
-import time
 
 import numpy as np
 
@@ -114,8 +113,3 @@ def peer_guess(mesh, Y, l1, t):
         G[15 + k] = np.interp(1.0 - (1.0 - l1) * t, s[free], Y[free, k])
     return G
 
-
-def timed(fn, *a, **k):
-    t0 = time.perf_counter()
-    out = fn(*a, **k)
-    return time.perf_counter() - t0, out

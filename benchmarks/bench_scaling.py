@@ -8,9 +8,10 @@ Reported: time / iterations, and that per node; the ratio of the per-node
 time at 1e5 to that at 1e3 (goal: within 1.5x); peak memory.
 
 Every run is a fresh subprocess (the numba cache already filled; a small
-solve of the same scheme first loads the kernels, untimed), which reports
-its resource.getrusage(RUSAGE_SELF).ru_maxrss: the peak resident memory of
-the whole process.  The baseline is the same process without the measured
+solve of the same scheme first loads the kernels, untimed; the measured
+solve is repeated 3 times in the process below 1e5 nodes, median, and done
+once at 1e5), which reports its resource.getrusage(RUSAGE_SELF).ru_maxrss:
+the peak resident memory of the whole process.  The baseline is the same process without the measured
 solve (imports, the 200-node state and the small warm-up solve).  Rounds:
 every round runs every case once (interleaved, same load), medians; the
 gauss2 and gauss3 solves at 1e5 take tens of seconds and run in the first
@@ -68,16 +69,20 @@ if N:
         import cProfile, pstats
         pr = cProfile.Profile()
         pr.enable()
-    t = time.perf_counter()
-    r = solve_at(p, mesh, Y0, scheme)
-    dt = time.perf_counter() - t
+    times = []
+    for _ in range(1 if profile or N >= 100000 else 3):
+        t = time.perf_counter()
+        r = solve_at(p, mesh, Y0, scheme)
+        times.append(time.perf_counter() - t)
+    dt = float(np.median(times))
     if profile:
         pr.disable()
         st = pstats.Stats(pr)
         import os
         out["profile"] = sorted(((f"{os.path.basename(k[0])}:{k[2]}", v[2] / dt)
                                  for k, v in st.stats.items()), key=lambda x: -x[1])[:6]
-    out.update(nodes=mesh.nodes, seconds=dt, iterations=r.iterations, converged=r.converged,
+    out.update(nodes=mesh.nodes, seconds=dt, first_seconds=times[0], iterations=r.iterations,
+               converged=r.converged,
                maxrss_kb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 print(json.dumps(out))
 """

@@ -199,7 +199,8 @@ def main():
     for name, a in AUTO.items():
         chosen[f"vs AUTO {name}"] = smallest(a["want"])
     settings = {}
-    for c in list(chosen.values()) + others:
+    order = {"gauss3": 0, "gauss2": 1, "box": 2}
+    for c in sorted(list(chosen.values()) + others, key=lambda c: (order[c["scheme"]], c["N"])):
         settings.setdefault((c["scheme"], c["N"]), c)
 
     chis = sorted(set(float(c) for c in geometric_chi(CHI_MAX, CHI_MIN, per_decade=2))
@@ -322,7 +323,8 @@ def main():
                peer_chi_values=chis, summary=summary,
                auto=dict(figures=AUTO, steps=AUTO_STEPS, newton_iterations=AUTO_NEWTON),
                load=loads, rounds=rounds, blas_threads=threads,
-               openblas_num_threads=os.environ.get("OPENBLAS_NUM_THREADS"), wall_s=time.perf_counter() - t_all)
+               openblas_num_threads=os.environ.get("OPENBLAS_NUM_THREADS"),
+               wall_s=time.perf_counter() - t_all)
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(rec, indent=1, default=float))
     print(f"wrote {OUT} ({time.perf_counter() - t_all:.0f} s)")
