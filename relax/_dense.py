@@ -49,3 +49,33 @@ def _lu_solve(W, piv, x):
         for q in range(i + 1, m):
             acc -= W[i, q] * x[q]
         x[i] = acc / W[i, i]
+
+
+@njit(cache=True)
+def _lu_solve_many(W, piv, X):
+    """Solve W Z = X in place for the columns of X (m x r), with the
+    factors of `_lu`; the inner loops run along the r right-hand sides."""
+    m = W.shape[0]
+    r = X.shape[1]
+    for c in range(m):
+        p = piv[c]
+        if p != c:
+            for k in range(r):
+                tmp = X[c, k]
+                X[c, k] = X[p, k]
+                X[p, k] = tmp
+    for i in range(1, m):
+        for q in range(i):
+            l = W[i, q]
+            if l != 0.0:
+                for k in range(r):
+                    X[i, k] -= l * X[q, k]
+    for i in range(m - 1, -1, -1):
+        for q in range(i + 1, m):
+            u = W[i, q]
+            if u != 0.0:
+                for k in range(r):
+                    X[i, k] -= u * X[q, k]
+        inv = 1.0 / W[i, i]
+        for k in range(r):
+            X[i, k] *= inv

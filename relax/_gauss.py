@@ -13,7 +13,7 @@ one block row of the staircase, like a box interval.
 import numpy as np
 from numba import njit
 
-from ._dense import _lu, _lu_solve
+from ._dense import _lu, _lu_solve, _lu_solve_many
 
 
 @njit(cache=True)
@@ -87,7 +87,7 @@ def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv):
     the chord steps of later calls."""
     M1, s, n = F.shape
     m = s * n
-    X = np.empty(m)
+    X = np.empty((m, n))
     for j in range(M1):
         if not active[j]:
             continue
@@ -108,16 +108,17 @@ def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv):
                 T[j, r, q] = 0.0
             S[j, r, r] = -1.0
             T[j, r, r] = 1.0
-        for q in range(n):
-            # column q of W^-1 (1 x e_q): the stages' response to y_j
-            for i in range(s):
-                for r in range(n):
-                    X[i * n + r] = 1.0 if r == q else 0.0
-            _lu_solve(W, piv[j], X)
+        # X = W^-1 (1 x I): the stages' response to y_j, all n columns at once
+        for i in range(s):
             for r in range(n):
+                for q in range(n):
+                    X[i * n + r, q] = 1.0 if r == q else 0.0
+        _lu_solve_many(W, piv[j], X)
+        for r in range(n):
+            for q in range(n):
                 acc = 0.0
                 for i in range(s):
                     bi = b[i]
                     for t in range(n):
-                        acc += bi * J[j, i, r, t] * X[i * n + t]
+                        acc += bi * J[j, i, r, t] * X[i * n + t, q]
                 S[j, r, q] -= hj * acc
