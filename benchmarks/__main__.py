@@ -14,8 +14,7 @@ mode took 675 s (linear_solve 130, terms 14, trace 72, phase 80,
 work_precision 136, trace_accuracy 123, scaling 120 s; load about 2), and
 about twice that under a load of 4, so by default every script runs with
 --quick except bench_terms and bench_phase, whose full runs cost about as
-much as their quick ones (MODES below): 295 s measured with only terms in
-full mode.  --full runs them all in full mode.  Results go to
+much as their quick ones (MODES below): 284 s measured (load about 1.3).  --full runs them all in full mode.  Results go to
 benchmarks/results/ as usual (quick results overwrite full ones).
 """
 import argparse

@@ -38,8 +38,14 @@ def _weights(N, theta):
     return theta * theta / N
 
 
+def _vdot(x, y):
+    # einsum's own loop, not BLAS: a threaded BLAS dot on a loaded 2-core
+    # machine was measured up to 7x slower than the whole corrector step
+    return float(np.einsum("i,i->", x, y))
+
+
 def _dot(a, b, w):
-    return w * float(a[0].ravel() @ b[0].ravel()) + float(a[1] @ b[1])
+    return w * _vdot(a[0].ravel(), b[0].ravel()) + _vdot(a[1], b[1])
 
 
 def _normalize(t, w):
@@ -104,7 +110,7 @@ def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
                 return None
         rhs[:N] = -R
         rhs[N:N + k - 1] = -g
-        rhs[N + k - 1] = -(float(C[k - 1] @ Y.ravel()) + float(row[1] @ lam) - target)
+        rhs[N + k - 1] = -(_vdot(C[k - 1], Y.ravel()) + _vdot(row[1], lam) - target)
         d = lu.solve(rhs)
         dY = d[:N].reshape(shape)
         dl = d[N:]

@@ -398,7 +398,9 @@ def trace_peer(params, chi_values, tol=1e-6, max_nodes=MAX_NODES, bc_tol=None,
             wall += res.wall
             if res.success:
                 prev, halvings = res, 0
-                step *= 1.5
+                # grow, but never beyond a decade: clipped steps would
+                # otherwise grow without bound (and overflow exp)
+                step = min(1.5 * step, math.log(10.0))
             else:
                 halvings += 1
                 step = 0.5 * min(step, math.log(trial / chi))
