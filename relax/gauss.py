@@ -11,7 +11,7 @@ is the one-stage Gauss method).
 import numpy as np
 
 from . import _gauss
-from .problem import ends_and_interfaces, nodes_at
+from .problem import System, ends_and_interfaces, nodes_at
 
 TABLEAUS = {}
 
@@ -37,7 +37,7 @@ class StageError(RuntimeError):
     """The stage equations of an interval did not converge."""
 
 
-class GaussSystem:
+class GaussSystem(System):
     """The s-stage Gauss collocation scheme of a `BVProblem` on a `Mesh`.
 
     Residual rows come in staircase order, as for `BoxSystem`.
@@ -63,10 +63,6 @@ class GaussSystem:
         self._Wlu = np.empty((M - 1, s * n, s * n))
         self._piv = np.empty((M - 1, s * n), np.int64)
         self._have_lu = False
-
-    @property
-    def size(self):
-        return self.n * self.M
 
     def _eval(self, sp, Ys, p, want_jac):
         s = self.stages
@@ -125,11 +121,3 @@ class GaussSystem:
                            want_jac, self._Wlu, self._piv)
         ends_and_interfaces(pb, self.mesh, Y, p, R, Lb, S, T, Rb, want_jac)
         return R, Lb, S, T, Rb
-
-    def residual(self, Y, p):
-        """Residual vector (n*M,) in staircase row order."""
-        return self._fill(np.ascontiguousarray(Y, dtype=float), p, False)[0]
-
-    def linearize(self, Y, p):
-        """Residual and staircase blocks ``(R, Lb, S, T, Rb)``."""
-        return self._fill(np.ascontiguousarray(Y, dtype=float), p, True)

@@ -72,7 +72,24 @@ def ends_and_interfaces(problem, mesh, Y, p, R, Lb, S, T, Rb, want_jac):
             problem.interface(i, Y[j], Y[j + 1], p, E[j], dummy, dummy, False)
 
 
-class BoxSystem:
+class System:
+    """What every discretization offers the engine: `residual` and
+    `linearize` of the node values, assembled by its `_fill`."""
+
+    @property
+    def size(self):
+        return self.n * self.M
+
+    def residual(self, Y, p):
+        """Residual vector (n*M,) in staircase row order."""
+        return self._fill(np.ascontiguousarray(Y, dtype=float), p, False)[0]
+
+    def linearize(self, Y, p):
+        """Residual and staircase blocks ``(R, Lb, S, T, Rb)``."""
+        return self._fill(np.ascontiguousarray(Y, dtype=float), p, True)
+
+
+class BoxSystem(System):
     """The box (implicit midpoint) scheme of a `BVProblem` on a `Mesh`.
 
     Residual rows come in staircase order: n_left left conditions, n rows per
@@ -92,10 +109,6 @@ class BoxSystem:
         self._J = np.empty((M - 1, n, n))
         self._noJ = np.empty((0, n, n))
 
-    @property
-    def size(self):
-        return self.n * self.M
-
     def _fill(self, Y, p, want_jac):
         pb, nl, n, M = self.problem, self.n_left, self.n, self.M
         R = np.empty(n * M)
@@ -114,14 +127,6 @@ class BoxSystem:
         _box.box_pairs(h, Y, self._f, J, E, S, T, want_jac)
         ends_and_interfaces(pb, self.mesh, Y, p, R, Lb, S, T, Rb, want_jac)
         return R, Lb, S, T, Rb
-
-    def residual(self, Y, p):
-        """Residual vector (n*M,) in staircase row order."""
-        return self._fill(np.ascontiguousarray(Y, dtype=float), p, False)[0]
-
-    def linearize(self, Y, p):
-        """Residual and staircase blocks ``(R, Lb, S, T, Rb)``."""
-        return self._fill(np.ascontiguousarray(Y, dtype=float), p, True)
 
 
 SCHEMES = ("box", "gauss2", "gauss3")
