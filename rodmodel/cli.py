@@ -213,6 +213,11 @@ def _check_outputs(args):
 
 def _cmd_trace(args):
     params = _parameters(args)
+    if not args.chi_min > 0:
+        raise ValueError(f"--chi-min = {args.chi_min:g} is out of range: allowed > 0")
+    if not args.chi_max > args.chi_min:
+        raise ValueError(f"--chi-max = {args.chi_max:g} is out of range: allowed "
+                         f"--chi-max > --chi-min = {args.chi_min:g}")
     _check_outputs(args)
     run_trace(params, args, args.output, args.plot)
     print(f"wrote {args.output}" + (f" and {args.plot}" if args.plot else ""))

@@ -80,8 +80,8 @@ def test_plot_rejects_bad_files(tmp_path, capsys, content):
 
 
 @pytest.mark.parametrize("extra,name", [
-    (["--chi-max", "1e-3"], "chi_max"),
-    (["--chi-min", "0"], "chi_min"),
+    (["--chi-max", "1e-3"], "--chi-max"),
+    (["--chi-min", "0"], "--chi-min"),
     (["--chi-max", "nan"], "--chi-max"),
     (["--profile-stride", "-1"], "--profile-stride"),
 ])
