@@ -250,7 +250,7 @@ def run_phase(params, args, out, plot=None):
     _Signals.check()
     result = phase(params, alpha_min=math.radians(args.alpha_min),
                    alpha_max=math.radians(args.alpha_max), chi_max=args.chi_max,
-                   nodes=args.nodes, jobs=args.jobs)
+                   nodes=args.nodes, jobs=args.jobs, progress=lambda v: _Signals.check())
     _Signals.check()
     write_phase(out, result)
     for c in result.fold_curves:

@@ -59,7 +59,7 @@ def fold_problem(params, mesh, first="alpha"):
 
 
 def fold_curve(params, mesh, fold, first="alpha", first_bounds=(0.0, math.pi),
-               chi_bounds=(10.0, 1e4), options=None, name="fold_curve_0"):
+               chi_bounds=(10.0, 1e4), options=None, name="fold_curve_0", progress=None):
     """Continue the fold `fold` (of a trace in chi at fixed `first`) in
     (first, chi) both ways to the bounds; one curve through any cusp."""
     fp = fold_problem(params, mesh, first)
@@ -74,7 +74,8 @@ def fold_curve(params, mesh, fold, first="alpha", first_bounds=(0.0, math.pi),
     for direction in (-1, 1):
         fp.ell = FoldProblem.start(fold.state, fold.tangent[0])[1]
         halves.append(continuation(fp, Z0, lam0, opts, direction=direction, observe=obs,
-                                   profile_stride=1, name=f"{name}{direction:+d}"))
+                                   profile_stride=1, name=f"{name}{direction:+d}",
+                                   progress=progress))
     back, ahead = halves
     value = np.array(back.value[::-1] + ahead.value[1:])
     z = np.array(back.values["z_end"][::-1] + ahead.values["z_end"][1:])
@@ -178,9 +179,12 @@ class PhaseResult:
 
 def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_max=1e4,
           nodes=DEFAULT_PHASE_NODES, sweeps=DEFAULT_SWEEPS, jobs=1, seed_alpha=math.pi / 2,
-          chi_floor=10.0, mesh=None):
+          chi_floor=10.0, mesh=None, progress=None):
     """Fold curves, cusp and alpha sweeps of the rod `params` (its alpha and
     chi are ignored).
+
+    `progress(value)` is called after every point of the seed trace and of
+    the fold curves (True stops them).
 
     Returns
     -------
@@ -201,7 +205,8 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     futures = [pool.submit(_sweep_job, a) for a in jobs_args] if pool else None
     try:
         seed = trace(params.replace(alpha=seed_alpha), chi_max, nodes=nodes, mesh=mesh,
-                     scheme="box")
+                     scheme="box", progress=(lambda phase, v: progress(v)) if progress
+                     else None)
         folds = [f for b in seed.branches for f in b.branch.folds if f.located]
         curves = []
         for f in folds:
@@ -212,7 +217,7 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
             curves.append(fold_curve(params.replace(alpha=seed_alpha), mesh, f,
                                      first_bounds=(alpha_min, alpha_max),
                                      chi_bounds=(chi_floor, chi_max),
-                                     name=f"fold_curve_{len(curves)}"))
+                                     name=f"fold_curve_{len(curves)}", progress=progress))
         if not folds:
             notes.append(f"no fold at alpha = {math.degrees(seed_alpha):g} deg up to "
                          f"chi = {chi_max:g}: no fold curve")

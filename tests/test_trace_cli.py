@@ -195,3 +195,16 @@ def test_uncreatable_numba_cache_dir_is_harmless():
     r = subprocess.run([sys.executable, "-m", "rodmodel.cli", "solve", "--chi", "10",
                         "--nodes", "20"], env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+
+
+def test_interrupted_phase_leaves_no_file(tmp_path):
+    out = tmp_path / "p.h5"
+    out.write_bytes(b"previous result")
+    cmd = [sys.executable, "-m", "rodmodel.cli", "phase", "--nodes", "200", "-o", str(out)]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
+    time.sleep(2.5)
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=60)
+    assert proc.returncode == 130
+    assert out.read_bytes() == b"previous result"
+    assert os.listdir(tmp_path) == ["p.h5"]
