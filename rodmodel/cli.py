@@ -277,7 +277,6 @@ def run_phase(params, args, out, plot=None):
 
 
 def _cmd_phase(args):
-    from .parameters import RodParameters
     if not 0 <= args.alpha_min < args.alpha_max <= 180:
         raise ValueError(f"--alpha-min {args.alpha_min:g}, --alpha-max {args.alpha_max:g}: "
                          "allowed 0 <= alpha-min < alpha-max <= 180 degrees")

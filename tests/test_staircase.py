@@ -4,7 +4,7 @@ import pytest
 from scipy.sparse.linalg import spsolve
 
 from relax import SingularMatrixError, StaircaseLU, staircase_to_sparse
-from rodmodel import RodParameters, rod_system, solve
+from rodmodel import rod_system, solve
 
 
 def random_staircase(rng, n, nl, M, k):

@@ -14,7 +14,7 @@ if ROOT not in sys.path:
 
 from benchmarks.stress import REASONS, run_one  # noqa: E402
 from relax import newton  # noqa: E402
-from rodmodel import RodParameters, rest_state, rod_mesh, rod_system, solve  # noqa: E402
+from rodmodel import RodParameters, rod_system, solve  # noqa: E402
 
 CASES = [
     (1, 0.05, -5.0, 0.5, 1.0, 1e4, 100),
