@@ -43,7 +43,7 @@ not been filled yet (left-over rows enter a panel with zeros there).
 import numpy as np
 from numba import njit
 
-from ._dense import _lu
+from ._dense import _lu, _lu_solve
 
 OK = 0
 SINGULAR_PANEL = 1
@@ -338,22 +338,9 @@ def staircase_solve(ntup, nltup, ktup, LU, U, piv, Wc, Fm, rp, cp, b):
         z[nl + i] = b[rb0 + i]
     for i in range(k):
         z[n + i] = g[i]
-    for q in range(m):
-        p = rp[q]
-        if p != q:
-            tmp = z[q]
-            z[q] = z[p]
-            z[p] = tmp
-    for i in range(1, m):
-        acc = z[i]
-        for q in range(i):
-            acc -= Fm[i, q] * z[q]
-        z[i] = acc
-    for q in range(m - 1, -1, -1):
-        acc = z[q]
-        for t in range(q + 1, m):
-            acc -= Fm[q, t] * z[t]
-        z[q] = acc / Fm[q, q]
+    # row exchanges and both triangles as for any dense LU; then the column
+    # exchanges of the complete pivoting, undone in reverse
+    _lu_solve(Fm, rp, z)
     for q in range(m - 1, -1, -1):
         p = cp[q]
         if p != q:
