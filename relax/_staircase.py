@@ -55,16 +55,19 @@ def dims(n, n_left, k):
     return (0,) * n, (0,) * n_left, (0,) * k
 
 
-def allocate(n, n_left, k, pairs):
-    """Output arrays of `staircase_factor` for a given size (reusable)."""
-    P = n_left + n
-    return (np.empty((pairs, P, n)), np.empty((pairs, n, n + k)),
+def allocate(n, n_left, k, pairs, blocks=True):
+    """Output arrays of `staircase_factor` for a given size (reusable):
+    FS, FT (None without `blocks`: the factors then overwrite S and T),
+    Lx, Ub, piv, Wc."""
+    FS = np.empty((pairs, n, n)) if blocks else None
+    FT = np.empty((pairs, n, n)) if blocks else None
+    return (FS, FT, np.empty((pairs, n_left, n)), np.empty((pairs, n, k)),
             np.empty((pairs, n), np.int64), np.zeros((pairs, k, n)))
 
 
 @njit(cache=True)
-def staircase_factor(ntup, nltup, ktup, Lb, S, T, Rb, B, C, D, LU, U, piv, Wc):
-    """Factor the bordered staircase matrix in place of LU, U, piv, Wc.
+def staircase_factor(ntup, nltup, ktup, Lb, S, T, Rb, B, C, D, FS, FT, Lx, Ub, piv, Wc):
+    """Factor the bordered staircase matrix into FS, FT, Lx, Ub, piv, Wc.
 
     Parameters
     ----------
@@ -75,9 +78,14 @@ def staircase_factor(ntup, nltup, ktup, Lb, S, T, Rb, B, C, D, LU, U, piv, Wc):
     B : (n*M, k) border columns, rows in the order of the picture.
     C : (k, n*M) border rows, columns node by node.
     D : (k, k) corner.
-    LU : (M-1, n_l + n, n) written: upper triangle of the first n rows is
-        U_jj, below the diagonal the multipliers.
-    U : (M-1, n, n + k) written: pivot rows' coupling to y_{j+1} and border.
+    FS : (M-1, n, n) written: the pivot rows' part in y_j, upper triangle
+        U_jj and, below the diagonal, the multipliers among them.
+    FT : (M-1, n, n) written: the pivot rows' coupling to y_{j+1}.
+        FS and FT may be S and T themselves: pair j is read before its
+        factors are written, so the factorization can overwrite the blocks
+        and a large system needs no second copy of them.
+    Lx : (M-1, n_l, n) written: multipliers of the rows carried on.
+    Ub : (M-1, n, k) written: the pivot rows' border part.
     piv : (M-1, n) written: row exchanged with row c of panel j.
     Wc : (M-1, k, n) written: multipliers reducing the border rows, C_j U_jj^-1.
 
@@ -168,12 +176,15 @@ def staircase_factor(ntup, nltup, ktup, Lb, S, T, Rb, B, C, D, LU, U, piv, Wc):
                             panel[r, n + q] -= l * panel[c, n + q]
                     for q in range(k):
                         panel[r, 2 * n + q] -= l * panel[c, 2 * n + q]
-        for i in range(P):
-            for q in range(n):
-                LU[j, i, q] = panel[i, q]
         for i in range(n):
-            for q in range(n + k):
-                U[j, i, q] = panel[i, n + q]
+            for q in range(n):
+                FS[j, i, q] = panel[i, q]
+                FT[j, i, q] = panel[i, n + q]
+            for q in range(k):
+                Ub[j, i, q] = panel[i, 2 * n + q]
+        for i in range(nl):
+            for q in range(n):
+                Lx[j, i, q] = panel[n + i, q]
         for i in range(nl):
             for q in range(n + k):
                 left[i, q] = panel[n + i, n + q]
@@ -284,7 +295,7 @@ def _dense_slogdet(A, sign, logabsdet):
 
 
 @njit(cache=True)
-def staircase_solve(ntup, nltup, ktup, LU, U, piv, Wc, Fm, rp, cp, b):
+def staircase_solve(ntup, nltup, ktup, FS, FT, Lx, Ub, piv, Wc, Fm, rp, cp, b):
     """Solve with the factors of `staircase_factor`, one right-hand side.
 
     b : (n*M + k,) rows in the order of the picture (border rows last).
@@ -293,7 +304,7 @@ def staircase_solve(ntup, nltup, ktup, LU, U, piv, Wc, Fm, rp, cp, b):
     n = len(ntup)
     nl = len(nltup)
     k = len(ktup)
-    M1 = LU.shape[0]
+    M1 = FS.shape[0]
     P = nl + n
     N = n * (M1 + 1)
     r = np.empty((M1, n))
@@ -308,18 +319,23 @@ def staircase_solve(ntup, nltup, ktup, LU, U, piv, Wc, Fm, rp, cp, b):
         for i in range(n):
             work[nl + i] = b[r0 + i]
         # rows were exchanged whole in the factorization (P A = L U), so all
-        # exchanges come first; then L by rows, contiguous in LU[j, i, :]
+        # exchanges come first; then L by rows, contiguous in FS[j, i, :] and Lx[j, i, :]
         for q in range(n):
             p = piv[j, q]
             if p != q:
                 tmp = work[q]
                 work[q] = work[p]
                 work[p] = tmp
-        for i in range(1, P):
+        for i in range(1, n):
             acc = work[i]
-            for q in range(min(i, n)):
-                acc -= LU[j, i, q] * work[q]
+            for q in range(i):
+                acc -= FS[j, i, q] * work[q]
             work[i] = acc
+        for i in range(nl):
+            acc = work[n + i]
+            for q in range(n):
+                acc -= Lx[j, i, q] * work[q]
+            work[n + i] = acc
         for i in range(n):
             r[j, i] = work[i]
         for i in range(k):
@@ -358,10 +374,10 @@ def staircase_solve(ntup, nltup, ktup, LU, U, piv, Wc, Fm, rp, cp, b):
         for i in range(n - 1, -1, -1):
             acc = r[j, i]
             for t in range(n):
-                acc -= U[j, i, t] * x[x1 + t]
+                acc -= FT[j, i, t] * x[x1 + t]
             for t in range(k):
-                acc -= U[j, i, n + t] * x[N + t]
+                acc -= Ub[j, i, t] * x[N + t]
             for t in range(i + 1, n):
-                acc -= LU[j, i, t] * x[x0 + t]
-            x[x0 + i] = acc / LU[j, i, i]
+                acc -= FS[j, i, t] * x[x0 + t]
+            x[x0 + i] = acc / FS[j, i, i]
     return x

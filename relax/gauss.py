@@ -37,13 +37,22 @@ class StageError(RuntimeError):
     """The stage equations of an interval did not converge."""
 
 
+# Intervals handled per kernel call: bounds the stage Jacobians (s n^2 per
+# interval) and W's ((s n)^2) held at once, whatever the mesh size.
+CHUNK = 512
+# W stays factored between calls (for chord steps) only while it fits here;
+# beyond, each call factors it afresh per chunk.
+W_CACHE_BYTES = 64 * 2 ** 20
+
+
 class GaussSystem(System):
     """The s-stage Gauss collocation scheme of a `BVProblem` on a `Mesh`.
 
     Residual rows come in staircase order, as for `BoxSystem`.
     """
 
-    def __init__(self, problem, mesh, stages=3, stage_tol=1e-14, max_stage_iter=25):
+    def __init__(self, problem, mesh, stages=3, stage_tol=1e-14, max_stage_iter=25,
+                 chunk=CHUNK):
         self.problem = problem
         self.mesh = mesh
         self.stages = int(stages)
@@ -55,53 +64,61 @@ class GaussSystem(System):
         self.stage_tol = stage_tol
         self.max_stage_iter = max_stage_iter
         s = self.stages
+        sn = s * n
+        self.chunk = int(max(1, min(chunk, M - 1)))
+        C = self.chunk
         self._sp = np.empty((M - 1, s))
-        self._F = np.empty((M - 1, s, n))
-        self._J = np.empty((M - 1, s, n, n))
+        self._F = np.empty((C, s, n))
+        self._J = np.empty((C, s, n, n))
         self._Ys = None
         self._Ykey = None
-        self._Wlu = np.empty((M - 1, s * n, s * n))
-        self._piv = np.empty((M - 1, s * n), np.int64)
+        self._cache_w = (M - 1) * sn * sn * 8 <= W_CACHE_BYTES
+        W = M - 1 if self._cache_w else C
+        self._Wlu = np.empty((W, sn, sn))
+        self._piv = np.empty((W, sn), np.int64)
         self._have_lu = False
 
     def _eval(self, sp, Ys, p, want_jac):
-        s = self.stages
-        m = (self.M - 1) * s
-        F = self._F.reshape(m, self.n)
-        J = self._J.reshape(m, self.n, self.n)
-        self.problem.rhs(sp.reshape(m), Ys.reshape(m, self.n), p, F, J, want_jac)
+        m, n = Ys.shape[0] * self.stages, self.n
+        F = self._F[:Ys.shape[0]]
+        J = self._J[:Ys.shape[0]]
+        self.problem.rhs(sp.reshape(m), Ys.reshape(m, n), p, F.reshape(m, n),
+                         J.reshape(m, n, n), want_jac)
+        return F, J
 
-    def _stages(self, Y, p, h, sp):
-        """Converged stage values for the node values Y."""
-        if self._Ys is None or self._Ys.shape[0] != self.M - 1:
-            Ys = Y[:-1, None, :] + self.c[None, :, None] * (Y[1:] - Y[:-1])[:, None, :]
-        else:
+    def _w(self, a, b):
+        if self._cache_w:
+            return self._Wlu[a:b], self._piv[a:b]
+        return self._Wlu[:b - a], self._piv[:b - a]
+
+    def _stages(self, Y, p, h, sp, a, b):
+        """Converged stage values of intervals a..b-1 for the node values Y;
+        W is left factored at (nearly) the converged stages."""
+        Ya = Y[a:b + 1]
+        Ys = self._Ys[a:b]
+        if self._warm:
             # warm start: the last converged stages, shifted with the nodes
-            Ys = self._Ys + (Y[:-1] - self._Ykey)[:, None, :]
-        Ys = np.ascontiguousarray(Ys)
+            Ys += (Ya[:-1] - self._Ykey[a:b])[:, None, :]
+        else:
+            Ys[:] = Ya[:-1, None, :] + self.c[None, :, None] * (Ya[1:] - Ya[:-1])[:, None, :]
+        Wlu, piv = self._w(a, b)
         # chord steps with the W factored at the last converged stages; a
         # fresh factorization only when they contract slowly
-        refactor = not self._have_lu
+        refactor = not (self._have_lu and self._cache_w)
         prev = np.inf
         for _ in range(self.max_stage_iter):
-            self._eval(sp, Ys, p, refactor)
-            worst = _gauss.stage_newton(h, self.active, Y, Ys, self._F, self._J, self.A,
-                                        self._Wlu, self._piv, refactor)
+            F, J = self._eval(sp[a:b], Ys, p, refactor)
+            worst = _gauss.stage_newton(h[a:b], self.active[a:b], Ya, Ys, F, J, self.A,
+                                        Wlu, piv, refactor)
             if not np.isfinite(worst):
-                self._have_lu = False
                 raise StageError("stage equations singular or not finite")
             if worst <= self.stage_tol:
-                break
+                return Ys
             refactor = worst > 0.1 * prev
             prev = worst
-        else:
-            self._have_lu = False
-            raise StageError(f"stage equations did not converge (last correction {worst:.1e})")
-        self._have_lu = True
-        self._Ys, self._Ykey = Ys, Y[:-1].copy()
-        return Ys
+        raise StageError(f"stage equations did not converge (last correction {worst:.1e})")
 
-    def _fill(self, Y, p, want_jac):
+    def _fill(self, Y, p, want_jac, reuse=False):
         pb, nl, n, M = self.problem, self.n_left, self.n, self.M
         s_nodes, h = nodes_at(pb, self.mesh, p)
         _gauss.stage_points(s_nodes, h, self.c, self.active, self._sp)
@@ -109,15 +126,28 @@ class GaussSystem(System):
         E = R[nl:nl + n * (M - 1)].reshape(M - 1, n)
         Lb = np.empty((nl, n))
         Rb = np.empty((n - nl, n))
-        S = np.empty((M - 1, n, n)) if want_jac else np.empty((0, n, n))
-        T = np.empty((M - 1, n, n)) if want_jac else np.empty((0, n, n))
+        S, T = self._blocks(reuse) if want_jac else (np.empty((0, n, n)),) * 2
+        self._warm = self._Ys is not None
+        if not self._warm:
+            self._Ys = np.empty((M - 1, self.stages, n))
+            self._Ykey = np.empty((M - 1, n))
         try:
-            Ys = self._stages(Y, p, h, self._sp)
+            for a in range(0, M - 1, self.chunk):
+                b = min(a + self.chunk, M - 1)
+                Ys = self._stages(Y, p, h, self._sp, a, b)
+                F, J = self._eval(self._sp[a:b], Ys, p, want_jac)
+                Wlu, piv = self._w(a, b)
+                _gauss.gauss_pairs(h[a:b], self.active[a:b], Y[a:b + 1], F, J, self.A, self.b,
+                                   E[a:b], S[a:b], T[a:b], want_jac, Wlu, piv)
         except StageError:
+            self._have_lu = False
+            self._Ys = None
             R[:] = np.nan
-            return R, Lb, np.full((M - 1, n, n), np.nan), np.full((M - 1, n, n), np.nan), Rb
-        self._eval(self._sp, Ys, p, want_jac)
-        _gauss.gauss_pairs(h, self.active, Y, self._F, self._J, self.A, self.b, E, S, T,
-                           want_jac, self._Wlu, self._piv)
+            if want_jac:
+                S[:] = np.nan
+                T[:] = np.nan
+            return R, Lb, S, T, Rb
+        self._have_lu = True
+        self._Ykey[:] = Y[:-1]
         ends_and_interfaces(pb, self.mesh, Y, p, R, Lb, S, T, Rb, want_jac)
         return R, Lb, S, T, Rb

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._memory import small_pages
 from .staircase import SingularMatrixError, StaircaseLU, Workspace
 
 CONVERGED = 0
@@ -69,6 +70,7 @@ def _norm(dY, scale):
     return float(np.sqrt(np.mean((dY / scale) ** 2)))
 
 
+@small_pages
 def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4):
     """Solve ``system.residual(Y, p) = 0`` by damped Newton.
 
@@ -97,7 +99,10 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4):
     Y = np.array(Y0, dtype=float)
     shape = Y.shape
     p = np.ascontiguousarray(p, dtype=float)
-    R, *blocks = system.linearize(Y, p)
+    # the Jacobian is used up by its factorization: Newton asks for the
+    # system's own buffers and factors in place, so a large solve holds one
+    # copy of the blocks (2 n^2 M doubles) and allocates nothing per iteration
+    R, *blocks = system.linearize(Y, p, reuse=True)
     res = [float(np.max(np.abs(R)))]
     corr, damp = [], []
     lam = 1.0
@@ -112,7 +117,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4):
         return done(NOT_FINITE)
     for _ in range(max_iter):
         try:
-            lu = StaircaseLU(*blocks, workspace=ws)
+            lu = StaircaseLU(*blocks, workspace=ws, overwrite=True)
         except SingularMatrixError:
             return done(SINGULAR)
         dY = -lu.solve(R).reshape(shape)
@@ -128,7 +133,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4):
             damp.append(1.0)
             if res[-1] <= ftol * float(np.max(_scale(Y))):
                 return done(CONVERGED)
-            R, *blocks = system.linearize(Y, p)
+            R, *blocks = system.linearize(Y, p, reuse=True)
             continue
         while True:
             Yt = Y + lam * dY
@@ -156,7 +161,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4):
             res.append(float(np.max(np.abs(R))))
             if res[-1] <= ftol * float(np.max(_scale(Y))):
                 return done(CONVERGED)
-        R, *blocks = system.linearize(Y, p)
+        R, *blocks = system.linearize(Y, p, reuse=True)
         res.append(float(np.max(np.abs(R))))
         lam = min(1.0, 4.0 * lam)
     return done(MAX_ITERATIONS)

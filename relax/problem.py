@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _box
+from ._memory import small_pages
 
 
 @dataclass(frozen=True)
@@ -80,13 +81,29 @@ class System:
     def size(self):
         return self.n * self.M
 
+    @small_pages
     def residual(self, Y, p):
         """Residual vector (n*M,) in staircase row order."""
         return self._fill(np.ascontiguousarray(Y, dtype=float), p, False)[0]
 
-    def linearize(self, Y, p):
-        """Residual and staircase blocks ``(R, Lb, S, T, Rb)``."""
-        return self._fill(np.ascontiguousarray(Y, dtype=float), p, True)
+    @small_pages
+    def linearize(self, Y, p, reuse=False):
+        """Residual and staircase blocks ``(R, Lb, S, T, Rb)``.
+
+        With `reuse`, S and T are the system's own buffers, overwritten by
+        the next ``linearize(..., reuse=True)``: for a caller (Newton) that
+        is done with one Jacobian before it asks for the next, and may then
+        factor it in place.  Otherwise they are new arrays.
+        """
+        return self._fill(np.ascontiguousarray(Y, dtype=float), p, True, reuse)
+
+    def _blocks(self, reuse):
+        M, n = self.M, self.n
+        if not reuse:
+            return np.empty((M - 1, n, n)), np.empty((M - 1, n, n))
+        if getattr(self, "_ST", None) is None:
+            self._ST = (np.empty((M - 1, n, n)), np.empty((M - 1, n, n)))
+        return self._ST
 
 
 class BoxSystem(System):
@@ -106,19 +123,19 @@ class BoxSystem(System):
         self._sm = np.empty(M - 1)
         self._Ym = np.empty((M - 1, n))
         self._f = np.empty((M - 1, n))
-        self._J = np.empty((M - 1, n, n))
         self._noJ = np.empty((0, n, n))
 
-    def _fill(self, Y, p, want_jac):
+    def _fill(self, Y, p, want_jac, reuse=False):
         pb, nl, n, M = self.problem, self.n_left, self.n, self.M
         R = np.empty(n * M)
         E = R[nl:nl + n * (M - 1)].reshape(M - 1, n)
         Lb = np.empty((nl, n))
         Rb = np.empty((n - nl, n))
         if want_jac:
-            S = np.empty((M - 1, n, n))
-            T = np.empty((M - 1, n, n))
-            J = self._J
+            # df/dy goes straight into S, which box_pairs turns into S and T
+            # entry by entry: no third array of n^2 per interval
+            S, T = self._blocks(reuse)
+            J = S
         else:
             S = T = J = self._noJ
         s, h = nodes_at(pb, self.mesh, p)

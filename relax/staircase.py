@@ -2,6 +2,7 @@
 import numpy as np
 
 from . import _staircase
+from ._memory import small_pages
 
 
 class SingularMatrixError(np.linalg.LinAlgError):
@@ -38,10 +39,11 @@ class Workspace:
         self._key = None
         self.arrays = None
 
-    def get(self, n, n_left, k, pairs):
-        key = (n, n_left, k, pairs)
+    def get(self, n, n_left, k, pairs, blocks=True):
+        key = (n, n_left, k, pairs, blocks)
         if key != self._key:
-            self.arrays = _staircase.allocate(n, n_left, k, pairs)
+            self.arrays = None  # let the old arrays go before the new ones arrive
+            self.arrays = _staircase.allocate(n, n_left, k, pairs, blocks)
             self._key = key
         return self.arrays
 
@@ -65,6 +67,10 @@ class StaircaseLU:
         Corner block.
     workspace : Workspace, optional
         Reuse its arrays (see `Workspace`).
+    overwrite : bool
+        Factor in place of S and T (which must then be C-contiguous float
+        arrays the caller no longer needs): saves 2 n^2 M doubles, which is
+        most of the memory of a large solve.
 
     Attributes
     ----------
@@ -76,7 +82,8 @@ class StaircaseLU:
         the sign of det(F_y) that changes at a fold.
     """
 
-    def __init__(self, Lb, S, T, Rb, B=None, C=None, D=None, workspace=None):
+    @small_pages
+    def __init__(self, Lb, S, T, Rb, B=None, C=None, D=None, workspace=None, overwrite=False):
         Lb = np.ascontiguousarray(Lb, dtype=float)
         Rb = np.ascontiguousarray(Rb, dtype=float)
         S = np.ascontiguousarray(S, dtype=float)
@@ -88,9 +95,14 @@ class StaircaseLU:
         self.k = B.shape[1]
         self._dims = _staircase.dims(self.n, self.n_left, self.k)
         pairs = self.nodes - 1
-        arrays = (workspace.get(self.n, self.n_left, self.k, pairs) if workspace is not None
-                  else _staircase.allocate(self.n, self.n_left, self.k, pairs))
-        self._LU, self._U, self._piv, self._Wc = arrays
+        blocks = not overwrite
+        arrays = (workspace.get(self.n, self.n_left, self.k, pairs, blocks)
+                  if workspace is not None
+                  else _staircase.allocate(self.n, self.n_left, self.k, pairs, blocks))
+        if overwrite:
+            arrays = (S, T) + tuple(arrays[2:])
+        self._factors = arrays
+        self._piv = arrays[4]
         (self._Fm, self._rp, self._cp, status, self.sign, self.logabsdet, self.inner_sign,
          self.inner_logabsdet) = _staircase.staircase_factor(*self._dims, Lb, S, T, Rb, B, C, D,
                                                              *arrays)
@@ -103,6 +115,7 @@ class StaircaseLU:
         m = self.n * self.nodes + self.k
         return (m, m)
 
+    @small_pages
     def solve(self, b):
         """Solve A x = b; b of shape (n*M + k,) or (n*M + k, m)."""
         b = np.asarray(b, dtype=float)
@@ -112,7 +125,7 @@ class StaircaseLU:
                          for c in range(b.shape[1])], axis=1)
 
     def _solve1(self, b):
-        return _staircase.staircase_solve(*self._dims, self._LU, self._U, self._piv, self._Wc,
+        return _staircase.staircase_solve(*self._dims, *self._factors,
                                           self._Fm, self._rp, self._cp, b)
 
 

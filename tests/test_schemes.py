@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from relax.gauss import tableau
-from rodmodel import RodParameters, rod_mesh, solve
+from relax import newton
+from rodmodel import RodParameters, rod_mesh, rod_system, solve
 from rodmodel.solve import refine
 
 CASE_A = RodParameters(chi=1000.0, alpha=math.radians(87), G=6.79)
@@ -109,3 +110,25 @@ def test_accuracy_target_is_met(rtol):
     for name in ("z_end", "twist_held"):
         assert abs(getattr(sol, name) / getattr(ref, name) - 1) < rtol
         assert sol.error_estimate[name] < rtol * abs(getattr(sol, name))
+
+
+@pytest.mark.parametrize("scheme", ["gauss2", "gauss3"])
+def test_chunked_stages_agree(scheme, monkeypatch):
+    """Stage work in chunks of intervals, with W refactored per chunk (no W
+    kept between calls, as on large meshes), gives the same residual and
+    blocks as one chunk with W kept, and Newton the same solution."""
+    import relax.gauss as gauss
+    p = RodParameters(chi=1000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
+    sol = solve(p, nodes=60, scheme=scheme)
+    mesh = sol.mesh
+    Y = sol.state * (1.0 + 1e-3 * np.sin(np.arange(sol.state.size)).reshape(sol.state.shape))
+    one = rod_system(p, mesh, scheme)
+    monkeypatch.setattr(gauss, "W_CACHE_BYTES", 0)
+    many = gauss.GaussSystem(one.problem, mesh, one.stages, chunk=7)
+    assert not many._cache_w and one._cache_w and many.chunk == 7
+    pa = p.as_array()
+    for a, b in zip(one.linearize(Y, pa), many.linearize(Y, pa)):
+        assert np.allclose(a, b, rtol=1e-12, atol=1e-13)
+    r1, r2 = newton(one, Y, pa), newton(many, Y, pa)
+    assert r1.converged and r2.converged
+    assert np.max(np.abs(r1.y - r2.y)) < 1e-11

@@ -100,3 +100,21 @@ def test_rod_jacobian_against_spsolve(k, paper_rod):
     A = staircase_to_sparse(Lb, S, T, Rb, B, C, D).tocsc()
     b = rng.standard_normal(N + k)
     assert rel_err(lu.solve(b), spsolve(A, b)) < 1e-10
+
+
+@pytest.mark.parametrize("k", [0, 2])
+def test_factoring_in_place_is_the_same_factorization(k):
+    """overwrite=True keeps the factors in the blocks' own memory: same
+    solution and determinant as the factorization into separate arrays, and
+    the blocks are really used up (so no second copy exists)."""
+    rng = np.random.default_rng(7 + k)
+    blocks = random_staircase(rng, 15, 9, 40, k)
+    ref = StaircaseLU(*[b.copy() for b in blocks])
+    Lb, S, T, Rb, B, C, D = [b.copy() for b in blocks]
+    lu = StaircaseLU(Lb, S, T, Rb, B, C, D, overwrite=True)
+    assert not np.array_equal(S, blocks[1]) and not np.array_equal(T, blocks[2])
+    b = rng.standard_normal(ref.shape[0])
+    assert np.array_equal(lu.solve(b), ref.solve(b))
+    assert (lu.sign, lu.logabsdet) == (ref.sign, ref.logabsdet)
+    A = staircase_to_sparse(*blocks).tocsc()
+    assert rel_err(lu.solve(b), spsolve(A, b)) < 1e-10
