@@ -34,6 +34,9 @@ class Fold:
     tangent : tuple
         Unit tangent (state part, parameter part) at the located point; at
         a fold of a plain branch its state part is the null vector of F_y.
+    error_estimate : dict, optional
+        Estimated absolute error of the located values (parameter and
+        observables), when the caller made one (e.g. on a finer mesh).
     """
     lam: float
     value: float
@@ -46,6 +49,7 @@ class Fold:
     component: int = 0
     point: np.ndarray = None
     tangent: tuple = None
+    error_estimate: dict = None
 
 
 @dataclass

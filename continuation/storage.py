@@ -33,7 +33,8 @@ def write_branch(group, branch, param_name, stable=None):
     Datasets: `param_name` (the parameter), every observable, `arclength`,
     `newton_iterations`, `residual_norm`, `tangent_lam`, `det_sign` and
     `stable` (if given); subgroup ``folds`` (parameter, observables,
-    `located`, `det_sign_changed`), subgroup ``profiles`` (`index`, `state`).
+    `located`, `det_sign_changed`, and ``<name>_error_estimate`` per
+    estimated value when folds carry error estimates), subgroup ``profiles`` (`index`, `state`).
     """
     group.create_dataset(param_name, data=np.asarray(branch.value, dtype=float))
     for k, v in branch.values.items():
@@ -56,6 +57,12 @@ def write_branch(group, branch, param_name, stable=None):
     folds.create_dataset("located", data=np.array([f.located for f in branch.folds], dtype=bool))
     folds.create_dataset("det_sign_changed",
                          data=np.array([f.det_sign_changed for f in branch.folds], dtype=bool))
+    estimated = [f for f in branch.folds if f.error_estimate]
+    if estimated:
+        # absolute error of each located value; nan where a fold has none
+        for k in estimated[0].error_estimate:
+            folds.create_dataset(f"{k}_error_estimate", data=np.array(
+                [(f.error_estimate or {}).get(k, np.nan) for f in branch.folds], dtype=float))
     folds.create_dataset("after_point", data=np.array([f.after_point for f in branch.folds],
                                                       dtype=np.int64))
     prof = group.create_group("profiles")

@@ -178,7 +178,7 @@ def run_trace(params, args, out, plot=None, quiet=False):
     hook, bar = _progress(args)
     try:
         result = trace(params, args.chi_max, chi_min=args.chi_min, nodes=args.nodes,
-                       scheme=args.scheme,
+                       scheme=args.scheme, error_estimate=getattr(args, "error_estimate", False),
                        profile_stride=args.profile_stride, progress=hook)
     finally:
         if bar is not None:
@@ -193,6 +193,9 @@ def run_trace(params, args, out, plot=None, quiet=False):
             print(f"  fold on {rb.name}: chi = {f.value:.10g}, z_end = {f.values['z_end']:.8f}, "
                   f"twist_held = {f.values['twist_held']:.6g}"
                   + ("" if f.det_sign_changed else " (det indicator disagrees)"))
+            if f.error_estimate:
+                print(f"    estimated error: chi {f.error_estimate['chi']:.2g}, "
+                      f"z_end {f.error_estimate['z_end']:.2g}")
     for note in result.notes:
         print(f"note: {note}")
     if plot:
@@ -250,16 +253,25 @@ def run_phase(params, args, out, plot=None):
     _Signals.check()
     result = phase(params, alpha_min=math.radians(args.alpha_min),
                    alpha_max=math.radians(args.alpha_max), chi_max=args.chi_max,
-                   nodes=args.nodes, jobs=args.jobs, progress=lambda v: _Signals.check())
+                   nodes=args.nodes, jobs=args.jobs, progress=lambda v: _Signals.check(),
+                   error_estimate=getattr(args, "error_estimate", False))
     _Signals.check()
     write_phase(out, result)
     for c in result.fold_curves:
         print(f"{c.name}: {len(c.chi)} points, alpha {math.degrees(c.first.min()):.4g} .. "
               f"{math.degrees(c.first.max()):.4g} deg, chi {c.chi.min():.4g} .. "
               f"{c.chi.max():.4g}; {'; '.join(c.stop_reasons)}")
-    for cu in result.cusps:
+    for i, cu in enumerate(result.cusps):
         print(f"cusp: alpha = {math.degrees(cu.point[0]):.8g} deg, chi = {cu.point[1]:.8g}, "
               f"z_end = {cu.values['z_end']:.6f}")
+        est = result.cusp_estimates[i] if i < len(result.cusp_estimates) else None
+        if est is not None:
+            r = ""
+            if est.richardson:
+                r = (f"; Richardson alpha = {math.degrees(est.richardson['alpha']):.8g} deg, "
+                     f"chi = {est.richardson['chi']:.8g}")
+            print(f"  estimated error: alpha {math.degrees(est.error['alpha']):.2g} deg, "
+                  f"chi {est.error['chi']:.2g}, z_end {est.error['z_end']:.2g}{r}")
     if not result.cusps:
         print("cusp: none in range")
     from .phase import point_on_curve
@@ -305,6 +317,8 @@ def _cmd_paper(args):
     params = RodParameters(chi=0.0, alpha=math.radians(87.0), l1=2 / 3, G=6.79, Gamma=1.0,
                            rho=0.5)
     args.chi_min, args.chi_max, args.profile_stride = 1e-2, 1e4, 0
+    # the figures' folds and cusps come with their accuracy (a few % more time)
+    args.error_estimate = True
     h5 = os.path.join(args.output, "fig3.h5")
     png = os.path.join(args.output, "fig3.png")
     print("Fig. 3: alpha = 87 deg, l1 = 2/3, G = 6.79, Gamma = 1, rho = 1/2, "
@@ -321,7 +335,8 @@ def _cmd_paper(args):
               f"l1 = 2/3, G = {G:g}, alpha = 30 .. 150 deg, chi up to 1e4, "
               f"N = {DEFAULT_PHASE_NODES}")
         pa = argparse.Namespace(alpha_min=30.0, alpha_max=150.0, chi_max=1e4,
-                                nodes=DEFAULT_PHASE_NODES, jobs=args.jobs)
+                                nodes=DEFAULT_PHASE_NODES, jobs=args.jobs,
+                                error_estimate=args.error_estimate)
         out = os.path.join(args.output, f"{tag}.h5")
         png = os.path.join(args.output, f"{tag}.png")
         run_phase(params.replace(G=G), pa, out, png)
@@ -337,6 +352,12 @@ def _add_trace_arguments(p):
                    help=f"discretization (default {DEFAULT_TRACE_SCHEME}: about 1e-8 relative "
                    "error up to chi = 1e4 with the default nodes)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _add_error_estimate(p):
+    p.add_argument("--error-estimate", action="store_true",
+                   help="estimate the error of every fold (and cusp) by locating it again on "
+                   "the mesh with every interval halved")
 
 
 def build_parser():
@@ -370,6 +391,7 @@ def build_parser():
     p.add_argument("--profile-stride", type=int, default=0,
                    help="store the whole state of every k-th point (default: first and last)")
     _add_trace_arguments(p)
+    _add_error_estimate(p)
     p.set_defaults(func=_cmd_trace)
 
     from .phase import DEFAULT_PHASE_NODES
@@ -387,6 +409,7 @@ def build_parser():
     p.add_argument("--jobs", type=int, default=1, help="parallel processes for the sweeps")
     p.add_argument("-o", "--output", required=True, help="HDF5 file to write")
     p.add_argument("--plot", help="also write this PNG")
+    _add_error_estimate(p)
     p.set_defaults(func=_cmd_phase, alpha=90.0)
 
     p = sub.add_parser("plot", help="figures of a trace file")

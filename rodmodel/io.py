@@ -98,6 +98,11 @@ def write_phase(path, result):
             cgp = f.create_group("cusp")
             cgp.attrs.update(alpha_deg=math.degrees(cu.point[0]), chi=float(cu.point[1]),
                              z_end=float(cu.values.get("z_end", np.nan)))
+            est = result.cusp_estimates[0] if result.cusp_estimates else None
+            if est is not None:
+                cgp.attrs.update(alpha_deg_error_estimate=math.degrees(est.error["alpha"]),
+                                 chi_error_estimate=est.error["chi"],
+                                 z_end_error_estimate=est.error["z_end"])
         s = f.create_group("alpha_sweeps")
         for sw in result.sweeps:
             grp = s.require_group(f"{sw['chi']:g}").create_group(f"from_{sw['start']}")

@@ -175,13 +175,18 @@ class PhaseResult:
     sweeps: list
     notes: list
     options: object
+    cusp_estimates: list = field(default_factory=list)
 
 
 def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_max=1e4,
           nodes=DEFAULT_PHASE_NODES, sweeps=DEFAULT_SWEEPS, jobs=1, seed_alpha=math.pi / 2,
-          chi_floor=10.0, mesh=None, progress=None):
+          chi_floor=10.0, mesh=None, progress=None, error_estimate=False):
     """Fold curves, cusp and alpha sweeps of the rod `params` (its alpha and
     chi are ignored).
+
+    With `error_estimate`, every cusp is located again on the halved mesh
+    and `cusp_estimates` holds, per cusp, a `rodmodel.accuracy.Estimate`
+    (or None where it was not found there, with a note).
 
     `progress(value)` is called after every point of the seed trace and of
     the fold curves (True stops them).
@@ -233,5 +238,16 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
         if pool:
             pool.shutdown(cancel_futures=True)
     cusps = [c for cv in curves for c in cv.cusps]
+    estimates = []
+    if error_estimate:
+        from .accuracy import cusp_estimate
+        from .solve import ConvergenceError
+        for cv in curves:
+            for c in cv.cusps:
+                try:
+                    estimates.append(cusp_estimate(params, cv, c))
+                except ConvergenceError as e:
+                    estimates.append(None)
+                    notes.append(f"no error estimate for the cusp: {e}")
     return PhaseResult(params, mesh, alpha_min, alpha_max, chi_max, seed_alpha, curves, cusps,
-                       sweeps_out, notes, default_options())
+                       sweeps_out, notes, default_options(), estimates)

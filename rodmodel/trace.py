@@ -163,7 +163,8 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None, sch
 
 
 def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None,
-          profile_stride=0, progress=None, mesh=None, scheme=DEFAULT_TRACE_SCHEME):
+          profile_stride=0, progress=None, mesh=None, scheme=DEFAULT_TRACE_SCHEME,
+          error_estimate=False):
     """Trace the branch connected to rest and, if there is one, the second branch.
 
     Parameters
@@ -186,6 +187,10 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
     scheme : {"box", "gauss2", "gauss3"}
         Discretization (orders 2, 4, 6); the defaults (gauss3 on 40 nodes)
         give observables and folds to about 1e-8 relative up to chi = 1e4.
+    error_estimate : bool
+        Locate every fold again on the mesh with every interval halved and
+        set its `error_estimate` (absolute errors of chi and z_end, see
+        `rodmodel.accuracy`); a fold not found there gets a note instead.
 
     Returns
     -------
@@ -206,6 +211,26 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
     out = TraceResult(params, mesh, chi_min, chi_max, opts, scheme=scheme)
     hook = (lambda phase: (lambda v: progress(phase, v))) if progress else (lambda phase: None)
 
+    _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride, hook, scheme)
+    if error_estimate:
+        _estimate_folds(out)
+    return out
+
+
+def _estimate_folds(out):
+    from .accuracy import fold_estimate
+    for rb in out.branches:
+        for f in rb.branch.folds:
+            if not f.located:
+                continue
+            try:
+                f.error_estimate = fold_estimate(out.params, out.mesh, f, out.scheme).error
+            except ConvergenceError as e:
+                out.notes.append(f"no error estimate for the fold of {rb.name} at chi = "
+                                 f"{f.value:.6g}: {e}")
+
+
+def _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride, hook, scheme):
     conn = connected_branch(params, mesh, chi_min, chi_max, opts, observe, profile_stride,
                             hook("connected"), scheme)
     conn_label = label_of(conn.array("z_end")[-1], params)

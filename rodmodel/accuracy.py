@@ -1,0 +1,108 @@
+"""Error estimates of located folds and cusps, from the mesh with every
+interval halved.
+
+A fold of a trace in chi (at fixed alpha) is solved again on the halved
+mesh as a point of the extended system F = 0, F_Y V = 0, <ell, V> = 1 with
+alpha fixed (`continuation.codim2`), started from the fold state and null
+vector interpolated onto that mesh.  A cusp is located again by continuing
+the fold curve on the halved mesh through a small box around it.  For a
+scheme of order p the estimated error of a value q is
+|q_N - q_2N| 2^p / (2^p - 1), as for `solve(error_estimate=True)`; for the
+box scheme the Richardson value q_2N + (q_2N - q_N) / 3 is given too.
+"""
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from continuation import continuation
+from continuation.codim2 import FoldProblem
+from continuation.palc import _fix, correct
+
+from .model import rod_system
+from .parameters import CHI, KINK0
+from .solve import ORDERS, ConvergenceError
+
+ALPHA = KINK0 + 1
+
+
+@dataclass
+class Estimate:
+    """A located value on mesh N, the same on mesh 2N, and the error of the
+    first estimated from the two (absolute, per key)."""
+    coarse: dict
+    fine: dict
+    error: dict
+    richardson: dict = None
+
+
+def _estimate(coarse, fine, scheme):
+    p = ORDERS[scheme]
+    f = 2.0 ** p / (2.0 ** p - 1.0)
+    err = {k: abs(coarse[k] - fine[k]) * f for k in coarse}
+    rich = ({k: fine[k] + (fine[k] - coarse[k]) / 3.0 for k in coarse}
+            if scheme == "box" else None)
+    return Estimate(dict(coarse), dict(fine), err, rich)
+
+
+def _fold_problem(params, mesh, scheme):
+    return FoldProblem(rod_system(params, mesh, scheme), params.as_array(), (ALPHA, CHI),
+                       log=(False, True), names=("alpha", "chi"))
+
+
+def fold_estimate(params, mesh, fold, scheme, options=None):
+    """Error estimate of a fold (chi and z_end) of a trace in chi at
+    ``params.alpha`` on `mesh`; raises ConvergenceError when the fold cannot
+    be found on the halved mesh."""
+    from .trace import default_options
+    fine = mesh.refined(2)
+    fp = _fold_problem(params, fine, scheme)
+    Z, fp.ell = FoldProblem.start(mesh.transfer(fold.state, fine),
+                                  mesh.transfer(fold.tangent[0], fine))
+    lam = np.array([params.alpha, fold.lam])
+    pt = correct(fp, Z, lam, _fix(Z, 2, 0), params.alpha, options or default_options())
+    if pt is None:
+        raise ConvergenceError(f"the fold at chi = {fold.value:.6g} was not found on the "
+                               f"halved mesh ({fine.nodes} nodes)")
+    chi = float(fp.value_of(pt.lam)[1])
+    return _estimate(dict(chi=fold.value, z_end=fold.values["z_end"]),
+                     dict(chi=chi, z_end=float(pt.Y[-1, 2])), scheme)
+
+
+def cusp_estimate(params, curve, cusp, scheme="box", box=(math.radians(2.0), 0.1)):
+    """Error estimate of a cusp (alpha, chi, z_end) of the fold curve
+    `curve` (a `phase.FoldCurve` on `curve.problem`'s mesh): the curve is
+    continued on the halved mesh from its stored point nearest the cusp
+    through a box of half-widths `box` (alpha in radians, log chi) around
+    it, and the cusp located there again."""
+    from .phase import _cusps
+    from .trace import default_options
+    mesh = curve.problem.system.mesh
+    fine = mesh.refined(2)
+    a_c, chi_c = float(cusp.point[0]), float(cusp.point[1])
+    z_c = float(cusp.state[-1, 2])
+    # start a few stored points away, so that the cusp is passed, not started on
+    lams = np.array([lam for _, lam in curve.points])
+    d = np.hypot((lams[:, 0] - a_c) / box[0], (lams[:, 1] - math.log(chi_c)) / box[1])
+    inside = np.nonzero(d < 0.5)[0]
+    i = int(inside[np.argmax(d[inside])]) if len(inside) else int(np.argmin(d))
+    Zc, lam0 = curve.points[i]
+    n = curve.problem.n
+    fp = _fold_problem(params.replace(alpha=float(lam0[0])), fine, scheme)
+    Z0, fp.ell = FoldProblem.start(mesh.transfer(Zc[:, :n], fine),
+                                   mesh.transfer(Zc[:, n:], fine))
+    opts = replace(default_options(dlam_max=0.02), ds=0.02, ds_max=0.1,
+                   lam_min=[a_c - box[0], math.log(chi_c) - box[1]],
+                   lam_max=[a_c + box[0], math.log(chi_c) + box[1]])
+    found = []
+    for direction in (-1, 1):
+        br = continuation(fp, Z0, np.array(lam0, dtype=float), opts, direction=direction,
+                          name="cusp refinement")
+        found += _cusps(br.folds)
+    if not found:
+        raise ConvergenceError(f"the cusp at alpha = {math.degrees(a_c):.6g} deg, "
+                               f"chi = {chi_c:.6g} was not found again on the halved mesh")
+    c = min(found, key=lambda f: abs(f.point[0] - a_c) + abs(math.log(f.point[1] / chi_c)))
+    return _estimate(dict(alpha=a_c, chi=chi_c, z_end=z_c),
+                     dict(alpha=float(c.point[0]), chi=float(c.point[1]),
+                          z_end=float(c.state[-1, 2])), scheme)

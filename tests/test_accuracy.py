@@ -1,0 +1,63 @@
+"""Error estimates of folds and cusps: they predict the true error."""
+import math
+
+import pytest
+
+from rodmodel import RodParameters
+from rodmodel.phase import phase
+from rodmodel.trace import trace
+
+ROD = RodParameters(chi=1.0, alpha=math.pi / 2, l1=2 / 3, G=0.0)
+
+
+def fold_of(result):
+    folds = [f for b in result.branches for f in b.branch.folds if f.located]
+    assert len(folds) == 1
+    return folds[0]
+
+
+@pytest.fixture(scope="module")
+def reference_fold():
+    # sixth order on 160 nodes: error about 1e-9 in chi, far below the
+    # errors estimated below
+    return fold_of(trace(ROD, 1e4, nodes=160, scheme="gauss3"))
+
+
+@pytest.mark.parametrize("scheme,nodes", [("box", 100), ("gauss2", 30), ("gauss3", 20)])
+def test_fold_error_estimate_predicts_the_error(reference_fold, scheme, nodes):
+    f = fold_of(trace(ROD, 1e4, nodes=nodes, scheme=scheme, error_estimate=True))
+    for key, true in (("chi", abs(f.value - reference_fold.value)),
+                      ("z_end", abs(f.values["z_end"] - reference_fold.values["z_end"]))):
+        est = f.error_estimate[key]
+        assert 0.8 < est / true < 1.25, (key, est, true)
+
+
+def test_fold_estimate_written_and_richardson_improves(reference_fold, tmp_path):
+    from rodmodel.accuracy import fold_estimate
+    from rodmodel.io import read_trace, write_trace
+    res = trace(ROD, 1e4, nodes=100, scheme="box", error_estimate=True)
+    f = fold_of(res)
+    e = fold_estimate(ROD, res.mesh, f, "box")
+    assert abs(e.richardson["chi"] - reference_fold.value) < \
+        0.05 * abs(e.fine["chi"] - reference_fold.value)
+    write_trace(tmp_path / "t.h5", res)
+    _, branches = read_trace(tmp_path / "t.h5")
+    folds = branches["second"]["folds"]
+    assert folds["chi_error_estimate"][0] == f.error_estimate["chi"]
+    assert folds["z_end_error_estimate"][0] == f.error_estimate["z_end"]
+
+
+def test_cusp_error_estimate_is_second_order_and_consistent():
+    """The cusp on 102 nodes and on 202 nodes (each found from its own seed
+    trace), and each located again on the halved mesh: the 202-node cusp
+    found both ways agrees, the estimates fall by 4 (box is second order),
+    and the 102-node estimate matches its error against the Richardson
+    value of the finer pair."""
+    r1 = phase(ROD, nodes=100, sweeps=(), error_estimate=True)
+    r2 = phase(ROD, mesh=r1.mesh.refined(2), sweeps=(), error_estimate=True)
+    (e1,), (e2,) = r1.cusp_estimates, r2.cusp_estimates
+    for k in ("alpha", "chi"):
+        assert abs(e1.fine[k] - e2.coarse[k]) < 1e-7 * abs(e2.coarse[k])
+        assert 3.6 < e1.error[k] / e2.error[k] < 4.4
+        true = abs(e1.coarse[k] - e2.richardson[k])
+        assert 0.9 < e1.error[k] / true < 1.1
