@@ -106,6 +106,9 @@ class System:
         return self._ST
 
 
+BOX_CHUNK = 256  # intervals per rhs call when the Jacobian is wanted (15x15: 460 kB)
+
+
 class BoxSystem(System):
     """The box (implicit midpoint) scheme of a `BVProblem` on a `Mesh`.
 
@@ -124,6 +127,7 @@ class BoxSystem(System):
         self._Ym = np.empty((M - 1, n))
         self._f = np.empty((M - 1, n))
         self._noJ = np.empty((0, n, n))
+        self._Jc = np.empty((min(BOX_CHUNK, M - 1), n, n))
 
     def _fill(self, Y, p, want_jac, reuse=False):
         pb, nl, n, M = self.problem, self.n_left, self.n, self.M
@@ -131,17 +135,24 @@ class BoxSystem(System):
         E = R[nl:nl + n * (M - 1)].reshape(M - 1, n)
         Lb = np.empty((nl, n))
         Rb = np.empty((n - nl, n))
-        if want_jac:
-            # df/dy goes straight into S, which box_pairs turns into S and T
-            # entry by entry: no third array of n^2 per interval
-            S, T = self._blocks(reuse)
-            J = S
-        else:
-            S = T = J = self._noJ
         s, h = nodes_at(pb, self.mesh, p)
         _box.midpoints(s, Y, self._sm, self._Ym)
-        pb.rhs(self._sm, self._Ym, p, self._f, J, want_jac)
-        _box.box_pairs(h, Y, self._f, J, E, S, T, want_jac)
+        if want_jac:
+            S, T = self._blocks(reuse)
+            # df/dy a chunk at a time, turned into S and T while it is in
+            # cache: at 1e5 nodes the blocks are 360 MB, and a whole-mesh
+            # Jacobian array would be one more pass through memory
+            Jc = self._Jc
+            for a in range(0, M - 1, BOX_CHUNK):
+                b = min(a + BOX_CHUNK, M - 1)
+                J = Jc[:b - a]
+                pb.rhs(self._sm[a:b], self._Ym[a:b], p, self._f[a:b], J, True)
+                _box.box_pairs(h[a:b], Y[a:b + 1], self._f[a:b], J, E[a:b], S[a:b], T[a:b],
+                               True)
+        else:
+            S = T = self._noJ
+            pb.rhs(self._sm, self._Ym, p, self._f, S, False)
+            _box.box_pairs(h, Y, self._f, S, E, S, T, False)
         ends_and_interfaces(pb, self.mesh, Y, p, R, Lb, S, T, Rb, want_jac)
         return R, Lb, S, T, Rb
 

@@ -132,3 +132,18 @@ def test_chunked_stages_agree(scheme, monkeypatch):
     r1, r2 = newton(one, Y, pa), newton(many, Y, pa)
     assert r1.converged and r2.converged
     assert np.max(np.abs(r1.y - r2.y)) < 1e-11
+
+
+def test_box_jacobian_in_chunks_is_the_same(monkeypatch):
+    """The box blocks made a chunk of intervals at a time equal those made in
+    one pass, and reused buffers hold the same values as fresh ones."""
+    import relax.problem as problem
+    p = RodParameters(chi=1000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
+    sol = solve(p, nodes=60)
+    pa = p.as_array()
+    whole = rod_system(p, sol.mesh).linearize(sol.state, pa)
+    monkeypatch.setattr(problem, "BOX_CHUNK", 7)
+    chunked = rod_system(p, sol.mesh)
+    for _ in range(2):
+        for a, b in zip(whole, chunked.linearize(sol.state, pa, reuse=True)):
+            assert np.array_equal(a, b)
