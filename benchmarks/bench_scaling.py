@@ -9,13 +9,16 @@ time at 1e5 to that at 1e3 (goal: within 1.5x); peak memory.
 
 Every run is a fresh subprocess (the numba cache already filled; a small
 solve of the same scheme first loads the kernels, untimed; the measured
-solve is repeated 3 times in the process below 1e5 nodes, median, and done
+solve is repeated 5 times in the process below 1e5 nodes, median, and done
 once at 1e5), which reports its resource.getrusage(RUSAGE_SELF).ru_maxrss:
 the peak resident memory of the whole process.  The baseline is the same process without the measured
 solve (imports, the 200-node state and the small warm-up solve).  Rounds:
 every round runs every case once (interleaved, same load), medians; the
 gauss2 and gauss3 solves at 1e5 take tens of seconds and run in the first
-round only.  At N = 1e4 a cProfile of one solve per scheme gives the share
+round only.  For scale, the LU factors of one Jacobian alone take
+(n_l + 2n) n doubles per node (4.7 kB for the rod: n = 15, n_l = 9), which
+the factorization in place of the blocks reaches; the rest is the state
+vectors and the interpreter.  At N = 1e4 a cProfile of one solve per scheme gives the share
 of the main kernels.  OpenBLAS is single-threaded (as everywhere here; the
 Newton solve does not use BLAS on long vectors anyway).
 
@@ -48,6 +51,7 @@ SIZES = (1000, 10000, 100000)
 SCHEMES = ("box", "gauss2", "gauss3")
 SLOW = {("gauss2", 100000), ("gauss3", 100000)}  # first round only
 GOAL_RATIO, GOAL_MB = 1.5, 500.0
+FACTOR_KB_PER_NODE = (9 + 2 * 15) * 15 * 8 / 1024.0
 
 _PROBE = r"""
 import json, math, resource, sys, time
@@ -70,7 +74,7 @@ if N:
         pr = cProfile.Profile()
         pr.enable()
     times = []
-    for _ in range(1 if profile or N >= 100000 else 3):
+    for _ in range(1 if profile or N >= 100000 else 5):
         t = time.perf_counter()
         r = solve_at(p, mesh, Y0, scheme)
         times.append(time.perf_counter() - t)
@@ -100,7 +104,7 @@ def main():
     ap.add_argument("--quick", action="store_true",
                     help="2 rounds; gauss2 and gauss3 at 1e5 skipped")
     args = ap.parse_args()
-    rounds = 2 if args.quick else 3
+    rounds = 2 if args.quick else 5
     t_all = time.perf_counter()
     from rodmodel import RodParameters, solve
     p = RodParameters(chi=1000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
@@ -153,7 +157,8 @@ def main():
                               peak_mb_1e5=r5["peak_mb"], peak_above_baseline_mb_1e5=
                               r5["peak_mb"] - r5["baseline_mb"],
                               kb_per_node_1e5=1024 * (r5["peak_mb"] - r5["baseline_mb"]) /
-                              r5["nodes"], peak_goal_met=r5["peak_mb"] < GOAL_MB)
+                              r5["nodes"], factor_kb_per_node=FACTOR_KB_PER_NODE,
+                              peak_goal_met=r5["peak_mb"] < GOAL_MB)
         else:
             summary[s] = dict(us_per_node_iteration_1e3=r3["us_per_node_iteration"],
                               skipped_1e5=r5.get("skipped"))
@@ -177,7 +182,8 @@ def main():
             print(f"{s:>7}: {v['us_per_node_iteration_1e3']:.2f} -> "
                   f"{v['us_per_node_iteration_1e5']:.2f} us ({v['ratio_1e5_over_1e3']:.2f}x, "
                   f"{'met' if v['ratio_goal_met'] else 'NOT met'}); peak {v['peak_mb_1e5']:.0f} MB "
-                  f"({v['kb_per_node_1e5']:.1f} kB/node above the baseline; "
+                  f"({v['kb_per_node_1e5']:.1f} kB/node above the baseline, of which the "
+                  f"LU factors {v['factor_kb_per_node']:.1f}; "
                   f"{'met' if v['peak_goal_met'] else 'NOT met'})")
         else:
             print(f"{s:>7}: {v['us_per_node_iteration_1e3']:.2f} us at 1e3; 1e5 "
