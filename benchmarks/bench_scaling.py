@@ -1,26 +1,29 @@
 """Cost per Newton iteration and peak memory against the mesh size, per scheme.
 
-One Newton solve (`solve_at`, default tolerances) of the paper's rod
+Newton solves (`relax.newton`, default tolerances) of the paper's rod
 (alpha = 87 deg, l1 = 2/3, G = 6.79) at chi = 1000 on a uniform mesh of
 about N = 1e3, 1e4, 1e5 nodes, for box, gauss2 and gauss3, from the
 converged state (gauss3, 200 nodes) interpolated linearly onto the mesh.
-Reported: time / iterations, and that per node; the ratio of the per-node
-time at 1e5 to that at 1e3 (goal: within 1.5x); peak memory.
+Reported: time / iterations, and that per node, (1) for repeated solves on
+one system, whose blocks and factor arrays are then reused: the steady cost
+of an iteration, median of 5 below 1e5 nodes, one at 1e5; (2) for the first
+solve on a new system, on fresh memory, whose page faults a 1e3 solve does
+not see (glibc recycles its small arrays).  The ratio of the per-node time
+at 1e5 to that at 1e3 (goal: within 1.5x), and peak memory.
 
 Every run is a fresh subprocess (the numba cache already filled; a small
-solve of the same scheme first loads the kernels, untimed; the measured
-solve is repeated 5 times in the process below 1e5 nodes, median, and done
-once at 1e5), which reports its resource.getrusage(RUSAGE_SELF).ru_maxrss:
-the peak resident memory of the whole process.  The baseline is the same process without the measured
-solve (imports, the 200-node state and the small warm-up solve).  Rounds:
+solve of the same scheme first loads the kernels, untimed), which reports
+its resource.getrusage(RUSAGE_SELF).ru_maxrss: the peak resident memory of
+the whole process.  The baseline is the same process without the measured
+solves (imports, the 200-node state and the small warm-up solve).  Rounds:
 every round runs every case once (interleaved, same load), medians; the
 gauss2 and gauss3 solves at 1e5 take tens of seconds and run in the first
 round only.  For scale, the LU factors of one Jacobian alone take
 (n_l + 2n) n doubles per node (4.7 kB for the rod: n = 15, n_l = 9), which
 the factorization in place of the blocks reaches; the rest is the state
-vectors and the interpreter.  At N = 1e4 a cProfile of one solve per scheme gives the share
-of the main kernels.  OpenBLAS is single-threaded (as everywhere here; the
-Newton solve does not use BLAS on long vectors anyway).
+vectors and the interpreter.  At N = 1e4 a cProfile of one solve per scheme
+gives the share of the main kernels.  OpenBLAS is single-threaded (as
+everywhere here; the Newton solve does not use BLAS on long vectors anyway).
 
 Usage: python benchmarks/bench_scaling.py [--quick]
   --quick: 2 rounds, gauss2 and gauss3 at 1e5 skipped (stated in the output).
@@ -58,7 +61,9 @@ import json, math, resource, sys, time
 import numpy as np
 from relax import Mesh
 from rodmodel import RodParameters, rod_mesh
+from rodmodel.model import rod_system
 from rodmodel.solve import solve_at
+from relax import newton
 state_file, scheme, N, profile = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4] == "1"
 d = np.load(state_file)
 p = RodParameters(chi=1000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
@@ -73,19 +78,28 @@ if N:
         import cProfile, pstats
         pr = cProfile.Profile()
         pr.enable()
+    # first solve on a new system: its blocks and factor arrays are fresh
+    # memory (page faults); then repeated solves on the same system, from the
+    # same start, reuse them: the steady cost of an iteration
+    system = rod_system(p, mesh, scheme)
+    t = time.perf_counter()
+    r = newton(system, Y0, p.as_array())
+    fresh = time.perf_counter() - t
+    fresh_its = r.iterations
     times = []
-    for _ in range(1 if profile or N >= 100000 else 5):
+    for _ in range(0 if profile else 1 if N >= 100000 else 5):
         t = time.perf_counter()
-        r = solve_at(p, mesh, Y0, scheme)
+        r = newton(system, Y0, p.as_array())
         times.append(time.perf_counter() - t)
-    dt = float(np.median(times))
+    dt = float(np.median(times)) if times else fresh
     if profile:
         pr.disable()
         st = pstats.Stats(pr)
         import os
         out["profile"] = sorted(((f"{os.path.basename(k[0])}:{k[2]}", v[2] / dt)
                                  for k, v in st.stats.items()), key=lambda x: -x[1])[:6]
-    out.update(nodes=mesh.nodes, seconds=dt, first_seconds=times[0], iterations=r.iterations,
+    out.update(nodes=mesh.nodes, seconds=dt, fresh_seconds=fresh, fresh_iterations=fresh_its,
+               iterations=r.iterations,
                converged=r.converged,
                maxrss_kb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 print(json.dumps(out))
@@ -138,11 +152,13 @@ def main():
             continue
         per_it = [x["seconds"] / x["iterations"] for x in rs]
         t_it = float(np.median(per_it))
+        t_fresh = float(np.median([x["fresh_seconds"] / x["fresh_iterations"] for x in rs]))
         rows.append(dict(scheme=s, N=N, nodes=rs[0]["nodes"], runs=len(rs),
                          iterations=[x["iterations"] for x in rs],
                          converged=all(x["converged"] for x in rs),
                          seconds=[x["seconds"] for x in rs], s_per_iteration=t_it,
                          us_per_node_iteration=1e6 * t_it / rs[0]["nodes"],
+                         fresh_us_per_node_iteration=1e6 * t_fresh / rs[0]["nodes"],
                          peak_mb=max(x["maxrss_kb"] for x in rs) / 1024.0,
                          baseline_mb=float(np.median(base[s])) / 1024.0))
     summary = {}
@@ -151,7 +167,9 @@ def main():
         r5 = next(r for r in rows if r["scheme"] == s and r["N"] == 100000)
         if "us_per_node_iteration" in r5:
             ratio = r5["us_per_node_iteration"] / r3["us_per_node_iteration"]
-            summary[s] = dict(us_per_node_iteration_1e3=r3["us_per_node_iteration"],
+            summary[s] = dict(fresh_ratio_1e5_over_1e3=r5["fresh_us_per_node_iteration"] /
+                              r3["fresh_us_per_node_iteration"],
+                              us_per_node_iteration_1e3=r3["us_per_node_iteration"],
                               us_per_node_iteration_1e5=r5["us_per_node_iteration"],
                               ratio_1e5_over_1e3=ratio, ratio_goal_met=ratio <= GOAL_RATIO,
                               peak_mb_1e5=r5["peak_mb"], peak_above_baseline_mb_1e5=
@@ -165,15 +183,16 @@ def main():
 
     print(f"one Newton solve at chi=1000 (paper's rod) from an interpolated converged state; "
           f"fresh process per run, medians of up to {rounds} rounds")
-    print(f"{'scheme':>7} {'N':>7} {'its':>6} {'s/iter':>9} {'us/node/it':>10} {'peak MB':>8} "
-          f"{'base MB':>8} {'runs':>4}")
+    print(f"{'scheme':>7} {'N':>7} {'its':>6} {'s/iter':>9} {'us/node/it':>10} {'fresh':>7} "
+          f"{'peak MB':>8} {'base MB':>8} {'runs':>4}")
     for r in rows:
         if "skipped" in r:
             print(f"{r['scheme']:>7} {r['N']:>7}  {r['skipped']}")
             continue
         its = ",".join(map(str, sorted(set(r["iterations"]))))
         print(f"{r['scheme']:>7} {r['N']:>7} {its:>6} {r['s_per_iteration']:9.4f} "
-              f"{r['us_per_node_iteration']:10.2f} {r['peak_mb']:8.0f} {r['baseline_mb']:8.0f} "
+              f"{r['us_per_node_iteration']:10.2f} {r['fresh_us_per_node_iteration']:7.2f} "
+              f"{r['peak_mb']:8.0f} {r['baseline_mb']:8.0f} "
               f"{r['runs']:>4}")
     print(f"\nper node per iteration, 1e5 vs 1e3 (goal <= {GOAL_RATIO}x); peak at 1e5 "
           f"(goal < {GOAL_MB:.0f} MB)")
@@ -181,7 +200,8 @@ def main():
         if "ratio_1e5_over_1e3" in v:
             print(f"{s:>7}: {v['us_per_node_iteration_1e3']:.2f} -> "
                   f"{v['us_per_node_iteration_1e5']:.2f} us ({v['ratio_1e5_over_1e3']:.2f}x, "
-                  f"{'met' if v['ratio_goal_met'] else 'NOT met'}); peak {v['peak_mb_1e5']:.0f} MB "
+                  f"{'met' if v['ratio_goal_met'] else 'NOT met'}; first solve on fresh "
+                  f"memory {v['fresh_ratio_1e5_over_1e3']:.2f}x); peak {v['peak_mb_1e5']:.0f} MB "
                   f"({v['kb_per_node_1e5']:.1f} kB/node above the baseline, of which the "
                   f"LU factors {v['factor_kb_per_node']:.1f}; "
                   f"{'met' if v['peak_goal_met'] else 'NOT met'})")

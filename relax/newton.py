@@ -106,7 +106,9 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4):
     res = [float(np.max(np.abs(R)))]
     corr, damp = [], []
     lam = 1.0
-    ws = Workspace()
+    # the system's own factor arrays when it offers them (so repeated solves
+    # on one mesh allocate nothing), else arrays for this solve
+    ws = getattr(system, "workspace", None) or Workspace()
 
     def done(status):
         rn = float(np.max(np.abs(R))) if np.all(np.isfinite(R)) else np.inf

@@ -97,6 +97,15 @@ class System:
         """
         return self._fill(np.ascontiguousarray(Y, dtype=float), p, True, reuse)
 
+    @property
+    def workspace(self):
+        """Factor arrays for solvers that factor this system's Jacobians one
+        at a time (Newton), kept with the system like its blocks."""
+        if getattr(self, "_workspace", None) is None:
+            from .staircase import Workspace
+            self._workspace = Workspace()
+        return self._workspace
+
     def _blocks(self, reuse):
         M, n = self.M, self.n
         if not reuse:
