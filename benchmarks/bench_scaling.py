@@ -52,7 +52,8 @@ from benchmarks._common import load  # noqa: E402
 OUT = ROOT / "benchmarks" / "results" / "scaling.json"
 SIZES = (1000, 10000, 100000)
 SCHEMES = ("box", "gauss2", "gauss3")
-SLOW = {("gauss2", 100000), ("gauss3", 100000)}  # first round only
+MODES = ("factor", "stream")  # relax.newton(memory=...): auto is factor at 1e3, stream at 1e5
+SLOW = {(s, 100000, m) for s in ("gauss2", "gauss3") for m in MODES}  # first round only
 GOAL_RATIO, GOAL_MB = 1.5, 500.0
 FACTOR_KB_PER_NODE = (9 + 2 * 15) * 15 * 8 / 1024.0
 
@@ -65,11 +66,13 @@ from rodmodel.model import rod_system
 from rodmodel.solve import solve_at
 from relax import newton
 state_file, scheme, N, profile = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4] == "1"
+mode = sys.argv[5]
 d = np.load(state_file)
 p = RodParameters(chi=1000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
 src = Mesh(d["breaks"], [int(m) for m in d["intervals"]])
 small = rod_mesh(p, 50)
-solve_at(p, small, src.transfer(d["Y"], small), scheme)  # load the kernels
+newton(rod_system(p, small, scheme), src.transfer(d["Y"], small), p.as_array(),
+       memory=mode)  # load the kernels
 out = dict(baseline_maxrss_kb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 if N:
     mesh = rod_mesh(p, N)
@@ -83,13 +86,13 @@ if N:
     # same start, reuse them: the steady cost of an iteration
     system = rod_system(p, mesh, scheme)
     t = time.perf_counter()
-    r = newton(system, Y0, p.as_array())
+    r = newton(system, Y0, p.as_array(), memory=mode)
     fresh = time.perf_counter() - t
     fresh_its = r.iterations
     times = []
     for _ in range(0 if profile else 1 if N >= 100000 else 5):
         t = time.perf_counter()
-        r = newton(system, Y0, p.as_array())
+        r = newton(system, Y0, p.as_array(), memory=mode)
         times.append(time.perf_counter() - t)
     dt = float(np.median(times)) if times else fresh
     if profile:
@@ -106,9 +109,9 @@ print(json.dumps(out))
 """
 
 
-def probe(state_file, scheme, N, profile=False):
+def probe(state_file, scheme, N, mode="factor", profile=False):
     r = subprocess.run([sys.executable, "-c", _PROBE, state_file, scheme, str(N),
-                        "1" if profile else "0"], cwd=str(ROOT), check=True,
+                        "1" if profile else "0", mode], cwd=str(ROOT), check=True,
                        capture_output=True, text=True, env=dict(os.environ))
     return json.loads(r.stdout.strip().splitlines()[-1])
 
@@ -124,11 +127,11 @@ def main():
     p = RodParameters(chi=1000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
     sol = solve(p, nodes=200, scheme="gauss3")
     loads = [("start", load())]
-    cases = [(s, N) for N in SIZES for s in SCHEMES]
+    cases = [(s, N, m) for N in SIZES for s in SCHEMES for m in MODES]
     skipped = {}
     if args.quick:
         for c in SLOW:
-            skipped[f"{c[0]} {c[1]}"] = "skipped in --quick (tens of seconds per solve)"
+            skipped[c] = "skipped in --quick (tens of seconds per solve)"
     runs = {c: [] for c in cases}
     base = {s: [] for s in SCHEMES}
     with tempfile.TemporaryDirectory() as d:
@@ -138,22 +141,25 @@ def main():
             for s in SCHEMES:
                 base[s].append(probe(f, s, 0)["baseline_maxrss_kb"])
             for c in cases:
-                if f"{c[0]} {c[1]}" in skipped or (r and c in SLOW):
+                if c in skipped or (r and c in SLOW):
                     continue
                 runs[c].append(probe(f, *c))
             loads.append((f"after round {r + 1}", load()))
         profiles = {s: probe(f, s, 10000, profile=True)["profile"] for s in SCHEMES}
+        profiles["box stream"] = probe(f, "box", 10000, "stream", profile=True)["profile"]
     loads.append(("end", load()))
 
     rows = []
-    for (s, N), rs in runs.items():
+    for (s, N, m), rs in runs.items():
         if not rs:
-            rows.append(dict(scheme=s, N=N, skipped=skipped.get(f"{s} {N}")))
+            rows.append(dict(scheme=s, mode=m, N=N, skipped=skipped.get((s, N, m))))
             continue
         per_it = [x["seconds"] / x["iterations"] for x in rs]
         t_it = float(np.median(per_it))
         t_fresh = float(np.median([x["fresh_seconds"] / x["fresh_iterations"] for x in rs]))
-        rows.append(dict(scheme=s, N=N, nodes=rs[0]["nodes"], runs=len(rs),
+        rows.append(dict(scheme=s, mode=m, N=N, nodes=rs[0]["nodes"], runs=len(rs),
+                         us_per_node_solve=1e6 * float(np.median([x["seconds"] for x in rs])) /
+                         rs[0]["nodes"],
                          iterations=[x["iterations"] for x in rs],
                          converged=all(x["converged"] for x in rs),
                          seconds=[x["seconds"] for x in rs], s_per_iteration=t_it,
@@ -162,15 +168,17 @@ def main():
                          peak_mb=max(x["maxrss_kb"] for x in rs) / 1024.0,
                          baseline_mb=float(np.median(base[s])) / 1024.0))
     summary = {}
-    for s in SCHEMES:
-        r3 = next(r for r in rows if r["scheme"] == s and r["N"] == 1000)
-        r5 = next(r for r in rows if r["scheme"] == s and r["N"] == 100000)
+    for s, m in [(s, m) for s in SCHEMES for m in MODES]:
+        r3 = next(r for r in rows if (r["scheme"], r["mode"], r["N"]) == (s, m, 1000))
+        r5 = next(r for r in rows if (r["scheme"], r["mode"], r["N"]) == (s, m, 100000))
         if "us_per_node_iteration" in r5:
             ratio = r5["us_per_node_iteration"] / r3["us_per_node_iteration"]
-            summary[s] = dict(fresh_ratio_1e5_over_1e3=r5["fresh_us_per_node_iteration"] /
+            summary[f"{s} {m}"] = dict(fresh_ratio_1e5_over_1e3=r5["fresh_us_per_node_iteration"] /
                               r3["fresh_us_per_node_iteration"],
                               us_per_node_iteration_1e3=r3["us_per_node_iteration"],
                               us_per_node_iteration_1e5=r5["us_per_node_iteration"],
+                              us_per_node_solve_1e3=r3["us_per_node_solve"],
+                              us_per_node_solve_1e5=r5["us_per_node_solve"],
                               ratio_1e5_over_1e3=ratio, ratio_goal_met=ratio <= GOAL_RATIO,
                               peak_mb_1e5=r5["peak_mb"], peak_above_baseline_mb_1e5=
                               r5["peak_mb"] - r5["baseline_mb"],
@@ -178,20 +186,21 @@ def main():
                               r5["nodes"], factor_kb_per_node=FACTOR_KB_PER_NODE,
                               peak_goal_met=r5["peak_mb"] < GOAL_MB)
         else:
-            summary[s] = dict(us_per_node_iteration_1e3=r3["us_per_node_iteration"],
-                              skipped_1e5=r5.get("skipped"))
+            summary[f"{s} {m}"] = dict(us_per_node_iteration_1e3=r3["us_per_node_iteration"],
+                                       skipped_1e5=r5.get("skipped"))
 
     print(f"one Newton solve at chi=1000 (paper's rod) from an interpolated converged state; "
           f"fresh process per run, medians of up to {rounds} rounds")
-    print(f"{'scheme':>7} {'N':>7} {'its':>6} {'s/iter':>9} {'us/node/it':>10} {'fresh':>7} "
-          f"{'peak MB':>8} {'base MB':>8} {'runs':>4}")
+    print(f"{'scheme':>7} {'mode':>6} {'N':>7} {'its':>6} {'s/iter':>9} {'us/node/it':>10} "
+          f"{'fresh':>7} {'us/node/solve':>13} {'peak MB':>8} {'base MB':>8} {'runs':>4}")
     for r in rows:
         if "skipped" in r:
-            print(f"{r['scheme']:>7} {r['N']:>7}  {r['skipped']}")
+            print(f"{r['scheme']:>7} {r['mode']:>6} {r['N']:>7}  {r['skipped']}")
             continue
         its = ",".join(map(str, sorted(set(r["iterations"]))))
-        print(f"{r['scheme']:>7} {r['N']:>7} {its:>6} {r['s_per_iteration']:9.4f} "
+        print(f"{r['scheme']:>7} {r['mode']:>6} {r['N']:>7} {its:>6} {r['s_per_iteration']:9.4f} "
               f"{r['us_per_node_iteration']:10.2f} {r['fresh_us_per_node_iteration']:7.2f} "
+              f"{r['us_per_node_solve']:13.2f} "
               f"{r['peak_mb']:8.0f} {r['baseline_mb']:8.0f} "
               f"{r['runs']:>4}")
     print(f"\nper node per iteration, 1e5 vs 1e3 (goal <= {GOAL_RATIO}x); peak at 1e5 "
@@ -201,13 +210,26 @@ def main():
             print(f"{s:>7}: {v['us_per_node_iteration_1e3']:.2f} -> "
                   f"{v['us_per_node_iteration_1e5']:.2f} us ({v['ratio_1e5_over_1e3']:.2f}x, "
                   f"{'met' if v['ratio_goal_met'] else 'NOT met'}; first solve on fresh "
-                  f"memory {v['fresh_ratio_1e5_over_1e3']:.2f}x); peak {v['peak_mb_1e5']:.0f} MB "
+                  f"memory {v['fresh_ratio_1e5_over_1e3']:.2f}x; whole solve "
+                  f"{v['us_per_node_solve_1e3']:.1f} -> {v['us_per_node_solve_1e5']:.1f} us/node); "
+                  f"peak {v['peak_mb_1e5']:.0f} MB "
                   f"({v['kb_per_node_1e5']:.1f} kB/node above the baseline, of which the "
                   f"LU factors {v['factor_kb_per_node']:.1f}; "
                   f"{'met' if v['peak_goal_met'] else 'NOT met'})")
         else:
             print(f"{s:>7}: {v['us_per_node_iteration_1e3']:.2f} us at 1e3; 1e5 "
                   f"{v['skipped_1e5']}")
+    auto = {}
+    for s in SCHEMES:
+        a, b = summary.get(f"{s} factor", {}), summary.get(f"{s} stream", {})
+        if "us_per_node_solve_1e3" in a and "us_per_node_solve_1e5" in b:
+            auto[s] = dict(us_per_node_solve_1e3=a["us_per_node_solve_1e3"],
+                           us_per_node_solve_1e5=b["us_per_node_solve_1e5"],
+                           ratio=b["us_per_node_solve_1e5"] / a["us_per_node_solve_1e3"],
+                           peak_mb_1e5=b["peak_mb_1e5"])
+            print(f"{s:>7} default (memory=auto: factor at 1e3, stream at 1e5): whole solve "
+                  f"{a['us_per_node_solve_1e3']:.1f} -> {b['us_per_node_solve_1e5']:.1f} us/node "
+                  f"({auto[s]['ratio']:.2f}x), peak {b['peak_mb_1e5']:.0f} MB")
     print("\nshare of one solve at N=1e4 (cProfile, own time):")
     for s, pr in profiles.items():
         print(f"{s:>7}: " + ", ".join(f"{name} {100 * x:.0f}%" for name, x in pr[:4]))
@@ -215,7 +237,7 @@ def main():
     rec = dict(quick=args.quick, date=time.strftime("%Y-%m-%d %H:%M"),
                machine=dict(cpus=os.cpu_count(), python=platform.python_version()),
                problem="paper's rod, chi=1000, alpha=87 deg, l1=2/3, G=6.79; Newton from the "
-                       "gauss3 200-node solution interpolated", rows=rows, summary=summary,
+                       "gauss3 200-node solution interpolated", rows=rows, summary=summary, auto=auto,
                profile_1e4=profiles, goals=dict(ratio=GOAL_RATIO, peak_mb=GOAL_MB),
                load=loads, rounds=rounds, wall_s=time.perf_counter() - t_all)
     OUT.parent.mkdir(parents=True, exist_ok=True)

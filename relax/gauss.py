@@ -11,7 +11,7 @@ is the one-stage Gauss method).
 import numpy as np
 
 from . import _gauss
-from .problem import System, ends_and_interfaces, nodes_at
+from .problem import ChunkError, System, nodes_at
 
 TABLEAUS = {}
 
@@ -33,7 +33,7 @@ def tableau(s):
     return TABLEAUS[s]
 
 
-class StageError(RuntimeError):
+class StageError(ChunkError):
     """The stage equations of an interval did not converge."""
 
 
@@ -118,36 +118,30 @@ class GaussSystem(System):
             prev = worst
         raise StageError(f"stage equations did not converge (last correction {worst:.1e})")
 
-    def _fill(self, Y, p, want_jac, reuse=False):
-        pb, nl, n, M = self.problem, self.n_left, self.n, self.M
-        s_nodes, h = nodes_at(pb, self.mesh, p)
+    def _prepare(self, Y, p):
+        s_nodes, h = nodes_at(self.problem, self.mesh, p)
         _gauss.stage_points(s_nodes, h, self.c, self.active, self._sp)
-        R = np.empty(n * M)
-        E = R[nl:nl + n * (M - 1)].reshape(M - 1, n)
-        Lb = np.empty((nl, n))
-        Rb = np.empty((n - nl, n))
-        S, T = self._blocks(reuse) if want_jac else (np.empty((0, n, n)),) * 2
         self._warm = self._Ys is not None
         if not self._warm:
-            self._Ys = np.empty((M - 1, self.stages, n))
-            self._Ykey = np.empty((M - 1, n))
-        try:
-            for a in range(0, M - 1, self.chunk):
-                b = min(a + self.chunk, M - 1)
-                Ys = self._stages(Y, p, h, self._sp, a, b)
-                F, J = self._eval(self._sp[a:b], Ys, p, want_jac)
-                Wlu, piv = self._w(a, b)
-                _gauss.gauss_pairs(h[a:b], self.active[a:b], Y[a:b + 1], F, J, self.A, self.b,
-                                   E[a:b], S[a:b], T[a:b], want_jac, Wlu, piv)
-        except StageError:
-            self._have_lu = False
-            self._Ys = None
-            R[:] = np.nan
-            if want_jac:
-                S[:] = np.nan
-                T[:] = np.nan
-            return R, Lb, S, T, Rb
+            self._Ys = np.empty((self.M - 1, self.stages, self.n))
+            self._Ykey = np.empty((self.M - 1, self.n))
+        return h
+
+    def _ranges(self, want_jac):
+        M1 = self.M - 1
+        return [(a, min(a + self.chunk, M1)) for a in range(0, M1, self.chunk)]
+
+    def _chunk(self, Y, p, h, a, b, E, S, T, want_jac):
+        Ys = self._stages(Y, p, h, self._sp, a, b)
+        F, J = self._eval(self._sp[a:b], Ys, p, want_jac)
+        Wlu, piv = self._w(a, b)
+        _gauss.gauss_pairs(h[a:b], self.active[a:b], Y[a:b + 1], F, J, self.A, self.b,
+                           E[a:b], S, T, want_jac, Wlu, piv)
+
+    def _failed(self):
+        self._have_lu = False
+        self._Ys = None
+
+    def _finish(self, Y):
         self._have_lu = True
         self._Ykey[:] = Y[:-1]
-        ends_and_interfaces(pb, self.mesh, Y, p, R, Lb, S, T, Rb, want_jac)
-        return R, Lb, S, T, Rb

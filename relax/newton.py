@@ -71,7 +71,7 @@ def _norm(dY, scale):
 
 
 @small_pages
-def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4):
+def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, memory="auto"):
     """Solve ``system.residual(Y, p) = 0`` by damped Newton.
 
     Parameters
@@ -91,11 +91,27 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4):
         Jacobian factorizations allowed.
     lambda_min : float
         Smallest damping factor tried before giving up.
+    memory : {"auto", "factor", "stream"}
+        ``factor``: the Jacobian is factored (in place of its blocks) and
+        the damping test solves with the same factors (affine invariant).
+        ``stream``: the Jacobian is eliminated a chunk at a time as it is
+        made and never held (`relax.stream`, 40 % of the memory); the
+        damping test is then on the residual: a step lam dY is taken when
+        the RMS residual falls by the factor 1 - lam/4 (Deuflhard's
+        residual-based variant).  ``auto``: ``stream`` when the factors
+        would take more than STREAM_ABOVE_BYTES and the system can stream.
 
     Returns
     -------
     NewtonResult
     """
+    if memory not in ("auto", "factor", "stream"):
+        raise ValueError(f"memory = {memory!r} is not one of 'auto', 'factor', 'stream'")
+    if memory == "auto":
+        memory = "stream" if (hasattr(system, "stream") and
+                              factor_bytes(system) > STREAM_ABOVE_BYTES) else "factor"
+    if memory == "stream":
+        return _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min)
     Y = np.array(Y0, dtype=float)
     shape = Y.shape
     p = np.ascontiguousarray(p, dtype=float)
@@ -164,6 +180,93 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4):
             if res[-1] <= ftol * float(np.max(_scale(Y))):
                 return done(CONVERGED)
         R, *blocks = system.linearize(Y, p, reuse=True)
+        res.append(float(np.max(np.abs(R))))
+        lam = min(1.0, 4.0 * lam)
+    return done(MAX_ITERATIONS)
+
+
+# above this the default Newton streams (the factors of 1e5 nodes of n = 15
+# would be 470 MB; at 25,000 nodes they are 117 MB)
+STREAM_ABOVE_BYTES = 256 * 2 ** 20
+
+
+def factor_bytes(system):
+    """Memory of the reusable staircase factors of one Jacobian of `system`."""
+    n, nl, M = system.n, system.n_left, system.M
+    return 8 * (nl + 2 * n) * n * (M - 1)
+
+
+def _rms(R):
+    return float(np.sqrt(np.mean(R * R)))
+
+
+def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min):
+    from .problem import ChunkError
+    from .stream import stream_solve
+    Y = np.array(Y0, dtype=float)
+    p = np.ascontiguousarray(p, dtype=float)
+    res, corr, damp = [], [], []
+    R = None
+
+    def done(status):
+        ok = R is not None and np.all(np.isfinite(R))
+        rn = float(np.max(np.abs(R))) if ok else np.inf
+        return NewtonResult(Y, status == CONVERGED, status, MESSAGES[status], len(corr),
+                            res, corr, damp, rn)
+
+    def step(Y):
+        try:
+            return stream_solve(system, Y, p), None
+        except SingularMatrixError:
+            return None, SINGULAR
+        except ChunkError:
+            return None, NOT_FINITE
+
+    out, why = step(Y)
+    if out is None:
+        return done(why)
+    R, dY = out
+    res.append(float(np.max(np.abs(R))))
+    if not np.all(np.isfinite(R)):
+        return done(NOT_FINITE)
+    lam = 1.0
+    for _ in range(max_iter):
+        scale = _scale(Y)
+        ndx = _norm(dY, scale)
+        corr.append(ndx)
+        if not np.isfinite(ndx):
+            return done(NOT_FINITE)
+        if ndx <= xtol:
+            Y = Y + dY
+            R = system.residual(Y, p)
+            res.append(float(np.max(np.abs(R))))
+            damp.append(1.0)
+            if res[-1] <= ftol * float(np.max(_scale(Y))):
+                return done(CONVERGED)
+        else:
+            r0 = _rms(R)
+            while True:
+                Yt = Y + lam * dY
+                Rt = system.residual(Yt, p)
+                if np.all(np.isfinite(Rt)):
+                    rt = _rms(Rt)
+                    if rt <= (1.0 - lam / 4.0) * r0:
+                        break
+                    # minimum of the quadratic through |R|^2 at 0 and lam
+                    # with slope -2|R0|^2 at 0 (the Newton direction)
+                    lam_new = lam * lam * r0 * r0 / (2.0 * (rt * rt - (1.0 - 2.0 * lam) * r0 * r0))
+                    lam_new = min(0.5 * lam, lam_new) if lam_new > 0 else 0.5 * lam
+                else:
+                    lam_new = 0.5 * lam
+                lam = max(lam_new, 0.1 * lam)
+                if lam < lambda_min:
+                    return done(DAMPING_FAILED)
+            damp.append(lam)
+            Y = Yt
+        out, why = step(Y)
+        if out is None:
+            return done(why)
+        R, dY = out
         res.append(float(np.max(np.abs(R))))
         lam = min(1.0, 4.0 * lam)
     return done(MAX_ITERATIONS)

@@ -58,24 +58,22 @@ def nodes_at(problem, mesh, p):
     return mesh.s, mesh.h
 
 
-def ends_and_interfaces(problem, mesh, Y, p, R, Lb, S, T, Rb, want_jac):
-    """The end conditions and the conditions across the doubled nodes, into
-    their rows of R (and blocks), whatever the scheme of the intervals."""
-    nl, n, M = problem.n_left, problem.n, mesh.nodes
-    E = R[nl:nl + n * (M - 1)].reshape(M - 1, n)
-    problem.left(Y[0], p, R[:nl], Lb, want_jac)
-    problem.right(Y[-1], p, R[nl + n * (M - 1):], Rb, want_jac)
-    dummy = np.empty((n, n))
-    for i, j in enumerate(mesh.interfaces):
-        if want_jac:
-            problem.interface(i, Y[j], Y[j + 1], p, E[j], S[j], T[j], True)
-        else:
-            problem.interface(i, Y[j], Y[j + 1], p, E[j], dummy, dummy, False)
+class ChunkError(RuntimeError):
+    """A chunk of pairs could not be formed (e.g. the stage equations of a
+    collocation interval did not converge): the residual is not defined."""
 
 
 class System:
-    """What every discretization offers the engine: `residual` and
-    `linearize` of the node values, assembled by its `_fill`."""
+    """What every discretization offers the engine: `residual`, `linearize`
+    and `stream` of the node values.
+
+    A scheme supplies `_prepare(Y, p)` (per-call setup; returns the pair
+    widths), `_ranges(want_jac)` (the chunks of pairs it works in) and
+    `_chunk(Y, p, h, a, b, E, S, T, want_jac)`, which writes the rows of
+    pairs a..b-1 into E[a:b] and their blocks into S, T (indexed from a);
+    the conditions at the ends and across the doubled nodes are added here,
+    whatever the scheme.
+    """
 
     @property
     def size(self):
@@ -97,6 +95,35 @@ class System:
         """
         return self._fill(np.ascontiguousarray(Y, dtype=float), p, True, reuse)
 
+    def stream(self, Y, p):
+        """The linearization a chunk of pairs at a time, for solvers that
+        never hold the whole Jacobian (see `relax.stream`).
+
+        A generator: it first yields ``(R, Lb, Rb)``, R with its end rows
+        filled and its pair rows still to come, then ``(a, b, S, T)`` for
+        every chunk of pairs in order, once R's rows of pairs a..b-1 are
+        filled; S and T, shape (b - a, n, n), are buffers that the next
+        chunk overwrites.  Raises ChunkError where `linearize` would give
+        a residual of nans.
+        """
+        Y = np.ascontiguousarray(Y, dtype=float)
+        R, E, Lb, Rb = self._ends(Y, p, True)
+        h = self._prepare(Y, p)
+        yield R, Lb, Rb
+        C = max(b - a for a, b in self._ranges(True))
+        if getattr(self, "_STc", None) is None or self._STc[0].shape[0] < C:
+            self._STc = (np.empty((C, self.n, self.n)), np.empty((C, self.n, self.n)))
+        try:
+            for a, b in self._ranges(True):
+                S, T = self._STc[0][:b - a], self._STc[1][:b - a]
+                self._chunk(Y, p, h, a, b, E, S, T, True)
+                self._interfaces(Y, p, E, S, T, a, b, True)
+                yield a, b, S, T
+        except ChunkError:
+            self._failed()
+            raise
+        self._finish(Y)
+
     @property
     def workspace(self):
         """Factor arrays for solvers that factor this system's Jacobians one
@@ -113,6 +140,53 @@ class System:
         if getattr(self, "_ST", None) is None:
             self._ST = (np.empty((M - 1, n, n)), np.empty((M - 1, n, n)))
         return self._ST
+
+    def _ends(self, Y, p, want_jac):
+        pb, nl, n, M = self.problem, self.n_left, self.n, self.M
+        R = np.empty(n * M)
+        E = R[nl:nl + n * (M - 1)].reshape(M - 1, n)
+        Lb = np.empty((nl, n))
+        Rb = np.empty((n - nl, n))
+        pb.left(Y[0], p, R[:nl], Lb, want_jac)
+        pb.right(Y[-1], p, R[nl + n * (M - 1):], Rb, want_jac)
+        return R, E, Lb, Rb
+
+    def _interfaces(self, Y, p, E, S, T, a, b, want_jac):
+        """Conditions across the doubled nodes among pairs a..b-1 (S, T
+        indexed from a), over what the scheme wrote there."""
+        for i, j in enumerate(self.mesh.interfaces):
+            if a <= j < b:
+                if want_jac:
+                    self.problem.interface(i, Y[j], Y[j + 1], p, E[j], S[j - a], T[j - a], True)
+                else:
+                    d = np.empty((self.n, self.n))
+                    self.problem.interface(i, Y[j], Y[j + 1], p, E[j], d, d, False)
+
+    def _fill(self, Y, p, want_jac, reuse=False):
+        n = self.n
+        R, E, Lb, Rb = self._ends(Y, p, want_jac)
+        S, T = self._blocks(reuse) if want_jac else (np.empty((0, n, n)),) * 2
+        h = self._prepare(Y, p)
+        try:
+            for a, b in self._ranges(want_jac):
+                Sa, Ta = (S[a:b], T[a:b]) if want_jac else (S, T)
+                self._chunk(Y, p, h, a, b, E, Sa, Ta, want_jac)
+                self._interfaces(Y, p, E, Sa, Ta, a, b, want_jac)
+        except ChunkError:
+            self._failed()
+            R[:] = np.nan
+            if want_jac:
+                S[:] = np.nan
+                T[:] = np.nan
+            return R, Lb, S, T, Rb
+        self._finish(Y)
+        return R, Lb, S, T, Rb
+
+    def _failed(self):
+        pass
+
+    def _finish(self, Y):
+        pass
 
 
 BOX_CHUNK = 256  # intervals per rhs call when the Jacobian is wanted (15x15: 460 kB)
@@ -138,32 +212,23 @@ class BoxSystem(System):
         self._noJ = np.empty((0, n, n))
         self._Jc = np.empty((min(BOX_CHUNK, M - 1), n, n))
 
-    def _fill(self, Y, p, want_jac, reuse=False):
-        pb, nl, n, M = self.problem, self.n_left, self.n, self.M
-        R = np.empty(n * M)
-        E = R[nl:nl + n * (M - 1)].reshape(M - 1, n)
-        Lb = np.empty((nl, n))
-        Rb = np.empty((n - nl, n))
-        s, h = nodes_at(pb, self.mesh, p)
+    def _prepare(self, Y, p):
+        s, h = nodes_at(self.problem, self.mesh, p)
         _box.midpoints(s, Y, self._sm, self._Ym)
-        if want_jac:
-            S, T = self._blocks(reuse)
-            # df/dy a chunk at a time, turned into S and T while it is in
-            # cache: at 1e5 nodes the blocks are 360 MB, and a whole-mesh
-            # Jacobian array would be one more pass through memory
-            Jc = self._Jc
-            for a in range(0, M - 1, BOX_CHUNK):
-                b = min(a + BOX_CHUNK, M - 1)
-                J = Jc[:b - a]
-                pb.rhs(self._sm[a:b], self._Ym[a:b], p, self._f[a:b], J, True)
-                _box.box_pairs(h[a:b], Y[a:b + 1], self._f[a:b], J, E[a:b], S[a:b], T[a:b],
-                               True)
-        else:
-            S = T = self._noJ
-            pb.rhs(self._sm, self._Ym, p, self._f, S, False)
-            _box.box_pairs(h, Y, self._f, S, E, S, T, False)
-        ends_and_interfaces(pb, self.mesh, Y, p, R, Lb, S, T, Rb, want_jac)
-        return R, Lb, S, T, Rb
+        return h
+
+    def _ranges(self, want_jac):
+        # df/dy a chunk at a time, turned into S and T while it is in cache:
+        # at 1e5 nodes the blocks are 360 MB, and a whole-mesh array of df/dy
+        # would be one more pass through memory; without it, one call
+        M1 = self.M - 1
+        step = BOX_CHUNK if want_jac else M1
+        return [(a, min(a + step, M1)) for a in range(0, M1, step)]
+
+    def _chunk(self, Y, p, h, a, b, E, S, T, want_jac):
+        J = self._Jc[:b - a] if want_jac else self._noJ
+        self.problem.rhs(self._sm[a:b], self._Ym[a:b], p, self._f[a:b], J, want_jac)
+        _box.box_pairs(h[a:b], Y[a:b + 1], self._f[a:b], J, E[a:b], S, T, want_jac)
 
 
 SCHEMES = ("box", "gauss2", "gauss3")

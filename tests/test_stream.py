@@ -1,0 +1,79 @@
+"""Newton corrections with the Jacobian eliminated as it is made (relax.stream)."""
+import math
+
+import numpy as np
+import pytest
+
+import importlib
+from relax import StaircaseLU, newton
+from relax.stream import stream_solve
+from rodmodel import RodParameters, rod_system, solve
+
+rn = importlib.import_module("relax.newton")  # the module (relax.newton is also the function)
+
+ROD = RodParameters(chi=1000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
+
+
+@pytest.fixture(scope="module")
+def near():
+    sol = solve(ROD.replace(chi=900.0), nodes=120)
+    return sol.mesh, sol.state
+
+
+@pytest.mark.parametrize("scheme", ["box", "gauss2", "gauss3"])
+def test_stream_solve_is_the_staircase_solve(near, scheme, monkeypatch):
+    """Same residual and correction as factoring the whole Jacobian, with
+    chunks small enough that pairs, the doubled node and chunk borders mix."""
+    import relax.problem as problem
+    monkeypatch.setattr(problem, "BOX_CHUNK", 9)
+    mesh, Y = near
+    pa = ROD.as_array()
+    sy = rod_system(ROD, mesh, scheme)
+    if scheme != "box":
+        sy.chunk = 9
+    R, dY = stream_solve(sy, Y, pa)
+    R2, *blocks = rod_system(ROD, mesh, scheme).linearize(Y, pa)
+    x = -StaircaseLU(*blocks).solve(R2).reshape(Y.shape)
+    assert np.max(np.abs(R - R2)) <= 1e-13 * max(1.0, np.max(np.abs(R2)))
+    assert np.max(np.abs(dY - x)) <= 1e-12 * np.max(np.abs(x))
+
+
+@pytest.mark.parametrize("scheme", ["box", "gauss3"])
+def test_streaming_newton_finds_the_same_solution(near, scheme):
+    mesh, Y = near
+    pa = ROD.as_array()
+    a = newton(rod_system(ROD, mesh, scheme), Y, pa, memory="factor")
+    b = newton(rod_system(ROD, mesh, scheme), Y, pa, memory="stream")
+    assert a.converged and b.converged
+    assert np.max(np.abs(a.y - b.y)) < 1e-11
+    # quadratic convergence: each correction at most about the square of the last
+    c = b.correction_history
+    assert c[-1] <= 1e-10 and all(c[i + 1] < 10 * c[i] ** 2 for i in range(len(c) - 1))
+
+
+def test_streaming_newton_damps_from_far():
+    """From the rest state at chi = 1000 full steps overshoot: the residual
+    test damps, and the solution is the factor path's."""
+    p = ROD
+    from rodmodel import rest_state, rod_mesh
+    mesh = rod_mesh(p, 80)
+    Y0 = rest_state(p, mesh)
+    a = newton(rod_system(p, mesh), Y0, p.as_array(), memory="factor", max_iter=60)
+    b = newton(rod_system(p, mesh), Y0, p.as_array(), memory="stream", max_iter=60)
+    assert a.converged and b.converged
+    assert min(b.damping_history) < 1.0
+    assert np.max(np.abs(a.y - b.y)) < 1e-10
+
+
+def test_auto_streams_only_large_systems(near, monkeypatch):
+    mesh, Y = near
+    calls = []
+    real = rn._newton_streaming
+    monkeypatch.setattr(rn, "_newton_streaming", lambda *a: calls.append(1) or real(*a))
+    sy = rod_system(ROD, mesh)
+    assert rn.factor_bytes(sy) < rn.STREAM_ABOVE_BYTES
+    assert newton(sy, Y, ROD.as_array()).converged and not calls
+    monkeypatch.setattr(rn, "STREAM_ABOVE_BYTES", rn.factor_bytes(sy) - 1)
+    assert newton(sy, Y, ROD.as_array()).converged and calls
+    with pytest.raises(ValueError, match="memory"):
+        newton(sy, Y, ROD.as_array(), memory="small")
