@@ -39,7 +39,7 @@ class StageError(ChunkError):
 
 # Intervals handled per kernel call: bounds the stage Jacobians (s n^2 per
 # interval) and W's ((s n)^2) held at once, whatever the mesh size.
-CHUNK = 512
+CHUNK = 256
 # W stays factored between calls (for chord steps) only while it fits here;
 # beyond, each call factors it afresh per chunk.
 W_CACHE_BYTES = 64 * 2 ** 20
@@ -99,6 +99,8 @@ class GaussSystem(System):
         if self._warm:
             # warm start: the last converged stages, shifted with the nodes
             Ys += (Ya[:-1] - self._Ykey[a:b])[:, None, :]
+            # (_Ykey is the caller's last Y itself, not a copy: only a warm
+            # start depends on it, and the engine's callers make new arrays)
         else:
             Ys[:] = Ya[:-1, None, :] + self.c[None, :, None] * (Ya[1:] - Ya[:-1])[:, None, :]
         Wlu, piv = self._w(a, b)
@@ -124,7 +126,6 @@ class GaussSystem(System):
         self._warm = self._Ys is not None
         if not self._warm:
             self._Ys = np.empty((self.M - 1, self.stages, self.n))
-            self._Ykey = np.empty((self.M - 1, self.n))
         return h
 
     def _ranges(self, want_jac):
@@ -144,4 +145,4 @@ class GaussSystem(System):
 
     def _finish(self, Y):
         self._have_lu = True
-        self._Ykey[:] = Y[:-1]
+        self._Ykey = Y

@@ -238,6 +238,7 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min):
             return done(NOT_FINITE)
         if ndx <= xtol:
             Y = Y + dY
+            R = dY = None
             R = system.residual(Y, p)
             res.append(float(np.max(np.abs(R))))
             damp.append(1.0)
@@ -263,6 +264,10 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min):
                     return done(DAMPING_FAILED)
             damp.append(lam)
             Y = Yt
+            del Yt, Rt
+        # the last residual and correction go before the next are made:
+        # at 1e5 nodes each is 12 MB, and this path exists to save memory
+        R = dY = None
         out, why = step(Y)
         if out is None:
             return done(why)
