@@ -9,12 +9,13 @@ bench_*.py found runs after them); stress.py is a stress test, not a
 benchmark, and is not run.  Each prints its own summary, streamed here as
 it runs; at the end a table of exit codes and wall times, and the total.
 
-Budget: 10 minutes in all on the 2-core shared machine.  All seven in full
-mode took 675 s (linear_solve 130, terms 14, trace 72, phase 80,
-work_precision 136, trace_accuracy 123, scaling 120 s; load about 2), and
-about twice that under a load of 4, so by default every script runs with
---quick except bench_terms and bench_phase, whose full runs cost about as
-much as their quick ones (MODES below): 284 s measured (load about 1.3).  --full runs them all in full mode.  Results go to
+Budget: 10 minutes in all on the 2-core shared machine.  In full mode
+they take about 25 minutes (linear_solve 130, terms 14, trace 72, phase 96,
+work_precision 161, trace_accuracy 105, scaling 426, rtol 352 s; load
+about 1), so by default every script runs with --quick except bench_terms
+and bench_phase, whose full runs cost about as much as their quick ones
+(MODES below): 388 s for the first seven plus 25 s for bench_rtol
+(2026-12-12, load about 1).  --full runs them all in full mode.  Results go to
 benchmarks/results/ as usual (quick results overwrite full ones).
 """
 import argparse
@@ -27,7 +28,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 SCRIPTS = ["bench_linear_solve", "bench_terms", "bench_trace", "bench_phase",
-           "bench_work_precision", "bench_trace_accuracy", "bench_scaling"]
+           "bench_work_precision", "bench_trace_accuracy", "bench_scaling", "bench_rtol"]
 # the flags each script gets by default: full ([]) where that fits the budget
 MODES = {name: ["--quick"] for name in SCRIPTS}
 MODES["bench_terms"] = []
