@@ -45,6 +45,9 @@ def eliminate(ntup, nltup, S, T, b, left, C, d):
                 panel[nl + i, q] = S[j, i, q]
                 panel[nl + i, n + q] = T[j, i, q]
             panel[nl + i, 2 * n] = b[j, i]
+        # the pivot step is that of _staircase.staircase_factor, written out
+        # again: through one shared (inlined) helper this kernel measured 35 %
+        # slower and the factorization 8 % (n no longer a constant there)
         for c in range(n):
             p = c
             amax = abs(panel[c, c])
