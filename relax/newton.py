@@ -186,7 +186,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
 
 
 # above this the default Newton streams (the factors of 1e5 nodes of n = 15
-# would be 470 MB; at 25,000 nodes they are 117 MB)
+# would be 470 MB; the switch comes at about 57,000 nodes)
 STREAM_ABOVE_BYTES = 256 * 2 ** 20
 
 
