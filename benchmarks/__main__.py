@@ -14,8 +14,10 @@ they take about 25 minutes (linear_solve 130, terms 14, trace 72, phase 96,
 work_precision 161, trace_accuracy 105, scaling 426, rtol 352 s; load
 about 1), so by default every script runs with --quick except bench_terms
 and bench_phase, whose full runs cost about as much as their quick ones
-(MODES below): 388 s for the first seven plus 25 s for bench_rtol
-(2026-12-12, load about 1).  --full runs them all in full mode.  Results go to
+(MODES below): 382 s measured for all eight (2026-12-12, load about 1;
+linear_solve 6, terms 9, trace 25, phase 86, work_precision 54,
+trace_accuracy 57, scaling 120, rtol 24 s).  --full runs them all in full
+mode.  Results go to
 benchmarks/results/ as usual (quick results overwrite full ones).
 """
 import argparse
