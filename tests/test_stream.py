@@ -77,3 +77,28 @@ def test_auto_streams_only_large_systems(near, monkeypatch):
     assert newton(sy, Y, ROD.as_array()).converged and calls
     with pytest.raises(ValueError, match="memory"):
         newton(sy, Y, ROD.as_array(), memory="small")
+
+
+def test_huge_page_advice_is_restored(near):
+    """The engine turns numpy's huge-page advice off only while it runs."""
+    from relax import _memory
+    if _memory._set_madvise_hugepage is None:
+        pytest.skip("this numpy has no huge-page switch")
+    mesh, Y = near
+    old = _memory._set_madvise_hugepage(True)
+    try:
+        seen = []
+        real = _memory._set_madvise_hugepage
+
+        def spy(flag):
+            seen.append(flag)
+            return real(flag)
+        _memory._set_madvise_hugepage = spy
+        try:
+            assert newton(rod_system(ROD, mesh), Y, ROD.as_array()).converged
+        finally:
+            _memory._set_madvise_hugepage = real
+        assert seen and seen[0] is False
+        assert real(True) is True  # the caller's setting is back
+    finally:
+        _memory._set_madvise_hugepage(old)
