@@ -19,11 +19,9 @@ from continuation import continuation
 from continuation.codim2 import FoldProblem
 from continuation.palc import _fix, correct
 
-from .model import rod_system
-from .parameters import CHI, KINK0
-from .solve import ORDERS, ConvergenceError
-
-ALPHA = KINK0 + 1
+from .phase import _cusps, fold_problem
+from .solve import ConvergenceError, halved_mesh_estimate
+from .trace import default_options
 
 
 @dataclass
@@ -37,26 +35,15 @@ class Estimate:
 
 
 def _estimate(coarse, fine, scheme):
-    p = ORDERS[scheme]
-    f = 2.0 ** p / (2.0 ** p - 1.0)
-    err = {k: abs(coarse[k] - fine[k]) * f for k in coarse}
-    rich = ({k: fine[k] + (fine[k] - coarse[k]) / 3.0 for k in coarse}
-            if scheme == "box" else None)
-    return Estimate(dict(coarse), dict(fine), err, rich)
-
-
-def _fold_problem(params, mesh, scheme):
-    return FoldProblem(rod_system(params, mesh, scheme), params.as_array(), (ALPHA, CHI),
-                       log=(False, True), names=("alpha", "chi"))
+    return Estimate(dict(coarse), dict(fine), *halved_mesh_estimate(coarse, fine, scheme))
 
 
 def fold_estimate(params, mesh, fold, scheme, options=None):
     """Error estimate of a fold (chi and z_end) of a trace in chi at
     ``params.alpha`` on `mesh`; raises ConvergenceError when the fold cannot
     be found on the halved mesh."""
-    from .trace import default_options
     fine = mesh.refined(2)
-    fp = _fold_problem(params, fine, scheme)
+    fp = fold_problem(params, fine, scheme=scheme)
     Z, fp.ell = FoldProblem.start(mesh.transfer(fold.state, fine),
                                   mesh.transfer(fold.tangent[0], fine))
     lam = np.array([params.alpha, fold.lam])
@@ -75,8 +62,6 @@ def cusp_estimate(params, curve, cusp, scheme="box", box=(math.radians(2.0), 0.1
     continued on the halved mesh from its stored point nearest the cusp
     through a box of half-widths `box` (alpha in radians, log chi) around
     it, and the cusp located there again."""
-    from .phase import _cusps
-    from .trace import default_options
     mesh = curve.problem.system.mesh
     fine = mesh.refined(2)
     a_c, chi_c = float(cusp.point[0]), float(cusp.point[1])
@@ -88,7 +73,7 @@ def cusp_estimate(params, curve, cusp, scheme="box", box=(math.radians(2.0), 0.1
     i = int(inside[np.argmax(d[inside])]) if len(inside) else int(np.argmin(d))
     Zc, lam0 = curve.points[i]
     n = curve.problem.n
-    fp = _fold_problem(params.replace(alpha=float(lam0[0])), fine, scheme)
+    fp = fold_problem(params.replace(alpha=float(lam0[0])), fine, scheme=scheme)
     Z0, fp.ell = FoldProblem.start(mesh.transfer(Zc[:, :n], fine),
                                    mesh.transfer(Zc[:, n:], fine))
     opts = replace(default_options(dlam_max=0.02), ds=0.02, ds_max=0.1,

@@ -51,10 +51,10 @@ class FoldCurve:
     points: list = field(default_factory=list, repr=False)
 
 
-def fold_problem(params, mesh, first="alpha"):
+def fold_problem(params, mesh, first="alpha", scheme="box"):
     """The extended system of the rod for folds in (first, chi)."""
     i0, lg0 = PARAMETERS[first]
-    return FoldProblem(rod_system(params, mesh), params.as_array(), (i0, CHI),
+    return FoldProblem(rod_system(params, mesh, scheme), params.as_array(), (i0, CHI),
                        log=(lg0, True), names=(first, "chi"))
 
 

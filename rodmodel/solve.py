@@ -189,14 +189,26 @@ def refine(sol, mesh, **newton_options):
     return _solution(sol.params, mesh, result, sol.scheme)
 
 
+def halved_mesh_estimate(coarse, fine, scheme):
+    """From values on a mesh and on the same mesh halved (dicts), the
+    estimated error of the first, |q_N - q_2N| 2^p / (2^p - 1) for a scheme
+    of order p, and for the box scheme the Richardson values
+    q_2N + (q_2N - q_N) / 3 (else None)."""
+    p = ORDERS[scheme]
+    f = 2.0 ** p / (2.0 ** p - 1.0)
+    err = {k: abs(coarse[k] - fine[k]) * f for k in coarse}
+    rich = ({k: fine[k] + (fine[k] - coarse[k]) / 3.0 for k in coarse}
+            if scheme == "box" else None)
+    return err, rich
+
+
 def _estimate(sol, fine):
     """Errors of sol's observables from the solution on the halved mesh."""
-    p = ORDERS[sol.scheme]
-    f = 2.0 ** p / (2.0 ** p - 1.0)
-    sol.error_estimate = {k: abs(getattr(sol, k) - getattr(fine, k)) * f for k in OBSERVABLES}
-    if sol.scheme == "box":
-        sol.richardson = {k: getattr(fine, k) + (getattr(fine, k) - getattr(sol, k)) / 3.0
-                          for k in OBSERVABLES}
+    err, rich = halved_mesh_estimate({k: getattr(sol, k) for k in OBSERVABLES},
+                                     {k: getattr(fine, k) for k in OBSERVABLES}, sol.scheme)
+    sol.error_estimate = err
+    if rich is not None:
+        sol.richardson = rich
 
 
 def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
