@@ -55,7 +55,6 @@ SCHEMES = ("box", "gauss2", "gauss3")
 MODES = ("factor", "stream")  # relax.newton(memory=...): auto is factor at 1e3, stream at 1e5
 SLOW = {(s, 100000, m) for s in ("gauss2", "gauss3") for m in MODES}  # first round only
 GOAL_RATIO, GOAL_MB = 1.5, 500.0
-FACTOR_KB_PER_NODE = (9 + 2 * 15) * 15 * 8 / 1024.0
 
 _PROBE = r"""
 import json, math, resource, sys, time
@@ -63,7 +62,6 @@ import numpy as np
 from relax import Mesh
 from rodmodel import RodParameters, rod_mesh
 from rodmodel.model import rod_system
-from rodmodel.solve import solve_at
 from relax import newton
 state_file, scheme, N, profile = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4] == "1"
 mode = sys.argv[5]
@@ -126,6 +124,9 @@ def main():
     from rodmodel import RodParameters, solve
     p = RodParameters(chi=1000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
     sol = solve(p, nodes=200, scheme="gauss3")
+    from relax.newton import factor_bytes
+    from rodmodel import rod_system
+    factor_kb_per_node = factor_bytes(rod_system(p, sol.mesh)) / (sol.mesh.nodes - 1) / 1024.0
     loads = [("start", load())]
     cases = [(s, N, m) for N in SIZES for s in SCHEMES for m in MODES]
     skipped = {}
@@ -183,7 +184,7 @@ def main():
                               peak_mb_1e5=r5["peak_mb"], peak_above_baseline_mb_1e5=
                               r5["peak_mb"] - r5["baseline_mb"],
                               kb_per_node_1e5=1024 * (r5["peak_mb"] - r5["baseline_mb"]) /
-                              r5["nodes"], factor_kb_per_node=FACTOR_KB_PER_NODE,
+                              r5["nodes"], factor_kb_per_node=factor_kb_per_node,
                               peak_goal_met=r5["peak_mb"] < GOAL_MB)
         else:
             summary[f"{s} {m}"] = dict(us_per_node_iteration_1e3=r3["us_per_node_iteration"],
