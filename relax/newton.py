@@ -70,6 +70,13 @@ def _norm(dY, scale):
     return float(np.sqrt(np.mean((dY / scale) ** 2)))
 
 
+def _residual_converged(R, Y, ftol, res):
+    """Record the residual max-norm in `res`; whether it is below ftol
+    times the largest component scale (the residual half of convergence)."""
+    res.append(float(np.max(np.abs(R))))
+    return res[-1] <= ftol * float(np.max(_scale(Y)))
+
+
 @small_pages
 def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, memory="auto"):
     """Solve ``system.residual(Y, p) = 0`` by damped Newton.
@@ -147,9 +154,8 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
         if ndx <= xtol:
             Y = Y + dY
             R = system.residual(Y, p)
-            res.append(float(np.max(np.abs(R))))
             damp.append(1.0)
-            if res[-1] <= ftol * float(np.max(_scale(Y))):
+            if _residual_converged(R, Y, ftol, res):
                 return done(CONVERGED)
             R, *blocks = system.linearize(Y, p, reuse=True)
             continue
@@ -176,8 +182,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
             # rather than paying for one more factorization
             Y = Y + dYbar
             R = system.residual(Y, p)
-            res.append(float(np.max(np.abs(R))))
-            if res[-1] <= ftol * float(np.max(_scale(Y))):
+            if _residual_converged(R, Y, ftol, res):
                 return done(CONVERGED)
         R, *blocks = system.linearize(Y, p, reuse=True)
         res.append(float(np.max(np.abs(R))))
@@ -238,11 +243,10 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min):
             return done(NOT_FINITE)
         if ndx <= xtol:
             Y = Y + dY
-            R = dY = None
+            R = dY = None  # freed before the residual is made
             R = system.residual(Y, p)
-            res.append(float(np.max(np.abs(R))))
             damp.append(1.0)
-            if res[-1] <= ftol * float(np.max(_scale(Y))):
+            if _residual_converged(R, Y, ftol, res):
                 return done(CONVERGED)
         else:
             r0 = _rms(R)
@@ -253,8 +257,8 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min):
                     rt = _rms(Rt)
                     if rt <= (1.0 - lam / 4.0) * r0:
                         break
-                    # minimum of the quadratic through |R|^2 at 0 and lam
-                    # with slope -2|R0|^2 at 0 (the Newton direction)
+                    # half the minimizer of the quadratic through |R|^2 at 0
+                    # and lam with slope -2|R0|^2 at 0 (the Newton direction)
                     lam_new = lam * lam * r0 * r0 / (2.0 * (rt * rt - (1.0 - 2.0 * lam) * r0 * r0))
                     lam_new = min(0.5 * lam, lam_new) if lam_new > 0 else 0.5 * lam
                 else:

@@ -110,11 +110,12 @@ class System:
         R, E, Lb, Rb = self._ends(Y, p, True)
         h = self._prepare(Y, p)
         yield R, Lb, Rb
-        C = max(b - a for a, b in self._ranges(True))
+        ranges = self._ranges(True)
+        C = max(b - a for a, b in ranges)
         if getattr(self, "_STc", None) is None or self._STc[0].shape[0] < C:
             self._STc = (np.empty((C, self.n, self.n)), np.empty((C, self.n, self.n)))
         try:
-            for a, b in self._ranges(True):
+            for a, b in ranges:
                 S, T = self._STc[0][:b - a], self._STc[1][:b - a]
                 self._chunk(Y, p, h, a, b, E, S, T, True)
                 self._interfaces(Y, p, E, S, T, a, b, True)
