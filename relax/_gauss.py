@@ -122,3 +122,80 @@ def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv):
                     for t in range(n):
                         acc += bi * J[j, i, r, t] * X[i * n + t, q]
                 S[j, r, q] -= hj * acc
+
+
+@njit(cache=True)
+def split_factor(h, active, J, b, lam, Mlu, piv):
+    """Factor the blocks I - h lam_k Jbar of every active interval, with
+    Jbar = sum_l b_l J_l the quadrature mean of the stage Jacobians: the
+    simplified W = I - h A x Jbar, split by the eigenvectors of A into one
+    n x n block per eigenvalue (one of each conjugate pair).  False when a
+    block is singular."""
+    M1, s, n = J.shape[0], J.shape[1], J.shape[2]
+    nr = lam.shape[0]
+    Jbar = np.empty((n, n))
+    for j in range(M1):
+        if not active[j]:
+            continue
+        for r in range(n):
+            for q in range(n):
+                acc = 0.0
+                for l in range(s):
+                    acc += b[l] * J[j, l, r, q]
+                Jbar[r, q] = acc
+        for k in range(nr):
+            c = -h[j] * lam[k]
+            B = Mlu[j, k]
+            for r in range(n):
+                for q in range(n):
+                    B[r, q] = c * Jbar[r, q]
+                B[r, r] += 1.0
+            if not _lu(B, piv[j, k]):
+                return False
+    return True
+
+
+@njit(cache=True)
+def split_step(h, active, Y, Ys, F, A, Vl, Vr, Mlu, piv):
+    """One simplified Newton step on the stage equations with the split
+    factors of `split_factor`: the correction is V w, w_k solving
+    (I - h lam_k Jbar) w_k = (V^-1 x I) (-G) block by block; Vl (nr, s)
+    holds the rows of V^-1 and Vr (s, nr) the columns of V (doubled for a
+    complex pair, whose partner contributes the conjugate), so that the
+    real correction is Re(Vr w).  Returns the largest correction, relative
+    to max(1, |Y_i|) per entry."""
+    M1, s, n = Ys.shape
+    nr = Vl.shape[0]
+    g = np.empty((s, n))
+    w = np.empty(n, np.complex128)
+    d = np.empty((s, n))
+    worst = 0.0
+    for j in range(M1):
+        if not active[j]:
+            continue
+        hj = h[j]
+        for i in range(s):
+            for r in range(n):
+                acc = Ys[j, i, r] - Y[j, r]
+                for l in range(s):
+                    acc -= hj * A[i, l] * F[j, l, r]
+                g[i, r] = -acc
+                d[i, r] = 0.0
+        for k in range(nr):
+            for r in range(n):
+                acc = 0.0 + 0.0j
+                for i in range(s):
+                    acc += Vl[k, i] * g[i, r]
+                w[r] = acc
+            _lu_solve(Mlu[j, k], piv[j, k], w)
+            for i in range(s):
+                v = Vr[i, k]
+                for r in range(n):
+                    d[i, r] += (v * w[r]).real
+        for i in range(s):
+            for r in range(n):
+                Ys[j, i, r] += d[i, r]
+                e = abs(d[i, r]) / max(1.0, abs(Ys[j, i, r]))
+                if e > worst:
+                    worst = e
+    return worst

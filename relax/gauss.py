@@ -33,6 +33,32 @@ def tableau(s):
     return TABLEAUS[s]
 
 
+def split(s):
+    """A = V diag(lam) V^-1 for the s-stage tableau, one eigenvalue of each
+    conjugate pair kept: lam (nr,), the rows of V^-1 (nr, s) and the columns
+    of V (s, nr), a complex pair's doubled (its partner adds the conjugate)."""
+    A = tableau(s)[1]
+    ev, vecs = np.linalg.eig(A)
+    lam, cols = [], []
+    for k in range(s):
+        if ev[k].imag < -1e-14:
+            continue
+        v = vecs[:, k]
+        if abs(ev[k].imag) <= 1e-14:
+            lam.append(complex(ev[k].real))
+            cols.append([v.real / np.linalg.norm(v.real)])
+        else:
+            lam.append(ev[k])
+            cols.append([v, v.conj()])
+    V = np.column_stack([c for pair in cols for c in pair]).astype(complex)
+    Vinv = np.linalg.inv(V)
+    first = np.cumsum([0] + [len(pair) for pair in cols])[:-1]
+    Vl = np.ascontiguousarray(Vinv[first])
+    Vr = np.ascontiguousarray(np.column_stack([V[:, i] * len(pair)
+                                               for i, pair in zip(first, cols)]))
+    return np.array(lam, complex), Vl, Vr
+
+
 class StageError(ChunkError):
     """The stage equations of an interval did not converge."""
 
@@ -77,6 +103,9 @@ class GaussSystem(System):
         self._Wlu = np.empty((W, sn, sn))
         self._piv = np.empty((W, sn), np.int64)
         self._have_lu = False
+        self._lam, self._Vl, self._Vr = split(self.stages)
+        self._Mlu = np.empty((C, len(self._lam), n, n), complex)
+        self._Mpiv = np.empty((C, len(self._lam), n), np.int64)
 
     def _eval(self, sp, Ys, p, want_jac):
         m, n = Ys.shape[0] * self.stages, self.n
@@ -104,19 +133,43 @@ class GaussSystem(System):
         else:
             Ys[:] = Ya[:-1, None, :] + self.c[None, :, None] * (Ya[1:] - Ya[:-1])[:, None, :]
         Wlu, piv = self._w(a, b)
-        # chord steps with the W factored at the last converged stages; a
-        # fresh factorization only when they contract slowly
-        refactor = not (self._have_lu and self._cache_w)
+        # With W kept from the last call (factored at the last converged
+        # stages): chord steps on it, refactored only when they contract
+        # slowly.  Without (the first call, or meshes too large to keep W):
+        # simplified steps on W ~ I - h A x Jbar, split by A's eigenvectors
+        # into s/2 complex n x n blocks (Hairer & Wanner's device for
+        # implicit Runge-Kutta), about a fifth of the flops of factoring W;
+        # exact W only if those fail to contract.
+        exact = self._have_lu and self._cache_w
+        refactor = not exact
         prev = np.inf
         for _ in range(self.max_stage_iter):
             F, J = self._eval(sp[a:b], Ys, p, refactor)
-            worst = _gauss.stage_newton(h[a:b], self.active[a:b], Ya, Ys, F, J, self.A,
-                                        Wlu, piv, refactor)
+            if exact:
+                worst = _gauss.stage_newton(h[a:b], self.active[a:b], Ya, Ys, F, J, self.A,
+                                            Wlu, piv, refactor)
+            else:
+                Mlu, Mpiv = self._Mlu[:b - a], self._Mpiv[:b - a]
+                if refactor and not _gauss.split_factor(h[a:b], self.active[a:b], J, self.b,
+                                                        self._lam, Mlu, Mpiv):
+                    worst = np.inf
+                else:
+                    worst = _gauss.split_step(h[a:b], self.active[a:b], Ya, Ys, F, self.A,
+                                              self._Vl, self._Vr, Mlu, Mpiv)
             if not np.isfinite(worst):
-                raise StageError("stage equations singular or not finite")
+                if exact:
+                    raise StageError("stage equations singular or not finite")
+                # the split step blew up (a coarse interval where Jbar is
+                # far from the stage Jacobians): restart with exact W
+                Ys[:] = Ya[:-1, None, :] + self.c[None, :, None] * (Ya[1:] - Ya[:-1])[:, None, :]
+                exact, refactor, prev = True, True, np.inf
+                continue
             if worst <= self.stage_tol:
                 return Ys
-            refactor = worst > 0.1 * prev
+            if not exact and refactor and worst > 0.5 * prev:
+                exact = refactor = True  # fresh split factors did not help: exact W
+            else:
+                refactor = worst > 0.1 * prev
             prev = worst
         raise StageError(f"stage equations did not converge (last correction {worst:.1e})")
 

@@ -147,3 +147,34 @@ def test_box_jacobian_in_chunks_is_the_same(monkeypatch):
     for _ in range(2):
         for a, b in zip(whole, chunked.linearize(sol.state, pa, reuse=True)):
             assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("scheme", ["gauss2", "gauss3"])
+def test_split_stage_solve_agrees_with_exact_w(scheme, monkeypatch):
+    """The stage equations solved by simplified steps on the eigen-split
+    W ~ I - h A x Jbar converge to the stages that Newton with the exact W
+    finds (forced by making every split factorization fail, which is also
+    the fallback path), and contract fast on a fine mesh."""
+    import relax._gauss as _g
+    import relax.gauss as gauss
+    p = RodParameters(chi=1000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
+    sol = solve(p, nodes=60, scheme=scheme)
+    Y = sol.state * (1.0 + 1e-3 * np.sin(np.arange(sol.state.size)).reshape(sol.state.shape))
+    pa = p.as_array()
+    steps = []
+    real_step = _g.split_step
+
+    def counted(*a):
+        steps.append(real_step(*a))
+        return steps[-1]
+    monkeypatch.setattr(_g, "split_step", counted)
+    R_split = rod_system(p, sol.mesh, scheme).residual(Y, pa)
+    assert steps and steps[-1] <= 1e-14
+    # from the linear interpolant, each step gains at least two digits here
+    assert all(b < 1e-2 * a for a, b in zip(steps, steps[1:]) if b > 1e-15)
+    monkeypatch.setattr(_g, "split_factor", lambda *a: False)
+    steps.clear()
+    R_exact = rod_system(p, sol.mesh, scheme).residual(Y, pa)
+    assert not steps
+    assert np.max(np.abs(R_split - R_exact)) < 1e-13 * max(1.0, np.max(np.abs(R_exact)))
+    assert gauss.split(3)[0].shape == (2,) and gauss.split(2)[0].shape == (1,)
