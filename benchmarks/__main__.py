@@ -13,7 +13,7 @@ Budget: 10 minutes in all on the 2-core shared machine.  In full mode
 they take about 25 minutes (linear_solve 130, terms 14, trace 72, phase 96,
 work_precision 161, trace_accuracy 105, scaling 426, rtol 352 s; load
 about 1), so by default every script runs with --quick except bench_terms
-and bench_phase, whose full runs cost about as much as their quick ones
+bench_phase and bench_grading (9 s), whose full runs cost about as much as their quick ones
 (MODES below): 382 s measured for all eight (2026-12-12, load about 1;
 linear_solve 6, terms 9, trace 25, phase 86, work_precision 54,
 trace_accuracy 57, scaling 120, rtol 24 s).  --full runs them all in full
@@ -30,11 +30,12 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 SCRIPTS = ["bench_linear_solve", "bench_terms", "bench_trace", "bench_phase",
-           "bench_work_precision", "bench_trace_accuracy", "bench_scaling", "bench_rtol"]
+           "bench_work_precision", "bench_trace_accuracy", "bench_scaling", "bench_rtol", "bench_grading"]
 # the flags each script gets by default: full ([]) where that fits the budget
 MODES = {name: ["--quick"] for name in SCRIPTS}
 MODES["bench_terms"] = []
 MODES["bench_phase"] = []
+MODES["bench_grading"] = []
 BUDGET_S = 600.0
 
 
