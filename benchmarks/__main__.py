@@ -30,7 +30,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 SCRIPTS = ["bench_linear_solve", "bench_terms", "bench_trace", "bench_phase",
-           "bench_work_precision", "bench_trace_accuracy", "bench_scaling", "bench_rtol", "bench_grading"]
+           "bench_work_precision", "bench_trace_accuracy", "bench_scaling", "bench_rtol",
+           "bench_grading"]
 # the flags each script gets by default: full ([]) where that fits the budget
 MODES = {name: ["--quick"] for name in SCRIPTS}
 MODES["bench_terms"] = []
