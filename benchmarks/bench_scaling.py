@@ -13,8 +13,9 @@ at 1e5 to that at 1e3 (goal: within 1.5x), and peak memory.
 
 Every run is a fresh subprocess (the numba cache already filled; a small
 solve of the same scheme first loads the kernels, untimed), which reports
-its resource.getrusage(RUSAGE_SELF).ru_maxrss: the peak resident memory of
-the whole process.  The baseline is the same process without the measured
+the peak resident memory of the whole process: VmHWM of /proc/self/status
+(its own address space since exec; getrusage's ru_maxrss is not, because
+Linux carries the parent's resident size into it across the exec).  The baseline is the same process without the measured
 solves (imports, the 200-node state and the small warm-up solve).  Rounds:
 every round runs every case once (interleaved, same load), medians; the
 gauss2 and gauss3 solves at 1e5 take tens of seconds and run in the first
@@ -71,7 +72,16 @@ src = Mesh(d["breaks"], [int(m) for m in d["intervals"]])
 small = rod_mesh(p, 50)
 newton(rod_system(p, small, scheme), src.transfer(d["Y"], small), p.as_array(),
        memory=mode)  # load the kernels
-out = dict(baseline_maxrss_kb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+def peak_kb():
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+out = dict(baseline_maxrss_kb=peak_kb())
 if N:
     mesh = rod_mesh(p, N)
     Y0 = src.transfer(d["Y"], mesh)
@@ -102,7 +112,7 @@ if N:
     out.update(nodes=mesh.nodes, seconds=dt, fresh_seconds=fresh, fresh_iterations=fresh_its,
                iterations=r.iterations,
                converged=r.converged,
-               maxrss_kb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+               maxrss_kb=peak_kb())
 print(json.dumps(out))
 """
 

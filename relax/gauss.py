@@ -14,6 +14,7 @@ from . import _gauss
 from .problem import ChunkError, System, nodes_at
 
 TABLEAUS = {}
+SPLITS = {}
 
 
 def tableau(s):
@@ -37,6 +38,8 @@ def split(s):
     """A = V diag(lam) V^-1 for the s-stage tableau, one eigenvalue of each
     conjugate pair kept: lam (nr,), the rows of V^-1 (nr, s) and the columns
     of V (s, nr), a complex pair's doubled (its partner adds the conjugate)."""
+    if s in SPLITS:
+        return SPLITS[s]
     A = tableau(s)[1]
     ev, vecs = np.linalg.eig(A)
     lam, cols = [], []
@@ -56,7 +59,8 @@ def split(s):
     Vl = np.ascontiguousarray(Vinv[first])
     Vr = np.ascontiguousarray(np.column_stack([V[:, i] * len(pair)
                                                for i, pair in zip(first, cols)]))
-    return np.array(lam, complex), Vl, Vr
+    SPLITS[s] = (np.array(lam, complex), Vl, Vr)
+    return SPLITS[s]
 
 
 class StageError(ChunkError):
