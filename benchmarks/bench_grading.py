@@ -24,7 +24,6 @@ Writes benchmarks/results/grading.json.
 """
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path

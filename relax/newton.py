@@ -105,8 +105,11 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
         made and never held (`relax.stream`, 40 % of the memory); the
         damping test is then on the residual: a step lam dY is taken when
         the RMS residual falls by the factor 1 - lam/4 (Deuflhard's
-        residual-based variant).  ``auto``: ``stream`` when the factors
-        would take more than STREAM_ABOVE_BYTES and the system can stream.
+        residual-based variant), and Newton also stops when the residual is
+        below ftol and the estimate of the next correction from the last
+        two, |dY_k| |dY_k| / |dY_k-1|, is below xtol.  ``auto``: ``stream``
+        when the factors would take more than STREAM_ABOVE_BYTES and the
+        system can stream.
 
     Returns
     -------
@@ -268,6 +271,19 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min):
                     return done(DAMPING_FAILED)
             damp.append(lam)
             Y = Yt
+            # With no factors there is no simplified correction to stop on;
+            # in its place the a-priori estimate of the next correction from
+            # the contraction of the last two full steps, theta * |dY|,
+            # which overestimates it by 1/theta once Newton is quadratic:
+            # it saves the linearization that would only confirm it
+            if lam == 1.0 and len(damp) >= 2 and damp[-2] == 1.0:
+                theta = corr[-1] / corr[-2]
+                if theta <= 0.25 and theta * corr[-1] <= xtol:
+                    rn = float(np.max(np.abs(Rt)))
+                    if rn <= ftol * float(np.max(_scale(Y))):
+                        R = Rt
+                        res.append(rn)
+                        return done(CONVERGED)
             del Yt, Rt
         # the last residual and correction go before the next are made:
         # at 1e5 nodes each is 12 MB, and this path exists to save memory

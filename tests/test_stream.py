@@ -51,6 +51,25 @@ def test_streaming_newton_finds_the_same_solution(near, scheme):
     assert c[-1] <= 1e-10 and all(c[i + 1] < 10 * c[i] ** 2 for i in range(len(c) - 1))
 
 
+def test_streaming_newton_stops_on_the_contraction_estimate():
+    """Close to the solution two full steps whose contraction predicts a
+    next correction below xtol end the streaming solve, with no third
+    linearization to confirm it; the iterate is then within xtol of the
+    solution."""
+    ref = solve(ROD, nodes=200, scheme="gauss3")
+    from rodmodel import rod_mesh
+    mesh = rod_mesh(ROD, 120)
+    Y = ref.mesh.transfer(ref.state, mesh)
+    pa = ROD.as_array()
+    b = newton(rod_system(ROD, mesh), Y, pa, memory="stream")
+    exact = newton(rod_system(ROD, mesh), b.y, pa, memory="factor", xtol=1e-14, ftol=1e-13)
+    assert b.converged and exact.converged
+    c = b.correction_history
+    assert len(c) == 2 and c[-1] > 1e-10 and c[1] / c[0] * c[1] <= 1e-10
+    scale = np.maximum(1.0, np.max(np.abs(exact.y), axis=0))
+    assert np.sqrt(np.mean(((b.y - exact.y) / scale) ** 2)) < 1e-10
+
+
 def test_streaming_newton_damps_from_far():
     """From the rest state at chi = 1000 full steps overshoot: the residual
     test damps, and the solution is the factor path's."""
