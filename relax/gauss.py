@@ -2,8 +2,8 @@
 
 `GaussSystem` has the interface of `BoxSystem` (residual and staircase
 blocks of the node values only): the stage values of every interval are
-solved for inside the interval (Newton to round-off, warm-started from the
-last call) and condensed out, so each interval is still one block relation
+solved for inside the interval (simplified Newton to round-off, warm-started
+from the last call) and condensed out, so each interval is still one block relation
 between its two end nodes and the same staircase solve serves every scheme.
 Gauss methods keep quadratic invariants exactly, like the box scheme (which
 is the one-stage Gauss method).
@@ -125,8 +125,7 @@ class GaussSystem(System):
         return self._Wlu[:b - a], self._piv[:b - a]
 
     def _stages(self, Y, p, h, sp, a, b):
-        """Converged stage values of intervals a..b-1 for the node values Y;
-        W is left factored at (nearly) the converged stages."""
+        """Converged stage values of intervals a..b-1 for the node values Y."""
         Ya = Y[a:b + 1]
         Ys = self._Ys[a:b]
         if self._warm:
