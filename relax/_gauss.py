@@ -40,6 +40,18 @@ def _build_w(W, hj, A, J, j):
 
 
 @njit(cache=True)
+def _minus_defect(Ys, Y, F, A, hj, j, g):
+    """g = -(Y_i - y_j - h sum_l a_il f(Y_l)), stage-major, of interval j."""
+    s, n = Ys.shape[1], Ys.shape[2]
+    for i in range(s):
+        for r in range(n):
+            acc = Ys[j, i, r] - Y[j, r]
+            for l in range(s):
+                acc -= hj * A[i, l] * F[j, l, r]
+            g[i * n + r] = -acc
+
+
+@njit(cache=True)
 def stage_newton(h, active, Y, Ys, F, J, A, Wlu, piv, refactor):
     """One (simplified) Newton step on the stage equations of every active
     interval.
@@ -58,12 +70,7 @@ def stage_newton(h, active, Y, Ys, F, J, A, Wlu, piv, refactor):
         if not active[j]:
             continue
         hj = h[j]
-        for i in range(s):
-            for r in range(n):
-                acc = Ys[j, i, r] - Y[j, r]
-                for l in range(s):
-                    acc -= hj * A[i, l] * F[j, l, r]
-                g[i * n + r] = -acc
+        _minus_defect(Ys, Y, F, A, hj, j, g)
         if refactor:
             _build_w(Wlu[j], hj, A, J, j)
             if not _lu(Wlu[j], piv[j]):
@@ -166,26 +173,20 @@ def split_step(h, active, Y, Ys, F, A, Vl, Vr, Mlu, piv):
     to max(1, |Y_i|) per entry."""
     M1, s, n = Ys.shape
     nr = Vl.shape[0]
-    g = np.empty((s, n))
+    g = np.empty(s * n)
     w = np.empty(n, np.complex128)
     d = np.empty((s, n))
     worst = 0.0
     for j in range(M1):
         if not active[j]:
             continue
-        hj = h[j]
-        for i in range(s):
-            for r in range(n):
-                acc = Ys[j, i, r] - Y[j, r]
-                for l in range(s):
-                    acc -= hj * A[i, l] * F[j, l, r]
-                g[i, r] = -acc
-                d[i, r] = 0.0
+        _minus_defect(Ys, Y, F, A, h[j], j, g)
+        d[:] = 0.0
         for k in range(nr):
             for r in range(n):
                 acc = 0.0 + 0.0j
                 for i in range(s):
-                    acc += Vl[k, i] * g[i, r]
+                    acc += Vl[k, i] * g[i * n + r]
                 w[r] = acc
             _lu_solve(Mlu[j, k], piv[j, k], w)
             for i in range(s):
