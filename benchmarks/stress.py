@@ -4,7 +4,10 @@ stops with a documented reason, and every stored point is valid.
 For every combination of the matrix (alpha x l1 x G x Gamma x rho), the
 branch connected to rest is traced in log chi from 1e-2 to chi_max (1e4;
 1e6 for a sample), box scheme, N = 100; a separate set varies N from 20 to
-1e5 at a few parameter points.  Per run: completed or stopped, the stop
+1e5 at a few parameter points.  With --scheme gauss2 or gauss3 the same
+matrix runs on N = 40 (the default of `twirl trace`), the sample to 1e6
+on 80 and the set of sizes from 10 to 20,000 nodes (past 4,000 intervals
+the stage equations are solved on the split W, as on every first call).  Per run: completed or stopped, the stop
 reason, points, folds, time, the largest residual and the largest
 invariant error (|d3| - 1, |d1| - 1, d1.d3, and the spread of M.d3 along
 each leg) among stored points, NaN/inf, and the largest ratio of the chord
@@ -21,8 +24,9 @@ stop without a reason from the documented list:
     corrector failed at the start (...)
     could not start: Newton at chi_min failed (...)
 
-Usage: python benchmarks/stress.py [--quick] [--jobs N] [--timeout S]
-Writes benchmarks/results/stress.json and prints a one-screen summary.
+Usage: python benchmarks/stress.py [--quick] [--jobs N] [--timeout S] [--scheme S]
+Writes benchmarks/results/stress.json (box) or stress_<scheme>.json and
+prints a one-screen summary.
 """
 import argparse
 import itertools
@@ -60,15 +64,16 @@ def run_one(case):
     from rodmodel import RodParameters, rod_mesh
     from rodmodel.solve import ConvergenceError
     from rodmodel.trace import connected_branch, default_options
-    alpha, l1, G, Gamma, rho, chi_max, nodes = case
-    rec = dict(alpha_deg=alpha, l1=l1, G=G, Gamma=Gamma, rho=rho, chi_max=chi_max, nodes=nodes)
+    alpha, l1, G, Gamma, rho, chi_max, nodes, scheme = case
+    rec = dict(alpha_deg=alpha, l1=l1, G=G, Gamma=Gamma, rho=rho, chi_max=chi_max, nodes=nodes,
+               scheme=scheme)
     t = time.perf_counter()
     try:
         p = RodParameters(chi=0.0, alpha=math.radians(alpha), l1=l1, G=G, Gamma=Gamma, rho=rho)
         mesh = rod_mesh(p, nodes)
         try:
             br = connected_branch(p, mesh, 1e-2, chi_max, opts=default_options(max_steps=600),
-                                  stride=1)
+                                  stride=1, scheme=scheme)
         except ConvergenceError as e:
             rec.update(status="stopped", reason=f"could not start: Newton at chi_min failed ({e})",
                        time=time.perf_counter() - t)
@@ -97,20 +102,26 @@ def run_one(case):
     return rec
 
 
-def matrix(quick):
+# nodes of the matrix, of the sample to chi = 1e6, and the set of sizes
+SIZES = {"box": (100, 200, (20, 50, 1000, 10000, 100000), (20, 2000)),
+         "gauss": (40, 80, (10, 40, 400, 4000, 20000), (10, 4000))}
+
+
+def matrix(quick, scheme="box"):
+    main_n, big_n, sizes, quick_sizes = SIZES["box" if scheme == "box" else "gauss"]
     cases = []
     if quick:
         combos = [(a, l1, G, g, r) for a in (1, 90, 179) for l1 in (0.05, 2 / 3, 0.95)
                   for G in (-5.0, 50.0) for g in (0.5, 2.0) for r in (1.0,)]
     else:
         combos = list(itertools.product(ALPHAS, L1S, GS, GAMMAS, RHOS))
-    cases += [c + (1e4, 100) for c in combos]
+    cases += [c + (1e4, main_n) for c in combos]
     # rotation rates up to 1e6 on a sample, and meshes from 20 to 1e5 nodes
     big = [(a, 2 / 3, 0.0, 1.0, 0.5) for a in (15, 87, 90, 150)]
-    cases += [c + (1e6, 200) for c in (big[:2] if quick else big)]
-    for n in ((20, 2000) if quick else (20, 50, 1000, 10000, 100000)):
+    cases += [c + (1e6, big_n) for c in (big[:2] if quick else big)]
+    for n in (quick_sizes if quick else sizes):
         cases.append((87, 2 / 3, 6.79, 1.0, 0.5, 1e4, n))
-    return cases
+    return [c + (scheme,) for c in cases]
 
 
 def main():
@@ -118,8 +129,9 @@ def main():
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--timeout", type=float, default=600.0)
+    ap.add_argument("--scheme", choices=("box", "gauss2", "gauss3"), default="box")
     args = ap.parse_args()
-    cases = matrix(args.quick)
+    cases = matrix(args.quick, args.scheme)
     t0 = time.perf_counter()
     out = []
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
@@ -129,7 +141,7 @@ def main():
                 out.append(f.result(timeout=args.timeout))
             except FutTimeout:
                 out.append(dict(zip(("alpha_deg", "l1", "G", "Gamma", "rho", "chi_max",
-                                     "nodes"), c), status="failed",
+                                     "nodes", "scheme"), c), status="failed",
                                 reason=f"hang: over {args.timeout:g} s"))
     wall = time.perf_counter() - t0
     status = Counter(r["status"] for r in out)
@@ -140,7 +152,7 @@ def main():
                    max_invariant_error=max((r["max_invariant_error"] for r in valid),
                                            default=None),
                    max_chord_ratio=max((r["max_chord_ratio"] for r in valid), default=None))
-    print(f"stress matrix: {len(out)} runs in {wall:.0f} s with {args.jobs} jobs")
+    print(f"stress matrix ({args.scheme}): {len(out)} runs in {wall:.0f} s with {args.jobs} jobs")
     print(f"  completed {status['completed']}, stopped with a reason {status['stopped']}, "
           f"failed {status['failed']}")
     for k, v in sorted(reasons.items(), key=lambda kv: -kv[1]):
@@ -153,8 +165,10 @@ def main():
             print("  FAILED:", {k: r.get(k) for k in ("alpha_deg", "l1", "G", "Gamma", "rho",
                                                        "chi_max", "nodes", "reason")})
     os.makedirs(os.path.join(HERE, "results"), exist_ok=True)
-    with open(os.path.join(HERE, "results", "stress.json"), "w") as f:
-        json.dump(dict(summary=summary, runs=out, quick=args.quick), f, indent=1)
+    name = "stress.json" if args.scheme == "box" else f"stress_{args.scheme}.json"
+    with open(os.path.join(HERE, "results", name), "w") as f:
+        json.dump(dict(summary=summary, runs=out, quick=args.quick, scheme=args.scheme), f,
+                  indent=1)
 
 
 if __name__ == "__main__":

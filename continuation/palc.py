@@ -131,6 +131,8 @@ def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
         if nrm <= opts.xtol:
             R, g = cp.residual(Y, lam)
             rn = max(float(np.max(np.abs(R))), float(np.max(np.abs(g), initial=0.0)))
+            if not math.isfinite(rn):
+                return None  # the residual cannot be made here: not a solution
             if rn > opts.ftol * float(np.max(np.maximum(1.0, np.max(np.abs(Y), axis=0)))):
                 continue
             if exact_tangent:

@@ -67,6 +67,8 @@ class StageError(ChunkError):
     """The stage equations of an interval did not converge."""
 
 
+# A stage correction below this that no longer contracts is round-off.
+STAGE_FLOOR = 1e-12
 # Intervals handled per kernel call: bounds the stage Jacobians (s n^2 per
 # interval) and W's ((s n)^2) held at once, whatever the mesh size.
 CHUNK = 256
@@ -167,7 +169,10 @@ class GaussSystem(System):
                 Ys[:] = Ya[:-1, None, :] + self.c[None, :, None] * (Ya[1:] - Ya[:-1])[:, None, :]
                 exact, refactor, prev = True, True, np.inf
                 continue
-            if worst <= self.stage_tol:
+            if worst <= self.stage_tol or (worst <= STAGE_FLOOR and worst > 0.5 * prev):
+                # converged, or at the floor that round-off in the defect
+                # sets (a few 1e-14 where h f is large against Y): further
+                # steps only move the stages by noise
                 return Ys
             if not exact and refactor and worst > 0.5 * prev:
                 exact = refactor = True  # fresh split factors did not help: exact W

@@ -122,3 +122,25 @@ def test_generic_over_the_parameter():
     assert len(br.folds) >= 1
     assert all(f.det_sign_changed for f in br.folds)
     assert math.radians(60) < br.folds[0].value < math.radians(100)
+
+
+def test_a_point_whose_residual_cannot_be_made_is_not_stored():
+    """If the residual at a converged correction is not finite (e.g. the
+    stage equations of an interval fail there), the corrector fails and
+    the trace stops before it: no point with a NaN residual is stored."""
+    p = PAPER.replace(chi=1.0)
+    mesh = rod_mesh(p, 60)
+    cp = ContinuationProblem(rod_system(p, mesh), p.as_array(), 0, log=True, name="chi")
+    wall = math.log(50.0)
+    real = cp.residual
+
+    def residual(Y, lam):
+        R, g = real(Y, lam)
+        return (R * np.nan, g) if np.ravel(lam)[0] > wall else (R, g)
+    cp.residual = residual  # linearize stays finite: only the final check sees it
+    from rodmodel import rest_state
+    start = newton(rod_system(p, mesh), rest_state(p, mesh), p.as_array())
+    br = continuation(cp, start.y, math.log(1.0), default_options(lam_min=math.log(0.5),
+                                                                  lam_max=math.log(1e3)))
+    assert br.stop_reason.startswith("minimum step")
+    assert np.all(np.isfinite(br.residual_norm)) and max(br.value) <= 50.0 * (1 + 1e-12)
