@@ -91,7 +91,7 @@ def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv):
     """Interval rows E_j = y_{j+1} - y_j - h sum_i b_i f(Y_i) and, when
     `want_jac`, the condensed blocks S_j = -I - h [b_i J_i] W^-1 (1 x I),
     T_j = I; W (at the converged stages) is left factored in Wlu, piv for
-    the chord steps of later calls."""
+    the chord steps of later calls.  False if a W is singular there."""
     M1, s, n = F.shape
     m = s * n
     X = np.empty((m, n))
@@ -108,7 +108,8 @@ def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv):
             continue
         W = Wlu[j]
         _build_w(W, hj, A, J, j)
-        _lu(W, piv[j])
+        if not _lu(W, piv[j]):
+            return False
         for r in range(n):
             for q in range(n):
                 S[j, r, q] = 0.0
@@ -129,6 +130,7 @@ def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv):
                     for t in range(n):
                         acc += bi * J[j, i, r, t] * X[i * n + t, q]
                 S[j, r, q] -= hj * acc
+    return True
 
 
 @njit(cache=True)

@@ -109,6 +109,7 @@ class GaussSystem(System):
         self._Wlu = np.empty((W, sn, sn))
         self._piv = np.empty((W, sn), np.int64)
         self._have_lu = False
+        self._jac_call = False
         self._lam, self._Vl, self._Vr = split(self.stages)
         self._Mlu = np.empty((C, len(self._lam), n, n), complex)
         self._Mpiv = np.empty((C, len(self._lam), n), np.int64)
@@ -197,13 +198,19 @@ class GaussSystem(System):
         Ys = self._stages(Y, p, h, self._sp, a, b)
         F, J = self._eval(self._sp[a:b], Ys, p, want_jac)
         Wlu, piv = self._w(a, b)
-        _gauss.gauss_pairs(h[a:b], self.active[a:b], Y[a:b + 1], F, J, self.A, self.b,
-                           E[a:b], S, T, want_jac, Wlu, piv)
+        self._jac_call = want_jac
+        if not _gauss.gauss_pairs(h[a:b], self.active[a:b], Y[a:b + 1], F, J, self.A, self.b,
+                                  E[a:b], S, T, want_jac, Wlu, piv):
+            raise StageError("W singular at the converged stages")
 
     def _failed(self):
         self._have_lu = False
         self._Ys = None
 
     def _finish(self, Y):
-        self._have_lu = True
+        # W is factored at converged stages for every interval only by a
+        # linearization (a residual call may solve its stages on the split
+        # W and leave W as it was, or a failed call half-factored)
+        if self._jac_call:
+            self._have_lu = True
         self._Ykey = Y

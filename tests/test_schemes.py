@@ -178,3 +178,24 @@ def test_split_stage_solve_agrees_with_exact_w(scheme, monkeypatch):
     assert not steps
     assert np.max(np.abs(R_split - R_exact)) < 1e-13 * max(1.0, np.max(np.abs(R_exact)))
     assert gauss.split(3)[0].shape == (2,) and gauss.split(2)[0].shape == (1,)
+
+
+def test_residual_calls_never_chord_on_stale_w():
+    """Only a linearization leaves W factored at converged stages for
+    every interval: residual calls that solve their stages on the split W
+    (or fail half way through factoring W) must not make later calls take
+    chord steps on whatever W holds.  W starts as garbage (nan) here; the
+    residuals of a fresh system for every call are the reference."""
+    import relax.gauss as gauss
+    p = RodParameters(chi=1000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
+    sol = solve(p, nodes=40, scheme="gauss3")
+    pa = p.as_array()
+    sy = rod_system(p, sol.mesh, "gauss3")
+    sy._Wlu[:] = np.nan
+    for k in range(3):
+        Y = sol.state * (1.0 + 1e-4 * (k + 1) * np.cos(np.arange(sol.state.size))
+                         .reshape(sol.state.shape))
+        R = sy.residual(Y, pa)
+        ref = gauss.GaussSystem(sy.problem, sol.mesh, 3).residual(Y, pa)
+        assert np.all(np.isfinite(R))
+        assert np.max(np.abs(R - ref)) < 1e-12 * max(1.0, np.max(np.abs(ref)))
