@@ -254,6 +254,14 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
             if guess is None:
                 raise BranchNotFound(f"no second state at chi = {chi:g}: {why}")
     result = solve_at(params, mesh, guess, scheme, **newton_options)
+    if not result.converged and scheme != "box" and \
+            branch == "connected" and chi <= chi_start:
+        # from rest, a heavy rod on a coarse mesh can defeat Newton on the
+        # collocation equations where the box scheme's on the same mesh
+        # converge (its rows are only the midpoint rule); start from that
+        box = solve_at(params, mesh, guess, "box", **newton_options)
+        if box.converged:
+            result = solve_at(params, mesh, box.y, scheme, **newton_options)
     if not result.converged:
         raise ConvergenceError(f"Newton at chi = {chi:g}: {result.message}", result, chi)
     return _solution(params, mesh, result, scheme)

@@ -199,3 +199,22 @@ def test_residual_calls_never_chord_on_stale_w():
         ref = gauss.GaussSystem(sy.problem, sol.mesh, 3).residual(Y, pa)
         assert np.all(np.isfinite(R))
         assert np.max(np.abs(R - ref)) < 1e-12 * max(1.0, np.max(np.abs(ref)))
+
+
+@pytest.mark.parametrize("scheme", ["gauss2", "gauss3"])
+def test_heavy_rod_from_rest_starts_through_the_box_scheme(scheme):
+    """A heavy rod (G = 50) on 40 nodes: Newton on the collocation
+    equations from rest fails, the box scheme's converge; `solve` then
+    starts from the box solution and finds the collocation one (on 40
+    nodes within 1e-6 of the same scheme on 160, where the box solution it
+    started from is off by 1e-4)."""
+    from rodmodel import rest_state
+    from rodmodel.solve import solve_at
+    p = RodParameters(chi=0.01, alpha=math.radians(90), l1=0.5, G=50.0)
+    mesh = rod_mesh(p, 40)
+    assert not solve_at(p, mesh, rest_state(p, mesh), scheme).converged
+    sol = solve(p, mesh=mesh, scheme=scheme)
+    fine = solve(p, nodes=160, scheme=scheme)
+    box = solve(p, mesh=mesh)
+    assert sol.converged and sol.scheme == scheme
+    assert abs(sol.z_end - fine.z_end) < 1e-6 and abs(box.z_end - fine.z_end) > 1e-5
