@@ -10,15 +10,15 @@ benchmark, and is not run.  Each prints its own summary, streamed here as
 it runs; at the end a table of exit codes and wall times, and the total.
 
 Budget: 10 minutes in all on the 2-core shared machine.  In full mode
-they take about 25 minutes (linear_solve 130, terms 14, trace 72, phase 96,
-work_precision 161, trace_accuracy 105, scaling 426, rtol 352 s; load
-about 1), so by default every script runs with --quick except bench_terms
-bench_phase and bench_grading (9 s), whose full runs cost about as much as their quick ones
-(MODES below): 382 s measured for all eight (2026-12-12, load about 1;
-linear_solve 6, terms 9, trace 25, phase 86, work_precision 54,
-trace_accuracy 57, scaling 120, rtol 24 s).  --full runs them all in full
-mode.  Results go to
-benchmarks/results/ as usual (quick results overwrite full ones).
+they take about 25 minutes (linear_solve 130, terms 14, trace 75, phase 98,
+work_precision 150, trace_accuracy 112, scaling 257, rtol 368, grading 9 s;
+load about 1), so by default every script runs with --quick except
+bench_terms, bench_phase and bench_grading, whose full runs cost about as
+much as their quick ones (MODES below): 378 s measured for all nine
+(2026-12-12, load about 1; linear_solve 10, terms 12, trace 35, phase 86,
+work_precision 55, trace_accuracy 57, scaling 92, rtol 24, grading 8 s).
+--full runs them all in full mode.  Results go to benchmarks/results/ as
+usual (quick results overwrite full ones).
 """
 import argparse
 import os
