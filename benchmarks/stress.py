@@ -7,8 +7,9 @@ branch connected to rest is traced in log chi from 1e-2 to chi_max (1e4;
 1e5 at a few parameter points.  With --scheme gauss2 or gauss3 the same
 matrix runs on N = 40 (the default of `twirl trace`), the sample to 1e6
 on 80 and the set of sizes from 10 to 20,000 nodes (past 4,000 intervals
-the stage equations are solved on the split W, as on every first call).  Per run: completed or stopped, the stop
-reason, points, folds, time, the largest residual and the largest
+the stage equations are solved on the split W, as on every first call).
+Per run: completed or stopped, the stop reason, points, folds, time, the
+largest residual and the largest
 invariant error (|d3| - 1, |d1| - 1, d1.d3, and the spread of M.d3 along
 each leg) among stored points, NaN/inf, and the largest ratio of the chord
 between consecutive points to the predictor step (a jump to another branch
