@@ -239,7 +239,9 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
         raise ValueError(f"mesh breaks {mesh.breaks.tolist()} are not the kinks {params.breaks}")
     chi = params.chi
     if branch == "connected" and chi <= chi_start:
-        guess = rest_state(params, mesh)
+        guess = _rest_under_gravity(params, mesh, scheme, newton_options) if params.G else None
+        if guess is None:
+            guess = rest_state(params, mesh)
     else:
         from .trace import connected_branch, label_of, other_state
         br = connected_branch(params, mesh, min(chi_start, chi), chi, scheme=scheme)
@@ -254,17 +256,38 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
             if guess is None:
                 raise BranchNotFound(f"no second state at chi = {chi:g}: {why}")
     result = solve_at(params, mesh, guess, scheme, **newton_options)
-    if not result.converged and scheme != "box" and \
-            branch == "connected" and chi <= chi_start:
-        # from rest, a heavy rod on a coarse mesh can defeat Newton on the
-        # collocation equations where the box scheme's on the same mesh
-        # converge (its rows are only the midpoint rule); start from that
-        box = solve_at(params, mesh, guess, "box", **newton_options)
-        if box.converged:
-            result = solve_at(params, mesh, box.y, scheme, **newton_options)
     if not result.converged:
         raise ConvergenceError(f"Newton at chi = {chi:g}: {result.message}", result, chi)
     return _solution(params, mesh, result, scheme)
+
+
+def _rest_under_gravity(params, mesh, scheme, newton_options):
+    """The equilibrium at params.chi (small) connected to the undeformed rod:
+    Newton from rest at G = 0, then continuation in G up to params.G; None
+    if that does not arrive (a fold in G on the way).
+
+    A heavy rod has more than one equilibrium, and Newton from the rest
+    state itself lands on one or another depending on the mesh and scheme
+    (alpha 165 deg, l1 0.5, G 50: z_end 0.67 or 0.03); the one reached by
+    raising the weight from zero is the same on every mesh."""
+    from continuation import ContinuationProblem, continuation
+    from .parameters import G as G_INDEX
+    from .trace import default_options
+    p0 = params.replace(G=0.0)
+    r0 = solve_at(p0, mesh, rest_state(p0, mesh), scheme, **newton_options)
+    if not r0.converged:
+        return None
+    G = params.G
+    pad = 1e-6 * max(1.0, abs(G))  # the start, G = 0, just inside the far bound
+    lo, hi = (-pad, G) if G > 0 else (G, pad)
+    cp = ContinuationProblem(rod_system(params, mesh, scheme), params.as_array(), G_INDEX,
+                             name="G")
+    br = continuation(cp, r0.y, 0.0, default_options(lam_min=lo, lam_max=hi,
+                                                     dlam_max=max(1.0, abs(G) / 5.0)),
+                      direction=1 if G > 0 else -1)
+    if br.last_state is None or abs(br.last_lam - G) > 1e-12 * max(1.0, abs(G)):
+        return None
+    return br.last_state
 
 
 def _solution(params, mesh, result, scheme="box"):

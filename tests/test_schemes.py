@@ -202,12 +202,12 @@ def test_residual_calls_never_chord_on_stale_w():
 
 
 @pytest.mark.parametrize("scheme", ["gauss2", "gauss3"])
-def test_heavy_rod_from_rest_starts_through_the_box_scheme(scheme):
+def test_heavy_rod_starts_from_rest_with_its_weight_raised(scheme):
     """A heavy rod (G = 50) on 40 nodes: Newton on the collocation
-    equations from rest fails, the box scheme's converge; `solve` then
-    starts from the box solution and finds the collocation one (on 40
-    nodes within 1e-6 of the same scheme on 160, where the box solution it
-    started from is off by 1e-4)."""
+    equations from the rest state itself fails; `solve` raises the weight
+    from zero by continuation in G and finds the collocation solution (on
+    40 nodes within 1e-6 of the same scheme on 160, where the box solution
+    is off by 1e-4)."""
     from rodmodel import rest_state
     from rodmodel.solve import solve_at
     p = RodParameters(chi=0.01, alpha=math.radians(90), l1=0.5, G=50.0)
@@ -218,3 +218,20 @@ def test_heavy_rod_from_rest_starts_through_the_box_scheme(scheme):
     box = solve(p, mesh=mesh)
     assert sol.converged and sol.scheme == scheme
     assert abs(sol.z_end - fine.z_end) < 1e-6 and abs(box.z_end - fine.z_end) > 1e-5
+
+
+def test_heavy_rod_has_one_connected_equilibrium_on_every_mesh():
+    """Alpha 165 deg, l1 0.5, G 50 has two equilibria at chi = 0.01; Newton
+    from the rest state lands on one or the other depending on the mesh
+    and scheme (gauss3: 40 and 100 nodes on z_end 0.03, 200 on 0.67), but
+    the start of the connected branch is the same on all of them."""
+    from rodmodel import rest_state
+    from rodmodel.solve import solve_at
+    p = RodParameters(chi=0.01, alpha=math.radians(165), l1=0.5, G=50.0)
+    raw = {n: solve_at(p, rod_mesh(p, n), rest_state(p, rod_mesh(p, n)), "gauss3")
+           for n in (40, 200)}
+    z_raw = {n: r.y[-1, 2] for n, r in raw.items() if r.converged}
+    assert len(z_raw) == 2 and abs(z_raw[40] - z_raw[200]) > 0.5
+    z = [solve(p, nodes=n, scheme=s).z_end for s, n in
+         (("gauss3", 40), ("gauss3", 100), ("gauss3", 200), ("box", 100), ("gauss2", 40))]
+    assert max(z) - min(z) < 1e-3
