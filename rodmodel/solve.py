@@ -282,9 +282,11 @@ def _rest_under_gravity(params, mesh, scheme, newton_options):
     lo, hi = (-pad, G) if G > 0 else (G, pad)
     cp = ContinuationProblem(rod_system(params, mesh, scheme), params.as_array(), G_INDEX,
                              name="G")
-    br = continuation(cp, r0.y, 0.0, default_options(lam_min=lo, lam_max=hi,
-                                                     dlam_max=max(1.0, abs(G) / 5.0)),
-                      direction=1 if G > 0 else -1)
+    # steps of up to a quarter of the weight: the static branch is smooth,
+    # and this start is part of every trace of a rod with weight
+    opts = default_options(lam_min=lo, lam_max=hi, ds=1.0, ds_max=5.0,
+                           dlam_max=max(1.0, abs(G) / 4.0))
+    br = continuation(cp, r0.y, 0.0, opts, direction=1 if G > 0 else -1)
     if br.last_state is None or abs(br.last_lam - G) > 1e-12 * max(1.0, abs(G)):
         return None
     return br.last_state
