@@ -106,7 +106,9 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
     """Steady state of the rod at ``params.chi``.
 
     ``branch="connected"``: the state on the branch through the rest state.
-    Below `chi_start` Newton starts from the rest state itself; above, the
+    Below `chi_start` Newton starts from the rest state itself, or for a
+    rod with weight from the rest state with G raised from 0 by
+    continuation (the equilibrium connected to the weightless rod); above, the
     branch is followed from chi_start by pseudo-arclength continuation in
     log chi (through folds, if it has any) and the state is taken where it
     reaches chi.  ``branch="second"``: the other stable state at chi

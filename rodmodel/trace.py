@@ -1,7 +1,9 @@
 """All steady branches of one rod as chi grows, by pseudo-arclength continuation.
 
-The branch connected to rest starts at chi_min from the rest state and is
-continued in log chi up to chi_max, through any folds.
+The branch connected to rest starts at chi_min from the rest state (with
+gravity, from the rest state with its weight raised from G = 0 by
+continuation in G, see `rodmodel.solve`) and is continued in log chi up to
+chi_max, through any folds.
 
 The second branch is found without a guess from the user.  At chi_max a rod
 whose kink angle makes it fold (150 deg) or extend (30 deg) unambiguously,
