@@ -14,9 +14,9 @@ they take about 25 minutes (linear_solve 130, terms 14, trace 75, phase 98,
 work_precision 150, trace_accuracy 112, scaling 257, rtol 368, grading 9 s;
 load about 1), so by default every script runs with --quick except
 bench_terms, bench_phase and bench_grading, whose full runs cost about as
-much as their quick ones (MODES below): 378 s measured for all nine
-(2026-12-12, load about 1; linear_solve 10, terms 12, trace 35, phase 86,
-work_precision 55, trace_accuracy 57, scaling 92, rtol 24, grading 8 s).
+much as their quick ones (MODES below): 353 s measured for all nine
+(2026-12-12, load about 1; linear_solve 7, terms 9, trace 27, phase 80,
+work_precision 52, trace_accuracy 56, scaling 95, rtol 21, grading 7 s).
 --full runs them all in full mode.  Results go to benchmarks/results/ as
 usual (quick results overwrite full ones).
 """
