@@ -109,7 +109,6 @@ class GaussSystem(System):
         self._Wlu = np.empty((W, sn, sn))
         self._piv = np.empty((W, sn), np.int64)
         self._have_lu = False
-        self._jac_call = False
         self._lam, self._Vl, self._Vr = split(self.stages)
         self._Mlu = np.empty((C, len(self._lam), n, n), complex)
         self._Mpiv = np.empty((C, len(self._lam), n), np.int64)
@@ -127,6 +126,10 @@ class GaussSystem(System):
             return self._Wlu[a:b], self._piv[a:b]
         return self._Wlu[:b - a], self._piv[:b - a]
 
+    def _linear_stages(self, Ya):
+        """Stages on the chord between the end nodes of each interval."""
+        return Ya[:-1, None, :] + self.c[None, :, None] * (Ya[1:] - Ya[:-1])[:, None, :]
+
     def _stages(self, Y, p, h, sp, a, b):
         """Converged stage values of intervals a..b-1 for the node values Y."""
         Ya = Y[a:b + 1]
@@ -137,7 +140,7 @@ class GaussSystem(System):
             # (_Ykey is the caller's last Y itself, not a copy: only a warm
             # start depends on it, and the engine's callers make new arrays)
         else:
-            Ys[:] = Ya[:-1, None, :] + self.c[None, :, None] * (Ya[1:] - Ya[:-1])[:, None, :]
+            Ys[:] = self._linear_stages(Ya)
         Wlu, piv = self._w(a, b)
         # With W kept from the last call (factored at the last converged
         # stages): chord steps on it, refactored only when they contract
@@ -167,7 +170,7 @@ class GaussSystem(System):
                     raise StageError("stage equations singular or not finite")
                 # the split step blew up (a coarse interval where Jbar is
                 # far from the stage Jacobians): restart with exact W
-                Ys[:] = Ya[:-1, None, :] + self.c[None, :, None] * (Ya[1:] - Ya[:-1])[:, None, :]
+                Ys[:] = self._linear_stages(Ya)
                 exact, refactor, prev = True, True, np.inf
                 continue
             if worst <= self.stage_tol or (worst <= STAGE_FLOOR and worst > 0.5 * prev):
@@ -198,7 +201,6 @@ class GaussSystem(System):
         Ys = self._stages(Y, p, h, self._sp, a, b)
         F, J = self._eval(self._sp[a:b], Ys, p, want_jac)
         Wlu, piv = self._w(a, b)
-        self._jac_call = want_jac
         if not _gauss.gauss_pairs(h[a:b], self.active[a:b], Y[a:b + 1], F, J, self.A, self.b,
                                   E[a:b], S, T, want_jac, Wlu, piv):
             raise StageError("W singular at the converged stages")
@@ -207,10 +209,10 @@ class GaussSystem(System):
         self._have_lu = False
         self._Ys = None
 
-    def _finish(self, Y):
+    def _finish(self, Y, want_jac):
         # W is factored at converged stages for every interval only by a
         # linearization (a residual call may solve its stages on the split
         # W and leave W as it was, or a failed call half-factored)
-        if self._jac_call:
+        if want_jac:
             self._have_lu = True
         self._Ykey = Y

@@ -70,11 +70,18 @@ def _norm(dY, scale):
     return float(np.sqrt(np.mean((dY / scale) ** 2)))
 
 
+def _residual_small(R, Y, ftol):
+    """The residual max-norm, and whether it is below ftol times the
+    largest component scale (the residual half of convergence)."""
+    rn = float(np.max(np.abs(R)))
+    return rn, rn <= ftol * float(np.max(_scale(Y)))
+
+
 def _residual_converged(R, Y, ftol, res):
-    """Record the residual max-norm in `res`; whether it is below ftol
-    times the largest component scale (the residual half of convergence)."""
-    res.append(float(np.max(np.abs(R))))
-    return res[-1] <= ftol * float(np.max(_scale(Y)))
+    """`_residual_small`, with the norm recorded in `res`."""
+    rn, ok = _residual_small(R, Y, ftol)
+    res.append(rn)
+    return ok
 
 
 @small_pages
@@ -279,8 +286,10 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min):
             if lam == 1.0 and len(damp) >= 2 and damp[-2] == 1.0:
                 theta = corr[-1] / corr[-2]
                 if theta <= 0.25 and theta * corr[-1] <= xtol:
-                    rn = float(np.max(np.abs(Rt)))
-                    if rn <= ftol * float(np.max(_scale(Y))):
+                    # (recorded only if it ends the solve: else the next
+                    # step records the residual at this Y)
+                    rn, ok = _residual_small(Rt, Y, ftol)
+                    if ok:
                         R = Rt
                         res.append(rn)
                         return done(CONVERGED)

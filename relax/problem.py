@@ -123,7 +123,7 @@ class System:
         except ChunkError:
             self._failed()
             raise
-        self._finish(Y)
+        self._finish(Y, True)
 
     @property
     def workspace(self):
@@ -180,13 +180,13 @@ class System:
                 S[:] = np.nan
                 T[:] = np.nan
             return R, Lb, S, T, Rb
-        self._finish(Y)
+        self._finish(Y, want_jac)
         return R, Lb, S, T, Rb
 
     def _failed(self):
         pass
 
-    def _finish(self, Y):
+    def _finish(self, Y, want_jac):
         pass
 
 
