@@ -253,7 +253,8 @@ def run_phase(params, args, out, plot=None):
     _Signals.check()
     result = phase(params, alpha_min=math.radians(args.alpha_min),
                    alpha_max=math.radians(args.alpha_max), chi_max=args.chi_max,
-                   nodes=args.nodes, jobs=args.jobs, progress=lambda v: _Signals.check(),
+                   nodes=args.nodes, jobs=args.jobs, scheme=args.scheme,
+                   progress=lambda v: _Signals.check(),
                    error_estimate=getattr(args, "error_estimate", False))
     _Signals.check()
     write_phase(out, result)
@@ -329,13 +330,14 @@ def _cmd_paper(args):
     print(f"twist slope on the connected branch: {_slope(chi, tw, 1e-2, 1.0):.4f} for chi in "
           f"[1e-2, 1], {_slope(chi, tw, 1e3, 1e4):.4f} for chi in [1e3, 1e4]")
     print(f"wrote {h5} and {png}")
-    from .phase import DEFAULT_PHASE_NODES
+    from .phase import DEFAULT_PHASE_NODES, DEFAULT_PHASE_SCHEME
     for tag, G in (("fig4", 0.0), ("fig4_gravity", 6.79)):
         print(f"\nFig. 4{' with the experiment' + chr(39) + 's gravity' if G else ''}: "
               f"l1 = 2/3, G = {G:g}, alpha = 30 .. 150 deg, chi up to 1e4, "
-              f"N = {DEFAULT_PHASE_NODES}")
+              f"N = {DEFAULT_PHASE_NODES}, scheme {DEFAULT_PHASE_SCHEME}")
         pa = argparse.Namespace(alpha_min=30.0, alpha_max=150.0, chi_max=1e4,
-                                nodes=DEFAULT_PHASE_NODES, jobs=args.jobs,
+                                nodes=DEFAULT_PHASE_NODES, scheme=DEFAULT_PHASE_SCHEME,
+                                jobs=args.jobs,
                                 error_estimate=args.error_estimate)
         out = os.path.join(args.output, f"{tag}.h5")
         png = os.path.join(args.output, f"{tag}.png")
@@ -394,7 +396,7 @@ def build_parser():
     _add_error_estimate(p)
     p.set_defaults(func=_cmd_trace)
 
-    from .phase import DEFAULT_PHASE_NODES
+    from .phase import DEFAULT_PHASE_NODES, DEFAULT_PHASE_SCHEME
     p = sub.add_parser("phase", help="fold curves, cusp and alpha sweeps into HDF5")
     p.add_argument("--l1", type=_real, default=2.0 / 3.0, help="kink position (default 2/3)")
     p.add_argument("--gravity", type=_real, default=0.0, help="G (default 0)")
@@ -406,6 +408,8 @@ def build_parser():
     p.add_argument("--chi-max", type=_real, default=1e4, help="largest chi (default 1e4)")
     p.add_argument("--nodes", type=_positive_int, default=DEFAULT_PHASE_NODES,
                    help=f"mesh points (default {DEFAULT_PHASE_NODES})")
+    p.add_argument("--scheme", choices=SCHEME_CHOICES, default=DEFAULT_PHASE_SCHEME,
+                   help=f"discretization (default {DEFAULT_PHASE_SCHEME})")
     p.add_argument("--jobs", type=int, default=1, help="parallel processes for the sweeps")
     p.add_argument("-o", "--output", required=True, help="HDF5 file to write")
     p.add_argument("--plot", help="also write this PNG")

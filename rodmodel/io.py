@@ -78,7 +78,7 @@ def write_phase(path, result):
         f.attrs.update(kind="twirl phase", notes="; ".join(result.notes),
                        alpha_min_deg=math.degrees(result.alpha_min),
                        alpha_max_deg=math.degrees(result.alpha_max), chi_max=result.chi_max,
-                       seed_alpha_deg=math.degrees(result.seed_alpha))
+                       seed_alpha_deg=math.degrees(result.seed_alpha), scheme=result.scheme)
         f.attrs.pop("alpha_deg", None)
         g = f.create_group("fold_curves")
         for c in result.fold_curves:

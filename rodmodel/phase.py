@@ -28,7 +28,11 @@ from .trace import _trace_from_rest, default_options, label_of, trace
 PARAMETERS = {"alpha": (KINK0 + 1, False), "l1": (KINK0, False), "chi": (CHI, True)}
 CUSP_TOL = 1e-6
 DEFAULT_SWEEPS = (500.0, 1500.0, 3000.0, 1e4)
-DEFAULT_PHASE_NODES = 200
+# the trace's default (about 1e-8): on it the cusp is within 1e-9 and the
+# ends of the bistable range at chi = 1e4 within 4e-8 of 160 nodes, for 1.6x
+# the time of box on 200 nodes, which is off by 3e-4 and 9e-5 (README)
+DEFAULT_PHASE_NODES = 40
+DEFAULT_PHASE_SCHEME = "gauss3"
 
 
 @dataclass
@@ -59,10 +63,12 @@ def fold_problem(params, mesh, first="alpha", scheme="box"):
 
 
 def fold_curve(params, mesh, fold, first="alpha", first_bounds=(0.0, math.pi),
-               chi_bounds=(10.0, 1e4), options=None, name="fold_curve_0", progress=None):
-    """Continue the fold `fold` (of a trace in chi at fixed `first`) in
-    (first, chi) both ways to the bounds; one curve through any cusp."""
-    fp = fold_problem(params, mesh, first)
+               chi_bounds=(10.0, 1e4), options=None, name="fold_curve_0", progress=None,
+               scheme="box"):
+    """Continue the fold `fold` (of a trace in chi at fixed `first`, by
+    `scheme`) in (first, chi) both ways to the bounds; one curve through any
+    cusp."""
+    fp = fold_problem(params, mesh, first, scheme)
     Z0, fp.ell = FoldProblem.start(fold.state, fold.tangent[0])
     i0 = PARAMETERS[first][0]
     lam0 = np.array([params.as_array()[i0], math.log(fold.value)])
@@ -133,16 +139,17 @@ def _segment_state(curve, i):
     return pts[i], pts[i + 1]
 
 
-def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2):
+def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, scheme="box"):
     """Continuation in alpha at fixed chi from an extended rod at alpha_min
     (``start="extended"``) or a folded one at alpha_max, through the folds
     of the hysteresis loop, to the other bound."""
     a0 = alpha_min if start == "extended" else alpha_max
     rod = params.replace(alpha=a0)
     ref = _trace_from_rest(rod, mesh, min(chi_min, chi / 10), chi, default_options(
-        dlam_max=float("inf")), None, 0, None, "search")
+        dlam_max=float("inf")), None, 0, None, "search", scheme)
     pa = rod.replace(chi=chi)
-    cp = ContinuationProblem(rod_system(pa, mesh), pa.as_array(), KINK0 + 1, name="alpha")
+    cp = ContinuationProblem(rod_system(pa, mesh, scheme), pa.as_array(), KINK0 + 1,
+                             name="alpha")
     obs = lambda Y, p: {k: v for k, v in observables(pa, mesh, Y).items()
                         if k in ("z_end", "twist_held")}
     opts = default_options(lam_min=alpha_min, lam_max=alpha_max, dlam_max=math.radians(2.0))
@@ -153,8 +160,8 @@ def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2):
 
 
 def _sweep_job(args):
-    params, nodes, chi, start, amin, amax = args
-    br = alpha_sweep(params, rod_mesh(params, nodes), chi, start, amin, amax)
+    params, nodes, chi, start, amin, amax, scheme = args
+    br = alpha_sweep(params, rod_mesh(params, nodes), chi, start, amin, amax, scheme=scheme)
     return dict(chi=chi, start=start, alpha=np.array(br.value), z_end=br.array("z_end"),
                 twist_held=br.array("twist_held"), stop_reason=br.stop_reason,
                 start_label=br.start_label,
@@ -176,11 +183,13 @@ class PhaseResult:
     notes: list
     options: object
     cusp_estimates: list = field(default_factory=list)
+    scheme: str = "box"
 
 
 def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_max=1e4,
           nodes=DEFAULT_PHASE_NODES, sweeps=DEFAULT_SWEEPS, jobs=1, seed_alpha=math.pi / 2,
-          chi_floor=10.0, mesh=None, progress=None, error_estimate=False):
+          chi_floor=10.0, mesh=None, progress=None, error_estimate=False,
+          scheme=DEFAULT_PHASE_SCHEME):
     """Fold curves, cusp and alpha sweeps of the rod `params` (its alpha and
     chi are ignored).
 
@@ -205,12 +214,13 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     notes = []
     # sweeps from the extended end first; one from the folded end only where
     # the first did not already arrive there folded (then it is the same curve)
-    jobs_args = [(params, nodes, float(c), "extended", alpha_min, alpha_max) for c in sweeps]
+    jobs_args = [(params, nodes, float(c), "extended", alpha_min, alpha_max, scheme)
+                 for c in sweeps]
     pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
     futures = [pool.submit(_sweep_job, a) for a in jobs_args] if pool else None
     try:
         seed = trace(params.replace(alpha=seed_alpha), chi_max, nodes=nodes, mesh=mesh,
-                     scheme="box", progress=(lambda phase, v: progress(v)) if progress
+                     scheme=scheme, progress=(lambda phase, v: progress(v)) if progress
                      else None)
         folds = [f for b in seed.branches for f in b.branch.folds if f.located]
         curves = []
@@ -222,13 +232,15 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
             curves.append(fold_curve(params.replace(alpha=seed_alpha), mesh, f,
                                      first_bounds=(alpha_min, alpha_max),
                                      chi_bounds=(chi_floor, chi_max),
-                                     name=f"fold_curve_{len(curves)}", progress=progress))
+                                     name=f"fold_curve_{len(curves)}", progress=progress,
+                                     scheme=scheme))
         if not folds:
             notes.append(f"no fold at alpha = {math.degrees(seed_alpha):g} deg up to "
                          f"chi = {chi_max:g}: no fold curve")
         sweeps_out = ([fu.result() for fu in futures] if pool
                       else [_sweep_job(a) for a in jobs_args])
-        more = [(params, nodes, s["chi"], "folded", alpha_min, alpha_max) for s in sweeps_out
+        more = [(params, nodes, s["chi"], "folded", alpha_min, alpha_max, scheme)
+                for s in sweeps_out
                 if not (s["stop_reason"].startswith("reached the upper")
                         and label_of(s["z_end"][-1], params) == "folded")]
         sweeps_out += list(pool.map(_sweep_job, more)) if pool else [_sweep_job(a) for a in more]
@@ -245,9 +257,9 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
         for cv in curves:
             for c in cv.cusps:
                 try:
-                    estimates.append(cusp_estimate(params, cv, c))
+                    estimates.append(cusp_estimate(params, cv, c, scheme))
                 except ConvergenceError as e:
                     estimates.append(None)
                     notes.append(f"no error estimate for the cusp: {e}")
     return PhaseResult(params, mesh, alpha_min, alpha_max, chi_max, seed_alpha, curves, cusps,
-                       sweeps_out, notes, default_options(), estimates)
+                       sweeps_out, notes, default_options(), estimates, scheme)

@@ -53,11 +53,33 @@ def test_cusp_error_estimate_is_second_order_and_consistent():
     found both ways agrees, the estimates fall by 4 (box is second order),
     and the 102-node estimate matches its error against the Richardson
     value of the finer pair."""
-    r1 = phase(ROD, nodes=100, sweeps=(), error_estimate=True)
-    r2 = phase(ROD, mesh=r1.mesh.refined(2), sweeps=(), error_estimate=True)
+    r1 = phase(ROD, nodes=100, sweeps=(), error_estimate=True, scheme="box")
+    r2 = phase(ROD, mesh=r1.mesh.refined(2), sweeps=(), error_estimate=True, scheme="box")
     (e1,), (e2,) = r1.cusp_estimates, r2.cusp_estimates
     for k in ("alpha", "chi"):
         assert abs(e1.fine[k] - e2.coarse[k]) < 1e-7 * abs(e2.coarse[k])
         assert 3.6 < e1.error[k] / e2.error[k] < 4.4
         true = abs(e1.coarse[k] - e2.richardson[k])
         assert 0.9 < e1.error[k] / true < 1.1
+
+
+def test_gauss3_phase_cusp_is_sixth_order_and_its_sweeps_agree():
+    """The default phase scheme: the cusp on 22 and 42 nodes, each located
+    again on the halved mesh; the estimates fall by 2^6 (within 0.2 in the
+    order), the 22-node estimate is its error against the 82-node cusp, and
+    the hysteresis ends of a sweep (same scheme) lie on the fold curve to
+    far below box's error on 100 nodes (1e-4)."""
+    from rodmodel.phase import point_on_curve
+    r1 = phase(ROD, nodes=20, sweeps=(1500.0,), error_estimate=True, scheme="gauss3")
+    r2 = phase(ROD, mesh=r1.mesh.refined(2), sweeps=(), error_estimate=True, scheme="gauss3")
+    (e1,), (e2,) = r1.cusp_estimates, r2.cusp_estimates
+    for k in ("alpha", "chi"):
+        assert abs(e1.fine[k] - e2.coarse[k]) < 1e-10 * abs(e2.coarse[k])
+        assert 2 ** 5.8 < e1.error[k] / e2.error[k] < 2 ** 6.2
+        true = abs(e1.coarse[k] - e2.fine[k])
+        assert 0.9 < e1.error[k] / true < 1.1
+    (sw,) = r1.sweeps
+    crossings = [q[0] for q in point_on_curve(r1.fold_curves[0], 1, sw["chi"])]
+    assert len(sw["folds"]) == len(crossings) == 2
+    for f in sw["folds"]:
+        assert min(abs(f[0] / c - 1) for c in crossings) < 1e-7

@@ -40,7 +40,7 @@ def test_extended_system_jacobian_against_differences():
 
 @pytest.fixture(scope="module")
 def diagram():
-    return phase(G0, nodes=100, sweeps=(1500.0, 1e4))
+    return phase(G0, nodes=100, sweeps=(1500.0, 1e4), scheme="box")
 
 
 def test_fold_curve_matches_one_parameter_folds(diagram):
