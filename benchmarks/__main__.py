@@ -35,7 +35,6 @@ SCRIPTS = ["bench_linear_solve", "bench_terms", "bench_trace", "bench_phase",
 # the flags each script gets by default: full ([]) where that fits the budget
 MODES = {name: ["--quick"] for name in SCRIPTS}
 MODES["bench_terms"] = []
-MODES["bench_phase"] = []
 MODES["bench_grading"] = []
 BUDGET_S = 600.0
 
