@@ -185,19 +185,50 @@ def locate_turn(cp, a, b, opts, i=0):
 
     Regula falsi (Illinois variant) on sigma, the distance along a's tangent:
     the point x(sigma) is corrected on the hyperplane <t_a, x - x_a> = sigma
-    and g(sigma) = dlam_i/ds there, with the tangent oriented by t_a.
+    and g(sigma) = dlam_i/ds there, with the tangent oriented by t_a.  The
+    tangents a and b carry come from the last linearization of their
+    corrector, not from the points themselves; near a turn their small
+    lam_i components can have the wrong sign (at a cusp, where both
+    components vanish, this happens), so g is taken afresh at both ends,
+    and if it does not change sign there the turn lies just outside: secant
+    steps from the two ends go out to it until it is bracketed.
     Returns (point, converged).
     """
     w = _weights(a.Y.size, opts.theta)
-    s0, g0 = 0.0, a.t[1][i]
-    s1 = _dot(a.t, (b.Y - a.Y, b.lam - a.lam), w)
-    g1 = b.t[1][i] if _dot(a.t, b.t, w) > 0 else -b.t[1][i]
-    best, side = b, 0
-    for _ in range(60):
-        s = s1 - g1 * (s1 - s0) / (g1 - g0)
+
+    def at(s):
         Yp = a.Y + s * a.t[0]
         lp = a.lam + s * a.t[1]
-        pt = correct(cp, Yp, lp, a.t, _dot(a.t, (Yp, lp), w), opts, exact_tangent=True)
+        return correct(cp, Yp, lp, a.t, _dot(a.t, (Yp, lp), w), opts, exact_tangent=True)
+
+    s0, s1 = 0.0, _dot(a.t, (b.Y - a.Y, b.lam - a.lam), w)
+    p0, p1 = at(s0), at(s1)
+    if p0 is None or p1 is None:
+        return b, False
+    g0, g1 = p0.t[1][i], p1.t[1][i]
+    best = p1 if abs(g1) < abs(g0) else p0
+    for _ in range(8):
+        if abs(best.t[1][i]) <= opts.fold_tol:
+            return best, True
+        if g0 * g1 < 0:
+            break
+        if g1 == g0:
+            return best, False
+        # (s1, g1) the end nearer the turn: the secant goes beyond it
+        if abs(g0) < abs(g1):
+            s0, g0, s1, g1 = s1, g1, s0, g0
+        s = s1 - g1 * (s1 - s0) / (g1 - g0)
+        pt = at(s)
+        if pt is None:
+            return best, False
+        s0, g0, s1, g1 = s1, g1, s, pt.t[1][i]
+        best = pt
+    else:
+        return best, False
+    side = 0
+    for _ in range(60):
+        s = s1 - g1 * (s1 - s0) / (g1 - g0)
+        pt = at(s)
         if pt is None:
             return best, False
         g = pt.t[1][i]

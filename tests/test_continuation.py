@@ -144,3 +144,32 @@ def test_a_point_whose_residual_cannot_be_made_is_not_stored():
                                                                   lam_max=math.log(1e3)))
     assert br.stop_reason.startswith("minimum step")
     assert np.all(np.isfinite(br.residual_norm)) and max(br.value) <= 50.0 * (1 + 1e-12)
+
+
+def test_a_turn_is_located_when_a_stored_tangent_has_the_wrong_sign():
+    """Near a turn the stored tangent of a point (from its corrector's last
+    linearization) can have a lam component of the wrong sign; this is how
+    a cusp was missed.  Two points on the same side of the fold, the nearer
+    one's tangent flipped in lam: the fold is still found (just outside the
+    pair), to fold_tol, where the fold of the trace is."""
+    from continuation.palc import _Point, _dot, _weights, correct, locate_turn
+    from rodmodel.trace import _chi_problem
+    p = SYMMETRIC
+    mesh = rod_mesh(p, 60)
+    (fold,) = [f for b in trace(p, 1e4, mesh=mesh, scheme="box").branches
+               for f in b.branch.folds]
+    cp = _chi_problem(p, mesh, "box")
+    opts = default_options()
+    w = _weights(fold.state.size, opts.theta)
+    tf = (fold.tangent[0], np.atleast_1d(fold.tangent[1]).astype(float))
+    lf = np.atleast_1d(fold.lam).astype(float)
+
+    def on_branch(s):
+        Yp, lp = fold.state + s * tf[0], lf + s * tf[1]
+        return correct(cp, Yp, lp, tf, _dot(tf, (Yp, lp), w), opts, exact_tangent=True)
+    a, b = on_branch(0.02), on_branch(0.05)
+    assert a.t[1][0] * b.t[1][0] > 0 and abs(a.t[1][0]) > 1e3 * opts.fold_tol
+    stale = _Point(a.Y, a.lam, (a.t[0], -a.t[1]), a.det_sign, a.iterations, a.residual)
+    pt, located = locate_turn(cp, stale, b, opts)
+    assert located and abs(pt.t[1][0]) <= opts.fold_tol
+    assert abs(math.exp(pt.lam[0]) / fold.value - 1) < 1e-9
