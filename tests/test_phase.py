@@ -95,3 +95,16 @@ def test_fold_curve_in_l1_and_chi():
     mesh06 = Mesh(p06.breaks, mesh.intervals)
     folds = [f.value for b in trace(p06, 1e4, mesh=mesh06, scheme="box").branches for f in b.branch.folds]
     assert min(abs(chi / f - 1) for f in folds) < 1e-6
+
+
+def test_cusp_near_the_chi_floor_is_found_at_the_defaults():
+    """l1 = 0.3, G = 3 at the default scheme and mesh: the cusp (chi about
+    36) was missed when the stored tangent of the step before it had a
+    component of the wrong sign.  One cusp, at the curve's lowest chi, with
+    both tangent components vanishing."""
+    r = phase(G0.replace(l1=0.3, G=3.0), sweeps=())
+    assert len(r.fold_curves) == 1 and len(r.cusps) == 1
+    cusp, curve = r.cusps[0], r.fold_curves[0]
+    assert np.max(np.abs(cusp.tangent[1])) < 1e-6
+    assert cusp.point[1] == pytest.approx(curve.chi.min(), rel=1e-6)
+    assert 110 < math.degrees(cusp.point[0]) < 125
