@@ -10,15 +10,15 @@ benchmark, and is not run.  Each prints its own summary, streamed here as
 it runs; at the end a table of exit codes and wall times, and the total.
 
 Budget: 10 minutes in all on the 2-core shared machine.  In full mode
-they take about 25 minutes (linear_solve 130, terms 14, trace 75, phase 98,
-work_precision 150, trace_accuracy 112, scaling 257, rtol 368, grading 9 s;
-load about 1), so by default every script runs with --quick except
-bench_terms, bench_phase and bench_grading, whose full runs cost about as
-much as their quick ones (MODES below): 353 s measured for all nine
-(2026-12-12, load about 1; linear_solve 7, terms 9, trace 27, phase 80,
-work_precision 52, trace_accuracy 56, scaling 95, rtol 21, grading 7 s).
---full runs them all in full mode.  Results go to benchmarks/results/ as
-usual (quick results overwrite full ones).
+they take about 27 minutes (linear_solve 130, terms 14, trace 75, phase
+185, work_precision 150, trace_accuracy 112, scaling 257, rtol 368,
+grading 9 s; load about 1), so by default every script runs with --quick
+except bench_terms and bench_grading, whose full runs cost about as much as
+their quick ones (MODES below): 372 s measured for all nine (2026-12-12,
+load about 1; linear_solve 7, terms 10, trace 27, phase 120, work_precision
+47, trace_accuracy 49, scaling 83, rtol 21, grading 7 s).  --full runs them
+all in full mode.  Results go to benchmarks/results/ as usual (quick
+results overwrite full ones).
 """
 import argparse
 import os
