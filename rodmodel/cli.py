@@ -363,7 +363,7 @@ def _add_error_estimate(p):
 
 
 def build_parser():
-    from .solve import DEFAULT_NODES
+    from .solve import DEFAULT_NODES, DEFAULT_SCHEME
     parser = _Parser(prog="twirl", description="Steady states of a twirled kinked rod "
                      "(Koehler & Powers, PRL 85, 4827 (2000)).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -375,7 +375,8 @@ def build_parser():
     p.add_argument("--branch", choices=("connected", "second"), default="connected",
                    help="the branch through rest, or the other stable state (default connected)")
     p.add_argument("--scheme", choices=SCHEME_CHOICES, default=None,
-                   help="box (order 2, default), gauss2 (4) or gauss3 (6)")
+                   help=f"box (order 2), gauss2 (4) or gauss3 (6); default {DEFAULT_SCHEME}, "
+                   "or the choice of --rtol")
     p.add_argument("--rtol", type=_real, default=None,
                    help="relative accuracy target for z_end and twist_held: picks scheme and "
                    "mesh (overrides --nodes)")

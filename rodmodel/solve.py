@@ -9,7 +9,12 @@ from relax import newton
 from .model import OBSERVABLES, observables, rest_state, rod_mesh, rod_system
 from .parameters import RodParameters
 
-DEFAULT_NODES = 1600
+# gauss3 on 40 nodes, as for trace and phase: against gauss3 on 320 nodes
+# z_end is within 4e-11 / 4e-10 / 7e-9 at chi = 1e3 / 1e4 / 1e5 (box on
+# 1600 nodes, the default until then: 3e-7 / 4e-7 / 7e-7), in a third of
+# box's time (README)
+DEFAULT_NODES = 40
+DEFAULT_SCHEME = "gauss3"
 CHI_START = 1e-2  # below this Newton starts from the rest state itself
 
 
@@ -129,8 +134,9 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
     chi_start : float
         Where continuation starts.
     scheme : {"box", "gauss2", "gauss3"}, optional
-        Discretization: box (implicit midpoint, order 2, the default) or
-        Gauss-Legendre collocation with 2 or 3 stages (orders 4 and 6).
+        Discretization: box (implicit midpoint, order 2) or Gauss-Legendre
+        collocation with 2 or 3 stages (orders 4 and 6); default
+        `DEFAULT_SCHEME` (gauss3), or the choice of `rtol`.
     error_estimate : bool
         Also solve on the mesh with every interval halved (Newton from the
         interpolated solution) and report in `error_estimate` the estimated
@@ -172,7 +178,7 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
             raise ValueError(f"rtol = {rtol!r} is out of range: allowed 1e-13 <= rtol < 1")
         return _solve_to_rtol(params, branch, chi_start, scheme or scheme_for(rtol), rtol,
                               newton_options)
-    scheme = scheme or "box"
+    scheme = scheme or DEFAULT_SCHEME
     sol = _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options)
     if error_estimate:
         fine = refine(sol, sol.mesh.refined(2), **newton_options)

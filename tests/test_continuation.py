@@ -113,7 +113,7 @@ def test_generic_over_the_parameter():
     p = RodParameters(chi=3000.0, alpha=math.radians(150), G=0.0)
     mesh = rod_mesh(p, 100)
     from rodmodel import solve
-    start = solve(p, mesh=mesh)
+    start = solve(p, mesh=mesh, scheme="box")
     cp = ContinuationProblem(rod_system(p, mesh), p.as_array(), 7, name="alpha")
     br = continuation(cp, start.state, p.alpha, default_options(lam_min=math.radians(40),
                                                                 lam_max=math.radians(150)),

@@ -26,7 +26,7 @@ def test_nan_guess_is_reported(paper_rod):
 
 def test_solve_raises_instead_of_returning(paper_rod):
     with pytest.raises(ConvergenceError) as e:
-        solve(paper_rod, nodes=60, xtol=0.0, max_iter=3)
+        solve(paper_rod, nodes=60, scheme="box", xtol=0.0, max_iter=3)
     assert "not converged" in str(e.value)
     assert e.value.result is not None and not e.value.result.converged
 

@@ -105,9 +105,9 @@ def test_peer_agrees_with_our_solver_at_chi_100():
     trace = sb.trace_peer(p, sb.geometric_chi(100.0), tol=1e-8)
     peer = trace[-1]
     assert peer.success and peer.params.chi == 100.0
-    ours = solve(p, nodes=1600)
+    ours = solve(p, nodes=1600, scheme="box")
     mesh = rod_mesh(p, 800)
-    coarse, fine = solve(p, mesh=mesh), solve(p, mesh=mesh.refined(2))
+    coarse, fine = solve(p, mesh=mesh, scheme="box"), solve(p, mesh=mesh.refined(2), scheme="box")
     for name, measured in MEASURED_1600.items():
         q, o = getattr(peer, name), getattr(ours, name)
         assert abs(q - o) <= 2 * measured * abs(o), (name, q, o)

@@ -17,7 +17,7 @@ def refined_solutions(params, nodes, levels):
     mesh = rod_mesh(params, nodes)
     out = []
     for _ in range(levels):
-        out.append(solve(params, mesh=mesh))
+        out.append(solve(params, mesh=mesh, scheme="box"))
         mesh = mesh.refined(2)
     return out
 
@@ -25,7 +25,7 @@ def refined_solutions(params, nodes, levels):
 @pytest.mark.parametrize("alpha_deg", [0.0, 37.0, 90.0, 151.0, 180.0])
 def test_rest_state(alpha_deg):
     params = RodParameters(chi=0.0, alpha=math.radians(alpha_deg), l1=0.3)
-    sol = solve(params, nodes=50)
+    sol = solve(params, nodes=50, scheme="box")
     want = 0.3 + 0.7 * math.cos(math.radians(alpha_deg))
     assert abs(sol.z_end - want) < 1e-14
     assert abs(params.rest_z_end() - want) < 1e-14
@@ -48,7 +48,7 @@ def linear_deviation(sol):
 
 
 def test_linear_theory_at_400_nodes():
-    dy, dtw = linear_deviation(solve(LINEAR, nodes=400))
+    dy, dtw = linear_deviation(solve(LINEAR, nodes=400, scheme="box"))
     assert dy < 1e-4 and dtw < 1e-4
 
 
@@ -70,7 +70,7 @@ def test_linear_closed_form_is_continuous_and_clamped():
 @pytest.mark.parametrize("Gamma", [1.0, 0.7])
 def test_invariants(paper_rod, Gamma):
     params = paper_rod.replace(Gamma=Gamma)
-    sol = solve(params, nodes=800)
+    sol = solve(params, nodes=800, scheme="box")
     Y = sol.state
     d3, d1 = Y[:, 3:6], Y[:, 6:9]
     assert np.max(np.abs(np.linalg.norm(d3, axis=1) - 1)) < 1e-12
@@ -96,7 +96,7 @@ def test_newton_converges_quadratically(paper_rod):
     """From the solution at chi = 800 to chi = 1000: each residual is about
     the square of the one before (relative to the first)."""
     from rodmodel import solve_at
-    near = solve(paper_rod.replace(chi=800.0), nodes=400)
+    near = solve(paper_rod.replace(chi=800.0), nodes=400, scheme="box")
     res = solve_at(paper_rod, near.mesh, near.state)
     assert res.converged
     r = np.array(res.residual_history)
@@ -113,7 +113,7 @@ def test_several_kinks():
     t_last = Y0[-1, 3:6]
     assert abs(np.linalg.norm(t_last) - 1) < 1e-15
     assert abs(t_last[2] - math.cos(math.radians(110))) < 1e-14
-    sol = solve(params, mesh=mesh)
+    sol = solve(params, mesh=mesh, scheme="box")
     mu = np.einsum("ij,ij->i", sol.state[:, 12:15], sol.state[:, 3:6])
     assert len(sol.mesh.segment_nodes) == 3
     for sl in sol.mesh.segment_nodes:
@@ -123,6 +123,6 @@ def test_several_kinks():
 
 def test_twist_sign_and_linear_scaling():
     """twist_held is odd in chi at small chi: doubling chi doubles it."""
-    a = solve(LINEAR.replace(chi=1e-3), nodes=200).twist_held
-    b = solve(LINEAR.replace(chi=2e-3), nodes=200).twist_held
+    a = solve(LINEAR.replace(chi=1e-3), nodes=200, scheme="box").twist_held
+    b = solve(LINEAR.replace(chi=2e-3), nodes=200, scheme="box").twist_held
     assert a < 0 and abs(b / a - 2) < 1e-5

@@ -99,7 +99,7 @@ def test_error_estimates_are_right():
             true = abs(getattr(sol, name) - getattr(ref, name))
             est = sol.error_estimate[name]
             assert 0.7 * true < est < 1.4 * true, (scheme, name, true, est)
-    box = solve(CASE_A, nodes=200, error_estimate=True)
+    box = solve(CASE_A, nodes=200, scheme="box", error_estimate=True)
     assert abs(box.richardson["z_end"] - ref.z_end) < 1e-3 * box.error_estimate["z_end"]
 
 
@@ -139,7 +139,7 @@ def test_box_jacobian_in_chunks_is_the_same(monkeypatch):
     one pass, and reused buffers hold the same values as fresh ones."""
     import relax.problem as problem
     p = RodParameters(chi=1000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
-    sol = solve(p, nodes=60)
+    sol = solve(p, nodes=60, scheme="box")
     pa = p.as_array()
     whole = rod_system(p, sol.mesh).linearize(sol.state, pa)
     monkeypatch.setattr(problem, "BOX_CHUNK", 7)
@@ -215,7 +215,7 @@ def test_heavy_rod_starts_from_rest_with_its_weight_raised(scheme):
     assert not solve_at(p, mesh, rest_state(p, mesh), scheme).converged
     sol = solve(p, mesh=mesh, scheme=scheme)
     fine = solve(p, nodes=160, scheme=scheme)
-    box = solve(p, mesh=mesh)
+    box = solve(p, mesh=mesh, scheme="box")
     assert sol.converged and sol.scheme == scheme
     assert abs(sol.z_end - fine.z_end) < 1e-6 and abs(box.z_end - fine.z_end) > 1e-5
 
@@ -235,3 +235,16 @@ def test_heavy_rod_has_one_connected_equilibrium_on_every_mesh():
     z = [solve(p, nodes=n, scheme=s).z_end for s, n in
          (("gauss3", 40), ("gauss3", 100), ("gauss3", 200), ("box", 100), ("gauss2", 40))]
     assert max(z) - min(z) < 1e-3
+
+
+def test_solve_default_is_the_trace_default_and_meets_1e_8():
+    """`solve` without a scheme or mesh: gauss3 on 40 nodes (as trace and
+    phase), within 1e-8 of gauss3 on 80 nodes in z_end and twist_held at
+    chi = 1e3 and 1e4 (box on 1600 nodes, the old default, is off by 3e-7
+    and 1.3e-6 there)."""
+    for chi in (1e3, 1e4):
+        p = CASE_A.replace(chi=chi)
+        d, f = solve(p), solve(p, nodes=80, scheme="gauss3")
+        assert d.scheme == "gauss3" and d.nodes < 50
+        for k in ("z_end", "twist_held"):
+            assert abs(getattr(d, k) / getattr(f, k) - 1) < 1e-8, (chi, k)

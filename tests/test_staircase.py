@@ -91,7 +91,7 @@ def test_zero_column_is_reported():
 
 @pytest.mark.parametrize("k", [0, 1, 2])
 def test_rod_jacobian_against_spsolve(k, paper_rod):
-    sol = solve(paper_rod, nodes=200)
+    sol = solve(paper_rod, nodes=200, scheme="box")
     R, Lb, S, T, Rb = rod_system(paper_rod, sol.mesh).linearize(sol.state, paper_rod.as_array())
     rng = np.random.default_rng(k)
     N = R.size

@@ -16,7 +16,7 @@ ROD = RodParameters(chi=1000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
 
 @pytest.fixture(scope="module")
 def near():
-    sol = solve(ROD.replace(chi=900.0), nodes=120)
+    sol = solve(ROD.replace(chi=900.0), nodes=120, scheme="box")
     return sol.mesh, sol.state
 
 

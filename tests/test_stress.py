@@ -45,7 +45,7 @@ def test_extreme_rods(case):
 def test_newton_from_a_perturbed_state_ends(seed):
     """Either a valid solution or a reported failure, in bounded iterations."""
     p = RodParameters(chi=3000.0, alpha=math.radians(87), G=6.79)
-    sol = solve(p, nodes=100)
+    sol = solve(p, nodes=100, scheme="box")
     rng = np.random.default_rng(seed)
     guess = sol.state * (1 + 0.3 * rng.standard_normal(sol.state.shape))
     t = time.perf_counter()
