@@ -20,7 +20,7 @@ more solve_peer call from the end of the 1e-8 trace (a whole trace at
 twist_held, their differences from the reference, the final mesh size, the
 number of solve_bvp calls, the wall time of the whole trace and of its last
 call (for the polished rows, trace_wall includes the 1e-8 trace).  Our
-`solve(p, nodes=N)` (which also continues from chi = 1e-2) is timed the
+`solve(p, nodes=N, scheme="box")` (which also continues from chi = 1e-2) is timed the
 same way, N = 1600 and 3200.  Times are medians over the repeats
 (the machine is shared); kernels are compiled before timing.
 
@@ -53,7 +53,8 @@ CASES = {
 
 def reference(p, repeats):
     mesh = rod_mesh(p, 1600)
-    coarse, fine = solve(p, mesh=mesh), solve(p, mesh=mesh.refined(2))
+    coarse = solve(p, mesh=mesh, scheme="box")
+    fine = solve(p, mesh=mesh.refined(2), scheme="box")
     ref = {k: getattr(fine, k) + (getattr(fine, k) - getattr(coarse, k)) / 3
            for k in ("z_end", "twist_held")}
     ours = {}
@@ -61,7 +62,7 @@ def reference(p, repeats):
         times, s = [], None
         for _ in range(repeats):
             t0 = time.perf_counter()
-            s = solve(p, nodes=n)
+            s = solve(p, nodes=n, scheme="box")
             times.append(time.perf_counter() - t0)
         ours[str(n)] = dict(z_end=s.z_end, twist_held=s.twist_held,
                             dz=s.z_end - ref["z_end"], dtwist=s.twist_held - ref["twist_held"],
