@@ -110,7 +110,8 @@ def main():
     sizes = {10_000: 15} if args.quick else {10_000: 61, 100_000: 21}
     N_asm, asm_repeats = 10_000, 7 if args.quick else 31
 
-    coarse = solve(RodParameters(chi=1000.0, alpha=ALPHA, l1=2 / 3, G=6.79), nodes=1000, scheme="box")
+    coarse = solve(RodParameters(chi=1000.0, alpha=ALPHA, l1=2 / 3, G=6.79), nodes=1000,
+                   scheme="box")
     results = dict(kernel=[], assembly=None, quick=args.quick)
     for m, reps in sizes.items():
         points, calls = kernel_calls(coarse, m)
