@@ -173,3 +173,30 @@ def test_a_turn_is_located_when_a_stored_tangent_has_the_wrong_sign():
     pt, located = locate_turn(cp, stale, b, opts)
     assert located and abs(pt.t[1][0]) <= opts.fold_tol
     assert abs(math.exp(pt.lam[0]) / fold.value - 1) < 1e-9
+
+
+def test_the_parameter_column_is_a_forward_difference_that_moves_no_fold(monkeypatch):
+    """R_lam is a forward difference (about 1e-6 relative); it agrees with a
+    central difference to that, and the fold traced with the central one
+    (1e-10) is the same to 1e-10: where dlam/ds vanishes is where F_Y is
+    singular, whatever R_lam is."""
+    p = SYMMETRIC
+    mesh = rod_mesh(p, 60)
+    cp = ContinuationProblem(rod_system(p, mesh), p.as_array(), 0, log=True, name="chi")
+    Y = trace(p, 1e3, mesh=mesh, scheme="box").branches[0].branch.last_state
+    lam = np.array([math.log(1e3)])
+    Rl = cp.linearize(Y, lam)[5][:, 0]
+
+    def central(self, Y, lam, R=None):
+        lam = float(np.asarray(lam).reshape(-1)[0])
+        d = 1e-6 * max(1.0, abs(lam))
+        return (self.system.residual(Y, self.params(lam + d))
+                - self.system.residual(Y, self.params(lam - d))) / (2.0 * d)
+    Rc = central(cp, Y, lam)
+    assert np.max(np.abs(Rl - Rc)) < 1e-5 * np.max(np.abs(Rc))
+    assert np.max(np.abs(Rl - Rc)) > 0  # it is not the central difference
+    fold = lambda: [f for b in trace(p, 1e4, mesh=mesh, scheme="box").branches
+                    for f in b.branch.folds][0]
+    forward = fold()
+    monkeypatch.setattr(ContinuationProblem, "dresidual", central)
+    assert abs(fold().value / forward.value - 1) < 1e-10
