@@ -29,7 +29,7 @@ PARAMETERS = {"alpha": (KINK0 + 1, False), "l1": (KINK0, False), "chi": (CHI, Tr
 CUSP_TOL = 1e-6
 DEFAULT_SWEEPS = (500.0, 1500.0, 3000.0, 1e4)
 # the trace's default (about 1e-8): on it the cusp is within 1e-9 and the
-# ends of the bistable range at chi = 1e4 within 4e-8 of 160 nodes, for 1.9x
+# ends of the bistable range at chi = 1e4 within 4e-8 of 160 nodes, for 2x
 # the time of box on 200 nodes, which is off by 3e-4 and 9e-5 (README)
 DEFAULT_PHASE_NODES = 40
 DEFAULT_PHASE_SCHEME = "gauss3"
