@@ -14,9 +14,9 @@ they take about 27 minutes (linear_solve 130, terms 14, trace 75, phase
 185, work_precision 150, trace_accuracy 112, scaling 257, rtol 368,
 grading 9 s; load about 1), so by default every script runs with --quick
 except bench_terms and bench_grading, whose full runs cost about as much as
-their quick ones (MODES below): 372 s measured for all nine (2026-12-12,
-load about 1; linear_solve 7, terms 10, trace 27, phase 120, work_precision
-47, trace_accuracy 49, scaling 83, rtol 21, grading 7 s).  --full runs them
+their quick ones (MODES below): 354 s measured for all nine (2026-12-12,
+load about 1; linear_solve 12, terms 9, trace 25, phase 99, work_precision
+47, trace_accuracy 52, scaling 84, rtol 20, grading 7 s).  --full runs them
 all in full mode.  Results go to benchmarks/results/ as usual (quick
 results overwrite full ones).
 """
