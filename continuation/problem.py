@@ -81,10 +81,8 @@ class ContinuationProblem:
         R, Lb, S, T, Rb = self.system.linearize(Y, self.params(lam))
         return (R, Lb, S, T, Rb, self.dresidual(Y, lam, R).reshape(-1, 1)) + self._no_g
 
-    def dresidual(self, Y, lam, R=None):
+    def dresidual(self, Y, lam, R):
         """dR/dlam at (Y, lam) by a forward difference from R = R(Y, lam)."""
         lam = float(np.asarray(lam).reshape(-1)[0])
-        if R is None:
-            R = self.system.residual(Y, self.params(lam))
         d = 1e-6 * max(1.0, abs(lam))
         return (self.system.residual(Y, self.params(lam + d)) - R) / d
