@@ -179,11 +179,14 @@ def run_trace(params, args, out, plot=None, quiet=False):
     try:
         result = trace(params, args.chi_max, chi_min=args.chi_min, nodes=args.nodes,
                        scheme=args.scheme, error_estimate=getattr(args, "error_estimate", False),
-                       profile_stride=args.profile_stride, progress=hook)
+                       profile_stride=args.profile_stride, progress=hook,
+                       rtol=getattr(args, "rtol", None))
     finally:
         if bar is not None:
             bar.close()
     write_trace(out, result)
+    if result.rtol is not None:
+        print(f"rtol = {result.rtol:g}: scheme {result.scheme}, {result.mesh.nodes} nodes")
     for rb in result.branches:
         b = rb.branch
         print(f"branch {rb.name}: {rb.label}, contains_rest = {rb.contains_rest}, "
@@ -196,6 +199,10 @@ def run_trace(params, args, out, plot=None, quiet=False):
             if f.error_estimate:
                 print(f"    estimated error: chi {f.error_estimate['chi']:.2g}, "
                       f"z_end {f.error_estimate['z_end']:.2g}")
+        if rb.end_error_estimate:
+            print(f"  end at chi = {result.chi_max:g}: " + ", ".join(
+                f"{k} = {rb.end_values[k]:.10g} (estimated error {e:.2g})"
+                for k, e in rb.end_error_estimate.items()))
     for note in result.notes:
         print(f"note: {note}")
     if plot:
@@ -221,8 +228,15 @@ def _cmd_trace(args):
     if not args.chi_max > args.chi_min:
         raise ValueError(f"--chi-max = {args.chi_max:g} is out of range: allowed "
                          f"--chi-max > --chi-min = {args.chi_min:g}")
+    if args.rtol is not None and not 1e-13 <= args.rtol < 1:
+        raise ValueError(f"--rtol = {args.rtol:g} is out of range: allowed 1e-13 <= rtol < 1")
     _check_outputs(args)
-    run_trace(params, args, args.output, args.plot)
+    from .solve import ConvergenceError
+    try:
+        run_trace(params, args, args.output, args.plot)
+    except ConvergenceError as e:
+        sys.stderr.write(f"twirl trace: {e}\n")
+        return 1
     print(f"wrote {args.output}" + (f" and {args.plot}" if args.plot else ""))
     return 0
 
@@ -315,6 +329,8 @@ def _cmd_paper(args):
     _check_output(os.path.join(args.output, "fig3.h5"), "-o")
     from .plots import _pyplot
     _pyplot()
+    from .trace import DEFAULT_TRACE_SCHEME
+    args.scheme = args.scheme or DEFAULT_TRACE_SCHEME
     params = RodParameters(chi=0.0, alpha=math.radians(87.0), l1=2 / 3, G=6.79, Gamma=1.0,
                            rho=0.5)
     args.chi_min, args.chi_max, args.profile_stride = 1e-2, 1e4, 0
@@ -350,9 +366,9 @@ def _add_trace_arguments(p):
     from .trace import DEFAULT_TRACE_NODES, DEFAULT_TRACE_SCHEME
     p.add_argument("--nodes", type=_positive_int, default=DEFAULT_TRACE_NODES,
                    help=f"mesh points in all (default {DEFAULT_TRACE_NODES})")
-    p.add_argument("--scheme", choices=SCHEME_CHOICES, default=DEFAULT_TRACE_SCHEME,
+    p.add_argument("--scheme", choices=SCHEME_CHOICES, default=None,
                    help=f"discretization (default {DEFAULT_TRACE_SCHEME}: about 1e-8 relative "
-                   "error up to chi = 1e4 with the default nodes)")
+                   "error up to chi = 1e4 with the default nodes; or the choice of --rtol)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -395,6 +411,10 @@ def build_parser():
                    help="store the whole state of every k-th point (default: first and last)")
     _add_trace_arguments(p)
     _add_error_estimate(p)
+    p.add_argument("--rtol", type=_real, default=None,
+                   help="relative accuracy target for the folds (chi, z_end) and for z_end "
+                   "and twist_held at every branch's stable end at chi_max: picks scheme and "
+                   "mesh (overrides --nodes), and checks it")
     p.set_defaults(func=_cmd_trace)
 
     from .phase import DEFAULT_PHASE_NODES, DEFAULT_PHASE_SCHEME

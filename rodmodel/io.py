@@ -29,11 +29,17 @@ def write_trace(path, result):
         f.attrs["notes"] = "; ".join(result.notes)
         f.attrs["kind"] = "twirl trace"
         f.attrs["scheme"] = result.scheme
+        if result.rtol is not None:
+            f.attrs["rtol"] = result.rtol
         g = f.create_group("branches")
         for rb in result.branches:
             grp = write_branch(g.create_group(rb.name), rb.branch, "chi", rb.stable())
             grp.attrs["label"] = rb.label
             grp.attrs["contains_rest"] = rb.contains_rest
+            for k, e in (rb.end_error_estimate or {}).items():
+                # at the stable end at chi_max, absolute
+                grp.attrs[f"end_{k}"] = rb.end_values[k]
+                grp.attrs[f"end_{k}_error_estimate"] = e
             grp["profiles"].create_dataset("s", data=result.mesh.s)
 
 

@@ -101,6 +101,12 @@ PILOT_NODES = {"box": 100, "gauss2": 24, "gauss3": 16}
 TARGETED = ("z_end", "twist_held")
 
 
+def check_rtol(rtol):
+    """ValueError unless rtol is a number in [1e-13, 1)."""
+    if isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or not 1e-13 <= rtol < 1:
+        raise ValueError(f"rtol = {rtol!r} is out of range: allowed 1e-13 <= rtol < 1")
+
+
 def scheme_for(rtol):
     """The cheapest scheme for a relative tolerance (see the README)."""
     return "box" if rtol >= 1e-4 else ("gauss2" if rtol >= 1e-6 else "gauss3")
@@ -173,9 +179,7 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
     if scheme is not None and scheme not in ORDERS:
         raise ValueError(f"scheme = {scheme!r} is not one of {tuple(ORDERS)}")
     if rtol is not None:
-        if isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or \
-                not 1e-13 <= rtol < 1:
-            raise ValueError(f"rtol = {rtol!r} is out of range: allowed 1e-13 <= rtol < 1")
+        check_rtol(rtol)
         return _solve_to_rtol(params, branch, chi_start, scheme or scheme_for(rtol), rtol,
                               newton_options)
     scheme = scheme or DEFAULT_SCHEME

@@ -25,7 +25,8 @@ from continuation import ContinuationOptions, ContinuationProblem, continuation
 from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
-from .solve import ConvergenceError, solve
+from .solve import (ORDERS, ConvergenceError, check_rtol, halved_mesh_estimate, scheme_for,
+                    solve, solve_at)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -57,11 +58,17 @@ class RodBranch:
     contains_rest : bool
     branch : continuation.Branch
         Points (chi in `value`), observables, folds, stop reason.
+    end_error_estimate : dict, optional
+        With `trace(rtol=...)`: estimated absolute errors of z_end and
+        twist_held at the branch's stable end at chi_max (from the halved
+        mesh), and `end_values` their values there.
     """
     name: str
     label: str
     contains_rest: bool
     branch: object
+    end_error_estimate: dict = None
+    end_values: dict = None
 
     def stable(self):
         """Per point: on the stable side (before the first fold of the
@@ -83,6 +90,7 @@ class TraceResult:
     branches: list = field(default_factory=list)
     notes: list = field(default_factory=list)
     scheme: str = "box"
+    rtol: float = None
 
 
 def label_of(z_end, params):
@@ -165,8 +173,8 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None, sch
 
 
 def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None,
-          profile_stride=0, progress=None, mesh=None, scheme=DEFAULT_TRACE_SCHEME,
-          error_estimate=False):
+          profile_stride=0, progress=None, mesh=None, scheme=None, error_estimate=False,
+          rtol=None):
     """Trace the branch connected to rest and, if there is one, the second branch.
 
     Parameters
@@ -186,13 +194,24 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
         chi, or alpha in radians in phase ``search alpha``; True stops.
     mesh : relax.Mesh, optional
         Use this mesh instead of the uniform one of `nodes` points.
-    scheme : {"box", "gauss2", "gauss3"}
+    scheme : {"box", "gauss2", "gauss3"}, optional
         Discretization (orders 2, 4, 6); the defaults (gauss3 on 40 nodes)
         give observables and folds to about 1e-8 relative up to chi = 1e4.
+        With `rtol`, the default is the cheapest scheme for it (`scheme_for`).
     error_estimate : bool
         Locate every fold again on the mesh with every interval halved and
         set its `error_estimate` (absolute errors of chi and z_end, see
         `rodmodel.accuracy`); a fold not found there gets a note instead.
+    rtol : float, optional
+        Accuracy target instead of a mesh (`nodes` is then ignored).  The
+        mesh is the one `solve(..., rtol=rtol)` picks at chi_max on the
+        connected branch, where the boundary layer at the kink is
+        narrowest.  The trace on it is then checked: every fold is
+        estimated as with `error_estimate`, and so are z_end and twist_held
+        at every branch's stable end at chi_max (`end_error_estimate`).  If
+        a relative estimate is above rtol, the mesh is refined by the
+        factor that the scheme's order predicts and the trace run once
+        more; an estimate still above rtol is reported in `notes`.
 
     Returns
     -------
@@ -208,15 +227,105 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
     if not (math.isfinite(chi_max) and chi_max > chi_min):
         raise ValueError(f"chi_max = {chi_max} is out of range: allowed chi_min < chi_max < inf")
     opts = options or default_options()
+    run = (params, chi_min, chi_max, opts, profile_stride, progress)
+    if rtol is not None:
+        check_rtol(rtol)
+        if mesh is not None:
+            raise ValueError("mesh and rtol exclude each other: rtol chooses the mesh")
+        return _trace_to_rtol(run, scheme or scheme_for(rtol), rtol)
     mesh = mesh if mesh is not None else rod_mesh(params, nodes)
-    observe = _observer(params, mesh)
-    out = TraceResult(params, mesh, chi_min, chi_max, opts, scheme=scheme)
-    hook = (lambda phase: (lambda v: progress(phase, v))) if progress else (lambda phase: None)
-
-    _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride, hook, scheme)
+    out = _trace_on(run, mesh, scheme or DEFAULT_TRACE_SCHEME)
     if error_estimate:
         _estimate_folds(out)
     return out
+
+
+def _trace_on(run, mesh, scheme):
+    params, chi_min, chi_max, opts, profile_stride, progress = run
+    observe = _observer(params, mesh)
+    out = TraceResult(params, mesh, chi_min, chi_max, opts, scheme=scheme)
+    hook = (lambda phase: (lambda v: progress(phase, v))) if progress else (lambda phase: None)
+    _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride, hook, scheme)
+    return out
+
+
+def _rtol_mesh(params, chi_max, scheme, rtol):
+    """The mesh `solve` picks for rtol at chi_max on the connected branch."""
+    try:
+        return solve(params.replace(chi=chi_max), scheme=scheme, rtol=rtol).mesh
+    except ConvergenceError as e:
+        raise ConvergenceError(f"rtol = {rtol:g} chooses the mesh at chi_max = {chi_max:g} on "
+                               f"the connected branch, which was not reached ({e}); give "
+                               f"nodes (--nodes) instead", e.result, e.chi) from None
+
+
+def _trace_to_rtol(run, scheme, rtol):
+    from relax import Mesh
+    mesh = _rtol_mesh(run[0], run[2], scheme, rtol)
+    for attempt in range(2):
+        out = _trace_on(run, mesh, scheme)
+        _estimate_folds(out)
+        _estimate_ends(out)
+        worst, where = _worst_relative(out)
+        if worst <= rtol or attempt == 1:
+            break
+        # aim at half the target, as solve does: the estimates are O(h) rough
+        shrink = (worst / (0.5 * rtol)) ** (1.0 / ORDERS[scheme])
+        mesh = Mesh(mesh.breaks, [int(math.ceil(m * shrink)) for m in mesh.intervals])
+    out.rtol = rtol
+    if worst > rtol:
+        out.notes.append(f"rtol = {rtol:g} not met: estimated relative error {worst:.1e} "
+                         f"({where}) on {mesh.nodes} nodes")
+    return out
+
+
+def _stable_end(rb, chi_max):
+    """The state of a branch at chi_max on its stable side, or None."""
+    b = rb.branch
+    if rb.name == "connected":
+        return b.last_state if _reached(b, math.log(chi_max)) else None
+    return b.states[0]  # the second branch starts at its stable end
+
+
+def _estimate_ends(out):
+    """`end_error_estimate` of every branch, from the halved mesh."""
+    p = out.params.replace(chi=out.chi_max)
+    fine = out.mesh.refined(2)
+    for rb in out.branches:
+        Y = _stable_end(rb, out.chi_max)
+        if Y is None:
+            continue
+        r = solve_at(p, fine, out.mesh.transfer(Y, fine), out.scheme)
+        if not r.converged:
+            out.notes.append(f"no error estimate at the end of {rb.name}: Newton on the halved "
+                             f"mesh: {r.message}")
+            continue
+        coarse, fin = _observables(p, out.mesh, Y), _observables(p, fine, r.y)
+        keys = ("z_end", "twist_held")
+        rb.end_error_estimate = halved_mesh_estimate({k: coarse[k] for k in keys},
+                                                     {k: fin[k] for k in keys}, out.scheme)[0]
+        rb.end_values = {k: coarse[k] for k in keys}
+
+
+def _worst_relative(out):
+    """The largest estimated relative error of a trace and where it is."""
+    worst, where = 0.0, "none estimated"
+
+    def see(err, value, what):
+        nonlocal worst, where
+        rel = err / max(abs(value), 1e-300)
+        if rel > worst:
+            worst, where = rel, what
+    for rb in out.branches:
+        for f in rb.branch.folds:
+            if f.error_estimate:
+                see(f.error_estimate["chi"], f.value, f"chi of the fold on {rb.name}")
+                see(f.error_estimate["z_end"], f.values["z_end"],
+                    f"z_end at the fold on {rb.name}")
+        if rb.end_error_estimate:
+            for k, e in rb.end_error_estimate.items():
+                see(e, rb.end_values[k], f"{k} at the end of {rb.name}")
+    return worst, where
 
 
 def _estimate_folds(out):

@@ -4,8 +4,9 @@ import math
 import pytest
 
 from rodmodel import RodParameters
+from rodmodel.model import observables, rod_mesh
 from rodmodel.phase import phase
-from rodmodel.trace import trace
+from rodmodel.trace import _stable_end, trace
 
 ROD = RodParameters(chi=1.0, alpha=math.pi / 2, l1=2 / 3, G=0.0)
 
@@ -17,10 +18,15 @@ def fold_of(result):
 
 
 @pytest.fixture(scope="module")
-def reference_fold():
+def reference():
     # sixth order on 160 nodes: error about 1e-9 in chi, far below the
     # errors estimated below
-    return fold_of(trace(ROD, 1e4, nodes=160, scheme="gauss3"))
+    return trace(ROD, 1e4, nodes=160, scheme="gauss3")
+
+
+@pytest.fixture(scope="module")
+def reference_fold(reference):
+    return fold_of(reference)
 
 
 @pytest.mark.parametrize("scheme,nodes", [("box", 100), ("gauss2", 30), ("gauss3", 20)])
@@ -45,6 +51,49 @@ def test_fold_estimate_written_and_richardson_improves(reference_fold, tmp_path)
     folds = branches["second"]["folds"]
     assert folds["chi_error_estimate"][0] == f.error_estimate["chi"]
     assert folds["z_end_error_estimate"][0] == f.error_estimate["z_end"]
+
+
+def _assert_within_rtol(res, reference, rtol):
+    """Every fold and every branch's stable end at chi_max of `res` within
+    rtol (relative) of the reference trace; the end estimates predict the
+    true errors."""
+    assert [rb.name for rb in res.branches] == [rb.name for rb in reference.branches]
+    at = ROD.replace(chi=res.chi_max)
+    for rb, rr in zip(res.branches, reference.branches):
+        ref = observables(at, reference.mesh, _stable_end(rr, res.chi_max))
+        for k, est in rb.end_error_estimate.items():
+            true = abs(rb.end_values[k] - ref[k])
+            assert true < rtol * abs(ref[k]), (rb.name, k, true)
+            assert 0.8 < est / true < 1.25, (rb.name, k, est, true)
+        assert len(rb.branch.folds) == len(rr.branch.folds)
+        for f, fr in zip(rb.branch.folds, rr.branch.folds):
+            assert abs(f.value - fr.value) < rtol * fr.value
+            assert abs(f.values["z_end"] - fr.values["z_end"]) < rtol * abs(fr.values["z_end"])
+
+
+def test_trace_rtol_meets_its_target(reference):
+    res = trace(ROD, 1e4, rtol=1e-8)
+    assert res.rtol == 1e-8 and res.scheme == "gauss3" and res.notes == []
+    assert len(res.branches) == 2 and len(res.branches[1].branch.folds) == 1
+    # the mesh the connected end needs (49 nodes), far from the reference's
+    assert res.mesh.nodes < 80
+    _assert_within_rtol(res, reference, 1e-8)
+
+
+def test_trace_rtol_refines_a_mesh_that_misses_it(reference, monkeypatch):
+    # a pilot that picks too coarse a mesh (gauss3 on 20 nodes: 1e-6) must
+    # be caught by the check of the trace and refined once
+    import rodmodel.trace as T
+    coarse = rod_mesh(ROD, 20)
+    monkeypatch.setattr(T, "_rtol_mesh", lambda *a: coarse)
+    runs = []
+    real = T._trace_on
+    monkeypatch.setattr(T, "_trace_on", lambda run, mesh, scheme: runs.append(mesh.nodes) or
+                        real(run, mesh, scheme))
+    res = T.trace(ROD, 1e4, rtol=1e-8)
+    assert len(runs) == 2 and runs[0] == coarse.nodes and runs[1] > 2 * runs[0]
+    assert res.notes == [] and res.mesh.nodes == runs[1]
+    _assert_within_rtol(res, reference, 1e-8)
 
 
 def test_cusp_error_estimate_is_second_order_and_consistent():

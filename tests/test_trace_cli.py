@@ -79,6 +79,24 @@ def test_plot_rejects_bad_files(tmp_path, capsys, content):
     assert main(["plot", str(tmp_path / "missing.h5"), "-o", str(tmp_path / "x.png")]) == 2
 
 
+def test_rtol_trace_records_its_target_and_end_estimates(tmp_path, capsys):
+    out = tmp_path / "r.h5"
+    argv = ["trace", "--alpha", "90", "--chi-max", "1e4", "--rtol", "1e-6", "--quiet"]
+    assert main(argv + ["-o", str(out)]) == 0
+    assert "rtol = 1e-06: scheme gauss2" in capsys.readouterr().out
+    with h5py.File(out, "r") as f:
+        assert f.attrs["rtol"] == 1e-6 and f.attrs["scheme"] == "gauss2"
+        assert f.attrs["notes"] == ""
+        for name, g in f["branches"].items():
+            for k in ("z_end", "twist_held"):
+                assert 0 < g.attrs[f"end_{k}_error_estimate"] < 1e-6 * abs(g.attrs[f"end_{k}"])
+            folds = g["folds"]
+            for i in range(folds["chi"].shape[0]):
+                assert folds["chi_error_estimate"][i] < 1e-6 * folds["chi"][i]
+        # the stable end of each branch is a stored point of it
+        assert g.attrs["end_z_end"] in g["z_end"][()]
+
+
 @pytest.mark.parametrize("extra,name", [
     (["--chi-max", "1e-3"], "--chi-max"),
     (["--chi-min", "0"], "--chi-min"),

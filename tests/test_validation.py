@@ -49,6 +49,17 @@ def test_bad_nodes(nodes):
         solve(RodParameters(chi=1.0), nodes=nodes)
 
 
+def test_trace_rtol_is_checked_and_excludes_a_mesh():
+    from rodmodel.model import rod_mesh
+    from rodmodel.trace import trace
+    rod = RodParameters(chi=0.0)
+    for bad in (0.0, 1.0, 1e-14, "1e-8", True):
+        with pytest.raises(ValueError, match="rtol"):
+            trace(rod, 1e4, rtol=bad)
+    with pytest.raises(ValueError, match="mesh and rtol"):
+        trace(rod, 1e4, rtol=1e-8, mesh=rod_mesh(rod, 40))
+
+
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
 
@@ -85,6 +96,8 @@ CLI_BAD = [
     (["solve", "--chi", "1", "--nodes", "3"], "--nodes"),
     (["solve", "--chi", "1", "--nodes", "1e3"], "--nodes"),
     (["solve", "--chi", "1", "--bogus"], "--bogus"),
+    (["solve", "--chi", "1", "--rtol", "0"], "--rtol"),
+    (["trace", "-o", "never.h5", "--rtol", "1"], "--rtol"),
     (["frobnicate"], "frobnicate"),
     ([], "COMMAND"),
 ]
