@@ -325,6 +325,10 @@ def _slope(chi, tw, lo, hi):
 
 def _cmd_paper(args):
     from .parameters import RodParameters
+    if args.jobs is None:
+        args.jobs = min(2, len(os.sched_getaffinity(0)))
+    if args.jobs < 1:
+        raise ValueError(f"--jobs = {args.jobs} is out of range: allowed >= 1")
     os.makedirs(args.output, exist_ok=True)
     _check_output(os.path.join(args.output, "fig3.h5"), "-o")
     from .plots import _pyplot
@@ -347,19 +351,95 @@ def _cmd_paper(args):
           f"[1e-2, 1], {_slope(chi, tw, 1e3, 1e4):.4f} for chi in [1e3, 1e4]")
     print(f"wrote {h5} and {png}")
     from .phase import DEFAULT_PHASE_NODES, DEFAULT_PHASE_SCHEME
-    for tag, G in (("fig4", 0.0), ("fig4_gravity", 6.79)):
-        print(f"\nFig. 4{' with the experiment' + chr(39) + 's gravity' if G else ''}: "
-              f"l1 = 2/3, G = {G:g}, alpha = 30 .. 150 deg, chi up to 1e4, "
-              f"N = {DEFAULT_PHASE_NODES}, scheme {DEFAULT_PHASE_SCHEME}")
-        pa = argparse.Namespace(alpha_min=30.0, alpha_max=150.0, chi_max=1e4,
-                                nodes=DEFAULT_PHASE_NODES, scheme=DEFAULT_PHASE_SCHEME,
-                                jobs=args.jobs,
-                                error_estimate=args.error_estimate)
-        out = os.path.join(args.output, f"{tag}.h5")
-        png = os.path.join(args.output, f"{tag}.png")
-        run_phase(params.replace(G=G), pa, out, png)
-        print(f"wrote {out} and {png}")
+    figs = (("fig4", 0.0), ("fig4_gravity", 6.79))
+    # with two processes the two diagrams run side by side, each on one
+    # (most of a diagram is its fold curve and cusp, which are serial)
+    pa = argparse.Namespace(alpha_min=30.0, alpha_max=150.0, chi_max=1e4,
+                            nodes=DEFAULT_PHASE_NODES, scheme=DEFAULT_PHASE_SCHEME,
+                            jobs=max(1, args.jobs // len(figs)) if args.jobs >= 2 else 1,
+                            error_estimate=args.error_estimate)
+    with _Side(args.jobs >= 2) as side:
+        files = [(os.path.join(args.output, f"{tag}.h5"), os.path.join(args.output, f"{tag}.png"))
+                 for tag, _ in figs]
+        pending = [side.submit(_phase_report, (params.replace(G=G), pa, h5, png))
+                   for (_, G), (h5, png) in zip(figs, files)]
+        for (tag, G), (h5, png), job in zip(figs, files, pending):
+            print(f"\nFig. 4{' with the experiment' + chr(39) + 's gravity' if G else ''}: "
+                  f"l1 = 2/3, G = {G:g}, alpha = 30 .. 150 deg, chi up to 1e4, "
+                  f"N = {DEFAULT_PHASE_NODES}, scheme {DEFAULT_PHASE_SCHEME}")
+            sys.stdout.write(side.result(job))
+            print(f"wrote {h5} and {png}")
     return 0
+
+
+def _phase_report(params, args, out, plot):
+    """`run_phase`, its printed report returned as text (so that a child
+    process sends back a few lines, not the diagram: the problem objects in
+    a result would arrive with their numba kernels to compile again)."""
+    import contextlib
+    import io
+    buf = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(buf):
+            run_phase(params, args, out, plot)
+    except KeyboardInterrupt:
+        if _Side.child:
+            # unwound (the output being written removed); the parent has
+            # said why, and a traceback per child would only add noise
+            os._exit(130)
+        raise
+    return buf.getvalue()
+
+
+def _raise_interrupt(signum, frame):
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # once: the unwinding is under way
+    raise KeyboardInterrupt
+
+
+def _child_signals():
+    # a child of `_Side`: Ctrl-C reaches the whole process group, and the
+    # parent alone decides; its SIGTERM unwinds the child, so that the
+    # output being written is removed, not left as a temporary file
+    _Side.child = True
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+
+
+class _Side:
+    """Calls run in child processes (or, when not `parallel`, in this one
+    when their result is asked for); the parent keeps answering signals
+    while it waits, and terminates the children if it stops early."""
+
+    child = False  # set in the children
+
+    def __init__(self, parallel):
+        self.pool = None
+        if parallel:
+            import multiprocessing
+            self.pool = multiprocessing.get_context("fork").Pool(2, initializer=_child_signals)
+
+    def __enter__(self):
+        return self
+
+    def submit(self, f, args):
+        return self.pool.apply_async(f, args) if self.pool else (f, args)
+
+    def result(self, job):
+        if not self.pool:
+            return job[0](*job[1])
+        while not job.ready():
+            _Signals.check()
+            job.wait(0.1)
+        return job.get()
+
+    def __exit__(self, kind, value, tb):
+        if self.pool:
+            if kind is None:
+                self.pool.close()
+            else:
+                self.pool.terminate()
+            self.pool.join()
+        return False
 
 
 def _add_trace_arguments(p):
@@ -444,7 +524,9 @@ def build_parser():
 
     p = sub.add_parser("paper", help="reproduce the paper's Figs. 3 and 4 (HDF5 and PNG)")
     p.add_argument("-o", "--output", default="paper", help="directory (default ./paper)")
-    p.add_argument("--jobs", type=int, default=1, help="parallel processes for the sweeps")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="processes: with 2 or more the two Fig. 4 diagrams run side by side "
+                   "(default: 2 if this process may use 2 cores, else 1)")
     _add_trace_arguments(p)
     p.set_defaults(func=_cmd_paper)
     return parser

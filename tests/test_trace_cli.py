@@ -140,6 +140,44 @@ def test_interrupt_leaves_no_partial_file(tmp_path, sig):
     assert os.listdir(tmp_path) == ["t.h5"]
 
 
+def test_paper_stopped_in_fig4_leaves_no_fig4_file_and_no_child(tmp_path):
+    # the two Fig. 4 diagrams run in child processes: a SIGTERM to the
+    # parent alone must stop them too, and their half-written files go
+    out = tmp_path / "paper"
+    cmd = [sys.executable, "-u", "-m", "rodmodel.cli", "paper", "-o", str(out), "--jobs", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    os.set_blocking(proc.stdout.fileno(), False)
+    seen = b""
+    deadline = time.time() + 120
+    while b"Fig. 4:" not in seen and time.time() < deadline:
+        time.sleep(0.05)
+        seen += proc.stdout.read() or b""
+    assert b"Fig. 4:" in seen
+    time.sleep(1.5)  # the children are under way
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=30)
+    assert proc.returncode == 130
+    assert b"Traceback" not in proc.stderr.read()
+    time.sleep(0.5)
+    assert not _processes_with(str(out))
+    assert sorted(os.listdir(out)) == ["fig3.h5", "fig3.png"]
+
+
+def _processes_with(word):
+    """Pids of live processes whose command line holds `word`."""
+    found = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                if word.encode() in f.read():
+                    with open(f"/proc/{pid}/stat") as g:
+                        if g.read().split(") ")[-1][0] != "Z":
+                            found.append(int(pid))
+        except OSError:
+            pass
+    return found
+
+
 def test_kill_never_leaves_a_complete_looking_file(tmp_path):
     out = tmp_path / "t.h5"
     cmd = [sys.executable, "-m", "rodmodel.cli", "trace", "--alpha", "90", "--chi-max", "1e6",
