@@ -43,9 +43,39 @@ def rest_state(params, mesh):
     return Y
 
 
-def _leg_mean(s, q):
-    L = s[-1] - s[0]
-    return float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(s)) / L)
+def _leg_mean(s, q, dq=None, d2q=None):
+    """Arclength mean of q over one leg from its node values, and when its
+    first two derivatives are given, by the two-point Hermite rule of
+    each interval (h/2 (q_a + q_b) + h^2/10 (q'_a - q'_b) + h^3/120
+    (q''_a + q''_b), exact for quintics): sixth order, so that the mean is
+    as accurate as the node values of the sixth-order scheme, where the
+    trapezoid rule alone would be second order."""
+    h = np.diff(s)
+    total = np.sum(0.5 * h * (q[1:] + q[:-1]))
+    if dq is not None:
+        total += np.sum(h * h / 10.0 * (dq[:-1] - dq[1:]) + h ** 3 / 120.0 * (d2q[:-1] + d2q[1:]))
+    return float(total / (s[-1] - s[0]))
+
+
+def _dot(a, b):
+    return np.einsum("ij,ij->i", a, b)
+
+
+def _twist_moment_derivatives(params, mesh, Y):
+    """(M.d3)' and (M.d3)'' at the nodes, from y' = f(y) and its
+    derivative along the solution (MODEL.md's equations; no explicit s)."""
+    f = np.empty_like(Y)
+    _kernels.rhs(mesh.s, Y, params.as_array(), f, np.empty((0, 15, 15)), False)
+    d3, F, M = Y[:, 3:6], Y[:, 9:12], Y[:, 12:15]
+    d3p, Fp, Mp = f[:, 3:6], f[:, 9:12], f[:, 12:15]
+    kap = params.chi * params.kappa_r
+    # d3' = M x d3 for every Gamma (the twist part of Omega is along d3);
+    # M' = -d3 x F + kap d3 (d3.z)
+    d3pp = np.cross(Mp, d3) + np.cross(M, d3p)
+    Mpp = -(np.cross(d3p, F) + np.cross(d3, Fp)) + kap * (d3p * d3[:, 2:3] + d3 * d3p[:, 2:3])
+    mup = _dot(Mp, d3) + _dot(M, d3p)
+    mupp = _dot(Mpp, d3) + 2.0 * _dot(Mp, d3p) + _dot(M, d3pp)
+    return mup, mupp
 
 
 def observables(params, mesh, Y):
@@ -54,12 +84,18 @@ def observables(params, mesh, Y):
     `twist_held` and `moment_held` are arclength means over the held leg
     (s < first kink), `twist_free` over the free leg (after the last kink):
     with kappa_r = 0 these quantities are constant on each leg, so the mean
-    is the value, and with kappa_r > 0 it is the leg average.
+    is the value (the trapezoid rule gives it), and with kappa_r > 0 it is
+    the leg average, by a sixth-order rule (`_leg_mean`).
     """
     mu = np.einsum("ij,ij->i", Y[:, 12:15], Y[:, 3:6])
     held, free = mesh.segment_nodes[0], mesh.segment_nodes[-1]
-    m_held = _leg_mean(mesh.s[held], mu[held])
-    m_free = _leg_mean(mesh.s[free], mu[free])
+    if params.kappa_r != 0.0 and params.chi != 0.0:
+        mup, mupp = _twist_moment_derivatives(params, mesh, Y)
+        m_held = _leg_mean(mesh.s[held], mu[held], mup[held], mupp[held])
+        m_free = _leg_mean(mesh.s[free], mu[free], mup[free], mupp[free])
+    else:
+        m_held = _leg_mean(mesh.s[held], mu[held])
+        m_free = _leg_mean(mesh.s[free], mu[free])
     return dict(
         z_end=float(Y[-1, 2]), x_end=float(Y[-1, 0]), y_end=float(Y[-1, 1]),
         twist_held=m_held / params.Gamma, twist_free=m_free / params.Gamma,

@@ -248,3 +248,35 @@ def test_solve_default_is_the_trace_default_and_meets_1e_8():
         assert d.scheme == "gauss3" and d.nodes < 50
         for k in ("z_end", "twist_held"):
             assert abs(getattr(d, k) / getattr(f, k) - 1) < 1e-8, (chi, k)
+
+
+@pytest.mark.parametrize("scheme,order,nodes", [("box", 2, 40), ("gauss2", 4, 20), ("gauss3", 6, 20)])
+def test_leg_means_with_rotational_drag_keep_the_scheme_order(scheme, order, nodes):
+    # with kappa_r > 0 the twist varies along a leg, and its leg mean must
+    # be taken to the order of the node values (a trapezoid rule is second
+    # order, and held gauss3's twist there)
+    rod = RodParameters(chi=100.0, alpha=math.radians(45), l1=0.4, kappa_r=1.0)
+    sols = sequence(rod, scheme, nodes, 4)
+    for name in ("twist_held", "twist_free", "moment_held", "z_end"):
+        obs = orders([getattr(s, name) for s in sols])
+        assert np.all(np.abs(obs - order) < 0.2), (name, obs)
+
+
+def test_twist_moment_follows_the_rotational_drag_exactly():
+    # (M.d3)' = chi kappa_r d3.z = chi kappa_r z': M.d3 - chi kappa_r z is
+    # constant on each leg (MODEL.md); so the held leg's mean of M.d3 is its
+    # value at the clamp plus chi kappa_r times the leg's mean height
+    rod = RodParameters(chi=100.0, alpha=math.radians(45), l1=0.4, kappa_r=1.0)
+    sol = solve(rod, nodes=160, scheme="gauss3")
+    Y, s = sol.state, sol.mesh.s
+    held = sol.mesh.segment_nodes[0]
+    mu = np.einsum("ij,ij->i", Y[:, 12:15], Y[:, 3:6])
+    inv = mu - rod.chi * rod.kappa_r * Y[:, 2]
+    assert np.ptp(inv[held]) < 1e-9 * np.max(np.abs(mu[held]))
+    fine = refine(sol, sol.mesh.refined(4))
+    zf = fine.state[fine.mesh.segment_nodes[0], 2]
+    sf = fine.mesh.s[fine.mesh.segment_nodes[0]]
+    # Romberg on the trapezoid rule (h and 2h): fourth order, 1e-12 here
+    zbar = (4 * np.trapezoid(zf, sf) - np.trapezoid(zf[::2], sf[::2])) / 3 / rod.l1
+    assert abs(sol.moment_held - (inv[held][0] + rod.chi * rod.kappa_r * zbar)) < \
+        1e-8 * abs(sol.moment_held)
