@@ -153,7 +153,9 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
         Accuracy target instead of a mesh: the scheme (`scheme_for`) and
         the mesh are chosen so that the estimated relative error of
         `z_end` and `twist_held` is below rtol, from a pilot pair of small
-        meshes; `nodes` is then ignored.
+        meshes (checked on a halved mesh when the pair is not yet in its
+        asymptotic range; a RuntimeWarning if the target is still missed
+        after RTOL_ROUNDS); `nodes` is then ignored.
     **newton_options
         Passed to `relax.newton` (xtol, ftol, max_iter, lambda_min).
 
@@ -223,25 +225,58 @@ def _estimate(sol, fine):
         sol.richardson = rich
 
 
+# a pilot pair whose z_end or twist_held differ by more than this is taken
+# as not yet in its asymptotic range: the error it predicts for a finer mesh
+# is then checked on that mesh halved (see _solve_to_rtol)
+ASYMPTOTIC = 1e-3
+RTOL_ROUNDS = 3
+
+
 def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
+    """A pilot pair (N, 2N) estimates the error of the finer; the mesh is
+    scaled by the factor the scheme's order predicts for half the target.
+    That prediction is trusted when the pair agree to ASYMPTOTIC; else the
+    scaled mesh is itself halved, and so on, RTOL_ROUNDS times at most.
+    Where the coarser state is too far off for Newton on the finer mesh,
+    the finer is solved afresh (continuation from chi_start)."""
+    from relax import Mesh
     p = ORDERS[scheme]
-    pilot = _solve_on(params, PILOT_NODES[scheme], branch, None, chi_start, scheme,
-                      newton_options)
-    mesh1 = pilot.mesh.refined(2)
-    sol = refine(pilot, mesh1, **newton_options)
-    err = {k: abs(getattr(sol, k) - getattr(pilot, k)) / (2.0 ** p - 1.0) for k in TARGETED}
-    rel = max(err[k] / max(abs(getattr(sol, k)), 1e-300) for k in TARGETED)
-    # aim at half the target: the estimate is itself only accurate to O(h)
-    shrink = (rel / (0.5 * rtol)) ** (1.0 / p)
-    if shrink > 1.0:
-        from relax import Mesh
-        mesh2 = Mesh(mesh1.breaks, [int(math.ceil(m * shrink)) for m in mesh1.intervals])
-        sol = refine(sol, mesh2, **newton_options)
-        ratio = max(a / b for a, b in zip(mesh2.intervals, mesh1.intervals))
-        err = {k: e / ratio ** p for k, e in err.items()}
-    sol.error_estimate = err
-    sol.rtol = rtol
-    return sol
+
+    def on(prev, mesh):
+        try:
+            return refine(prev, mesh, **newton_options)
+        except ConvergenceError:
+            return _solve_on(params, None, branch, mesh, chi_start, scheme, newton_options)
+
+    a = _solve_on(params, PILOT_NODES[scheme], branch, None, chi_start, scheme, newton_options)
+    b = on(a, a.mesh.refined(2))
+    for _ in range(RTOL_ROUNDS):
+        diff = {k: abs(getattr(b, k) - getattr(a, k)) for k in TARGETED}
+        err = {k: d / (2.0 ** p - 1.0) for k, d in diff.items()}  # of b
+        rel = max(err[k] / max(abs(getattr(b, k)), 1e-300) for k in TARGETED)
+        # aim at half the target: the estimate is itself only accurate to O(h)
+        shrink = (rel / (0.5 * rtol)) ** (1.0 / p)
+        if shrink <= 1.0:
+            break
+        mesh = Mesh(b.mesh.breaks, [int(math.ceil(m * shrink)) for m in b.mesh.intervals])
+        c = on(b, mesh)
+        if max(diff[k] / max(abs(getattr(b, k)), 1e-300) for k in TARGETED) <= ASYMPTOTIC:
+            ratio = max(x / y for x, y in zip(mesh.intervals, b.mesh.intervals))
+            b, err, rel = c, {k: e / ratio ** p for k, e in err.items()}, rel / ratio ** p
+            break
+        a, b = c, on(c, c.mesh.refined(2))
+    else:
+        diff = {k: abs(getattr(b, k) - getattr(a, k)) for k in TARGETED}
+        err = {k: d / (2.0 ** p - 1.0) for k, d in diff.items()}
+        rel = max(err[k] / max(abs(getattr(b, k)), 1e-300) for k in TARGETED)
+    if rel > rtol:
+        import warnings
+        warnings.warn(f"rtol = {rtol:g} not met at chi = {params.chi:g}: estimated relative "
+                      f"error {rel:.1e} on {b.mesh.nodes} nodes after {RTOL_ROUNDS} rounds",
+                      RuntimeWarning, stacklevel=3)
+    b.error_estimate = err
+    b.rtol = rtol
+    return b
 
 
 def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):

@@ -112,6 +112,45 @@ def test_accuracy_target_is_met(rtol):
         assert sol.error_estimate[name] < rtol * abs(getattr(sol, name))
 
 
+def _true_relative_errors(sol, factor=3):
+    """Against gauss3 on the solution's mesh made `factor` times finer
+    (Newton from it)."""
+    from relax import Mesh
+    from rodmodel.model import observables
+    from rodmodel.solve import solve_at
+    m = Mesh(sol.mesh.breaks, [factor * k for k in sol.mesh.intervals])
+    r = solve_at(sol.params, m, sol.mesh.transfer(sol.state, m), "gauss3")
+    assert r.converged
+    ref = observables(sol.params, m, r.y)
+    return {k: abs(getattr(sol, k) - ref[k]) / abs(ref[k]) for k in ("z_end", "twist_held")}
+
+
+def test_accuracy_target_is_met_where_the_pilot_is_far_off():
+    # a rod with rotational drag whose branch folds 8 times on the way to
+    # chi = 1e4: the pilot pair (26, 50 nodes) differ by 1.4 %, so the mesh
+    # they predict (319) is checked against its halving before the last
+    # step; trusting it gave 1e-3 instead of 1e-6
+    rod = RodParameters(chi=1e4, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
+    sol = solve(rod, rtol=1e-6)
+    for k, e in _true_relative_errors(sol).items():
+        assert e < 1e-6, (k, e)
+        assert 0.7 < sol.error_estimate[k] / abs(getattr(sol, k)) / e < 1.4
+
+
+def test_accuracy_target_when_newton_cannot_carry_a_state_to_the_finer_mesh(monkeypatch):
+    # where the coarse state is out of Newton's reach on the finer mesh, the
+    # finer one is solved afresh (continuation): the target is met the same
+    import importlib
+    S = importlib.import_module("rodmodel.solve")
+
+    def refuse(sol, mesh, **kw):
+        raise S.ConvergenceError("refused by the test")
+    monkeypatch.setattr(S, "refine", refuse)
+    sol = solve(CASE_A, rtol=1e-8)
+    for k, e in _true_relative_errors(sol).items():
+        assert e < 1e-8, (k, e)
+
+
 @pytest.mark.parametrize("scheme", ["gauss2", "gauss3"])
 def test_chunked_stages_agree(scheme, monkeypatch):
     """Stage work in chunks of intervals, with W refactored per chunk (no W
