@@ -1,5 +1,8 @@
 """The kinked rod as a relax problem: mesh, rest state, observables."""
+import math
+
 import numpy as np
+from numpy.polynomial import polynomial as _poly
 
 from relax import BVProblem, Mesh, make_system
 
@@ -78,6 +81,50 @@ def _twist_moment_derivatives(params, mesh, Y):
     return mup, mupp
 
 
+def _quintic(h, v0, v1, d0, d1, c0, c1):
+    """Coefficients (low first, in t = (s - s0)/h on [0, 1]) of the quintic
+    with the given values, first and second derivatives (in s) at both ends."""
+    return _HERMITE5_INV @ np.array([v0, h * d0, h * h * c0, v1, h * d1, h * h * c1])
+
+
+# rows: p(0), p'(0), p''(0), p(1), p'(1), p''(1) of t^k, k = 0..5
+_HERMITE5_INV = np.linalg.inv(np.array([
+    [1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], [0, 0, 2, 0, 0, 0],
+    [1, 1, 1, 1, 1, 1], [0, 1, 2, 3, 4, 5], [0, 0, 2, 6, 12, 20]], float))
+_DEG10 = np.arange(1.0, 11.0)
+
+
+def _r_perp_max(mesh, Y):
+    """Largest distance from the axis: the largest node value, improved in
+    the intervals beside that node by the quintic Hermite interpolant of
+    x and y (r' = d3 and r'' = d3' = M x d3 from the state), whose maximum
+    is as accurate as the sixth-order node values; the node maximum alone
+    is second order where the largest distance is reached between nodes."""
+    rp2 = Y[:, 0] ** 2 + Y[:, 1] ** 2
+    j = int(np.argmax(rp2))
+    best = rp2[j]
+    s, M = mesh.s, len(mesh.s)
+    near = {j}
+    for k in (j - 1, j + 1):  # the other copy of a doubled node
+        if 0 <= k < M and s[k] == s[j]:
+            near.add(k)
+    intervals = {(a, a + 1) for k in near for a in (k - 1, k)
+                 if 0 <= a and a + 1 < M and s[a + 1] > s[a]}
+    for a, b in intervals:
+        h = s[b] - s[a]
+        Ma, Mb, ta, tb = Y[a, 12:15], Y[b, 12:15], Y[a, 3:6], Y[b, 3:6]
+        d2 = ((Ma[1] * ta[2] - Ma[2] * ta[1], Ma[2] * ta[0] - Ma[0] * ta[2]),
+              (Mb[1] * tb[2] - Mb[2] * tb[1], Mb[2] * tb[0] - Mb[0] * tb[2]))
+        x = _quintic(h, Y[a, 0], Y[b, 0], Y[a, 3], Y[b, 3], d2[0][0], d2[1][0])
+        y = _quintic(h, Y[a, 1], Y[b, 1], Y[a, 4], Y[b, 4], d2[0][1], d2[1][1])
+        P = np.convolve(x, x) + np.convolve(y, y)  # low order first
+        dP = P[1:] * _DEG10
+        for t in np.roots(dP[::-1]):
+            if abs(t.imag) < 1e-12 and 0.0 < t.real < 1.0:
+                best = max(best, float(_poly.polyval(t.real, P)))
+    return math.sqrt(best)
+
+
 def observables(params, mesh, Y):
     """The observables of MODEL.md from a state on `mesh`.
 
@@ -100,5 +147,5 @@ def observables(params, mesh, Y):
         z_end=float(Y[-1, 2]), x_end=float(Y[-1, 0]), y_end=float(Y[-1, 1]),
         twist_held=m_held / params.Gamma, twist_free=m_free / params.Gamma,
         moment_held=m_held,
-        r_perp_max=float(np.max(np.hypot(Y[:, 0], Y[:, 1]))),
+        r_perp_max=_r_perp_max(mesh, Y),
     )

@@ -319,3 +319,17 @@ def test_twist_moment_follows_the_rotational_drag_exactly():
     zbar = (4 * np.trapezoid(zf, sf) - np.trapezoid(zf[::2], sf[::2])) / 3 / rod.l1
     assert abs(sol.moment_held - (inv[held][0] + rod.chi * rod.kappa_r * zbar)) < \
         1e-8 * abs(sol.moment_held)
+
+
+def test_largest_distance_from_the_axis_between_nodes_keeps_the_scheme_order():
+    # a sharply kinked rod at chi = 3000 is farthest from the axis inside
+    # the held leg: the largest node value alone would be second order
+    # (and jumps as the nearest node changes); from the interpolant it is
+    # sixth order on gauss3
+    rod = RodParameters(chi=3000.0, alpha=math.radians(170), l1=0.5)
+    sols = sequence(rod, "gauss3", 40, 4)
+    Y = sols[-1].state
+    j = int(np.argmax(np.hypot(Y[:, 0], Y[:, 1])))
+    assert 0.05 < sols[-1].mesh.s[j] < 0.45
+    obs = orders([s.r_perp_max for s in sols])
+    assert np.all(np.abs(obs - 6) < 0.2), obs
