@@ -1,7 +1,8 @@
 """Stress matrix: traces far from the paper's rod, each either completes or
 stops with a documented reason, and every stored point is valid.
 
-For every combination of the matrix (alpha x l1 x G x Gamma x rho), the
+For every combination of the matrix (alpha x l1 x G x Gamma x rho), and
+a sample with rotational drag (alpha x l1 x kappa_r), the
 branch connected to rest is traced in log chi from 1e-2 to chi_max (1e4;
 1e6 for a sample), box scheme, N = 100; a separate set varies N from 20 to
 1e5 at a few parameter points.  With --scheme gauss2 or gauss3 the same
@@ -11,7 +12,7 @@ the stage equations are solved on the split W, as on every first call).
 Per run: completed or stopped, the stop reason, points, folds, time, the
 largest residual and the largest
 invariant error (|d3| - 1, |d1| - 1, d1.d3, and the spread of M.d3 along
-each leg) among stored points, NaN/inf, and the largest ratio of the chord
+each leg where kappa_r = 0) among stored points, NaN/inf, and the largest ratio of the chord
 between consecutive points to the predictor step (a jump to another branch
 would show as a chord much longer than the step).
 
@@ -46,15 +47,23 @@ L1S = [0.05, 0.2, 0.5, 2 / 3, 0.95]
 GS = [-5.0, 0.0, 6.79, 50.0]
 GAMMAS = [0.5, 1.0, 2.0]
 RHOS = [0.5, 1.0]
+KAPPAS = [0.01, 0.1, 1.0]
 REASONS = ("reached the upper bound", "reached the lower bound", "minimum step", "step budget",
            "corrector failed at the start", "could not start")
 
 
-def invariant_error(Y, mesh):
+def invariant_error(Y, mesh, rotational_drag=False):
+    """The discrete invariants: frame orthonormality, and without
+    rotational drag the spread of M.d3 along each leg.  (With it,
+    M.d3 - chi kappa_r z is constant along a leg for the ODE, but only
+    where |d3| = 1, which the stages do not keep: the schemes hold it to
+    their order, not to round-off, so it is no check of validity here.)"""
     d3, d1 = Y[:, 3:6], Y[:, 6:9]
     e = max(np.max(np.abs(np.linalg.norm(d3, axis=1) - 1)),
             np.max(np.abs(np.linalg.norm(d1, axis=1) - 1)),
             np.max(np.abs(np.einsum("ij,ij->i", d1, d3))))
+    if rotational_drag:
+        return float(e)
     mu = np.einsum("ij,ij->i", Y[:, 12:15], d3)
     spread = max(np.ptp(mu[sl]) / max(1.0, np.max(np.abs(mu[sl])))
                  for sl in mesh.segment_nodes)
@@ -65,12 +74,13 @@ def run_one(case):
     from rodmodel import RodParameters, rod_mesh
     from rodmodel.solve import ConvergenceError
     from rodmodel.trace import connected_branch, default_options
-    alpha, l1, G, Gamma, rho, chi_max, nodes, scheme = case
+    alpha, l1, G, Gamma, rho, chi_max, nodes, scheme, kappa_r = case
     rec = dict(alpha_deg=alpha, l1=l1, G=G, Gamma=Gamma, rho=rho, chi_max=chi_max, nodes=nodes,
-               scheme=scheme)
+               scheme=scheme, kappa_r=kappa_r)
     t = time.perf_counter()
     try:
-        p = RodParameters(chi=0.0, alpha=math.radians(alpha), l1=l1, G=G, Gamma=Gamma, rho=rho)
+        p = RodParameters(chi=0.0, alpha=math.radians(alpha), l1=l1, G=G, Gamma=Gamma, rho=rho,
+                          kappa_r=kappa_r)
         mesh = rod_mesh(p, nodes)
         try:
             br = connected_branch(p, mesh, 1e-2, chi_max, opts=default_options(max_steps=600),
@@ -81,7 +91,7 @@ def run_one(case):
             return rec
         res = np.asarray(br.residual_norm)
         finite = all(np.all(np.isfinite(Y)) for Y in br.states)
-        inv = max(invariant_error(Y, mesh) for Y in br.states)
+        inv = max(invariant_error(Y, mesh, kappa_r != 0) for Y in br.states)
         # chord between consecutive points against the predictor step
         chords = np.diff(np.asarray(br.arclength))
         steps = np.asarray(br.step_size[1:])
@@ -122,7 +132,13 @@ def matrix(quick, scheme="box"):
     cases += [c + (1e6, big_n) for c in (big[:2] if quick else big)]
     for n in (quick_sizes if quick else sizes):
         cases.append((87, 2 / 3, 6.79, 1.0, 0.5, 1e4, n))
-    return [c + (scheme,) for c in cases]
+    cases = [c + (scheme, 0.0) for c in cases]
+    # rotational drag, off in the matrix: a sample (its branches can snake
+    # through many folds: alpha 45, l1 0.4, kappa_r 0.1 has 8 by chi = 1e4)
+    kap = [(a, l1, 0.0, 1.0, 0.5, 1e4, main_n, scheme, k)
+           for a in ((90,) if quick else (45, 90, 150)) for l1 in (0.4, 2 / 3)
+           for k in ((0.1,) if quick else KAPPAS)]
+    return cases + kap
 
 
 def main():
@@ -142,7 +158,7 @@ def main():
                 out.append(f.result(timeout=args.timeout))
             except FutTimeout:
                 out.append(dict(zip(("alpha_deg", "l1", "G", "Gamma", "rho", "chi_max",
-                                     "nodes", "scheme"), c), status="failed",
+                                     "nodes", "scheme", "kappa_r"), c), status="failed",
                                 reason=f"hang: over {args.timeout:g} s"))
     wall = time.perf_counter() - t0
     status = Counter(r["status"] for r in out)
@@ -164,7 +180,7 @@ def main():
     for r in out:
         if r["status"] == "failed":
             print("  FAILED:", {k: r.get(k) for k in ("alpha_deg", "l1", "G", "Gamma", "rho",
-                                                       "chi_max", "nodes", "reason")})
+                                                       "kappa_r", "chi_max", "nodes", "reason")})
     os.makedirs(os.path.join(HERE, "results"), exist_ok=True)
     name = "stress.json" if args.scheme == "box" else f"stress_{args.scheme}.json"
     with open(os.path.join(HERE, "results", name), "w") as f:

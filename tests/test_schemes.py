@@ -301,17 +301,22 @@ def test_leg_means_with_rotational_drag_keep_the_scheme_order(scheme, order, nod
         assert np.all(np.abs(obs - order) < 0.2), (name, obs)
 
 
-def test_twist_moment_follows_the_rotational_drag_exactly():
-    # (M.d3)' = chi kappa_r d3.z = chi kappa_r z': M.d3 - chi kappa_r z is
-    # constant on each leg (MODEL.md); so the held leg's mean of M.d3 is its
-    # value at the clamp plus chi kappa_r times the leg's mean height
+def test_twist_moment_follows_the_rotational_drag():
+    # (M.d3)' = chi kappa_r d3.z = chi kappa_r z' where |d3| = 1 (MODEL.md):
+    # M.d3 - chi kappa_r z is constant on each leg of the ODE.  The stages
+    # do not keep |d3| = 1, so the scheme keeps it to its order, not to
+    # round-off: its spread falls 64x per halving on gauss3.  And the held
+    # leg's mean of M.d3 is its value at the clamp plus chi kappa_r times
+    # the leg's mean height
     rod = RodParameters(chi=100.0, alpha=math.radians(45), l1=0.4, kappa_r=1.0)
-    sol = solve(rod, nodes=160, scheme="gauss3")
-    Y, s = sol.state, sol.mesh.s
-    held = sol.mesh.segment_nodes[0]
-    mu = np.einsum("ij,ij->i", Y[:, 12:15], Y[:, 3:6])
-    inv = mu - rod.chi * rod.kappa_r * Y[:, 2]
-    assert np.ptp(inv[held]) < 1e-9 * np.max(np.abs(mu[held]))
+    spreads = []
+    for sol in sequence(rod, "gauss3", 40, 3):
+        Y, held = sol.state, sol.mesh.segment_nodes[0]
+        mu = np.einsum("ij,ij->i", Y[:, 12:15], Y[:, 3:6])
+        inv = mu - rod.chi * rod.kappa_r * Y[:, 2]
+        spreads.append(np.ptp(inv[held]) / np.max(np.abs(mu[held])))
+    assert np.all(np.abs(np.log2(np.array(spreads[:-1]) / spreads[1:]) - 6) < 0.2), spreads
+    assert spreads[-1] < 1e-10
     fine = refine(sol, sol.mesh.refined(4))
     zf = fine.state[fine.mesh.segment_nodes[0], 2]
     sf = fine.mesh.s[fine.mesh.segment_nodes[0]]
