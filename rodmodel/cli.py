@@ -556,7 +556,10 @@ def main(argv=None):
         sys.stderr.write(f"twirl {args.command}: error: {' '.join(str(e).split())[:400]}\n")
         return 2
     except KeyboardInterrupt:
-        sys.stderr.write(f"twirl {args.command}: interrupted; no output written\n")
+        # (twirl paper keeps the figures it finished before the signal)
+        kept = "; files finished before it are kept" if args.command == "paper" else ""
+        sys.stderr.write(f"twirl {args.command}: interrupted; no partial output written"
+                         f"{kept}\n")
         return 130
     finally:
         for s, h in previous.items():
