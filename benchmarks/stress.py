@@ -12,9 +12,9 @@ the stage equations are solved on the split W, as on every first call).
 Per run: completed or stopped, the stop reason, points, folds, time, the
 largest residual and the largest
 invariant error (|d3| - 1, |d1| - 1, d1.d3, and the spread of M.d3 along
-each leg where kappa_r = 0) among stored points, NaN/inf, and the largest ratio of the chord
-between consecutive points to the predictor step (a jump to another branch
-would show as a chord much longer than the step).
+each leg where kappa_r = 0) among stored points, NaN/inf, and the largest
+ratio of the chord between consecutive points to the predictor step (a
+jump to another branch would show as a chord much longer than the step).
 
 A failure is a crash, a hang (over --timeout seconds), an invalid stored
 point (residual above 1e-8, non-finite, invariant error above 1e-9) or a

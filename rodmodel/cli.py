@@ -84,11 +84,15 @@ def _parameter_record(params):
                 gravity=params.G, gamma=params.Gamma, rho=params.rho, kappa_r=params.kappa_r)
 
 
+def _check_rtol_flag(args):
+    if args.rtol is not None and not 1e-13 <= args.rtol < 1:
+        raise ValueError(f"--rtol = {args.rtol:g} is out of range: allowed 1e-13 <= rtol < 1")
+
+
 def _cmd_solve(args):
     from .solve import BranchNotFound, ConvergenceError, solve
     params = _parameters(args)
-    if args.rtol is not None and not 1e-13 <= args.rtol < 1:
-        raise ValueError(f"--rtol = {args.rtol:g} is out of range: allowed 1e-13 <= rtol < 1")
+    _check_rtol_flag(args)
     try:
         sol = solve(params, nodes=args.nodes, branch=args.branch, scheme=args.scheme,
                     rtol=args.rtol, error_estimate=args.error_estimate)
@@ -228,8 +232,7 @@ def _cmd_trace(args):
     if not args.chi_max > args.chi_min:
         raise ValueError(f"--chi-max = {args.chi_max:g} is out of range: allowed "
                          f"--chi-max > --chi-min = {args.chi_min:g}")
-    if args.rtol is not None and not 1e-13 <= args.rtol < 1:
-        raise ValueError(f"--rtol = {args.rtol:g} is out of range: allowed 1e-13 <= rtol < 1")
+    _check_rtol_flag(args)
     _check_outputs(args)
     from .solve import ConvergenceError
     try:
@@ -356,7 +359,7 @@ def _cmd_paper(args):
     # (most of a diagram is its fold curve and cusp, which are serial)
     pa = argparse.Namespace(alpha_min=30.0, alpha_max=150.0, chi_max=1e4,
                             nodes=DEFAULT_PHASE_NODES, scheme=DEFAULT_PHASE_SCHEME,
-                            jobs=max(1, args.jobs // len(figs)) if args.jobs >= 2 else 1,
+                            jobs=max(1, args.jobs // len(figs)),
                             error_estimate=args.error_estimate)
     with _Side(args.jobs >= 2) as side:
         files = [(os.path.join(args.output, f"{tag}.h5"), os.path.join(args.output, f"{tag}.png"))

@@ -134,7 +134,7 @@ def observables(params, mesh, Y):
     is the value (the trapezoid rule gives it), and with kappa_r > 0 it is
     the leg average, by a sixth-order rule (`_leg_mean`).
     """
-    mu = np.einsum("ij,ij->i", Y[:, 12:15], Y[:, 3:6])
+    mu = _dot(Y[:, 12:15], Y[:, 3:6])
     held, free = mesh.segment_nodes[0], mesh.segment_nodes[-1]
     if params.kappa_r != 0.0 and params.chi != 0.0:
         mup, mupp = _twist_moment_derivatives(params, mesh, Y)

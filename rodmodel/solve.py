@@ -101,6 +101,11 @@ PILOT_NODES = {"box": 100, "gauss2": 24, "gauss3": 16}
 TARGETED = ("z_end", "twist_held")
 
 
+def relative(err, value):
+    """err relative to |value| (a zero value makes any error infinite but 0)."""
+    return err / max(abs(value), 1e-300)
+
+
 def check_rtol(rtol):
     """ValueError unless rtol is a number in [1e-13, 1)."""
     if isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or not 1e-13 <= rtol < 1:
@@ -248,27 +253,30 @@ def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
         except ConvergenceError:
             return _solve_on(params, None, branch, mesh, chi_start, scheme, newton_options)
 
+    def estimate(a, b):
+        """The pair's relative difference, and the estimated errors of b
+        (absolute, per observable) and their largest relative value."""
+        diff = max(relative(abs(getattr(b, k) - getattr(a, k)), getattr(b, k)) for k in TARGETED)
+        err = {k: abs(getattr(b, k) - getattr(a, k)) / (2.0 ** p - 1.0) for k in TARGETED}
+        return diff, err, max(relative(err[k], getattr(b, k)) for k in TARGETED)
+
     a = _solve_on(params, PILOT_NODES[scheme], branch, None, chi_start, scheme, newton_options)
     b = on(a, a.mesh.refined(2))
     for _ in range(RTOL_ROUNDS):
-        diff = {k: abs(getattr(b, k) - getattr(a, k)) for k in TARGETED}
-        err = {k: d / (2.0 ** p - 1.0) for k, d in diff.items()}  # of b
-        rel = max(err[k] / max(abs(getattr(b, k)), 1e-300) for k in TARGETED)
+        diff, err, rel = estimate(a, b)
         # aim at half the target: the estimate is itself only accurate to O(h)
         shrink = (rel / (0.5 * rtol)) ** (1.0 / p)
         if shrink <= 1.0:
             break
         mesh = Mesh(b.mesh.breaks, [int(math.ceil(m * shrink)) for m in b.mesh.intervals])
         c = on(b, mesh)
-        if max(diff[k] / max(abs(getattr(b, k)), 1e-300) for k in TARGETED) <= ASYMPTOTIC:
+        if diff <= ASYMPTOTIC:
             ratio = max(x / y for x, y in zip(mesh.intervals, b.mesh.intervals))
             b, err, rel = c, {k: e / ratio ** p for k, e in err.items()}, rel / ratio ** p
             break
         a, b = c, on(c, c.mesh.refined(2))
     else:
-        diff = {k: abs(getattr(b, k) - getattr(a, k)) for k in TARGETED}
-        err = {k: d / (2.0 ** p - 1.0) for k, d in diff.items()}
-        rel = max(err[k] / max(abs(getattr(b, k)), 1e-300) for k in TARGETED)
+        diff, err, rel = estimate(a, b)
     if rel > rtol:
         import warnings
         warnings.warn(f"rtol = {rtol:g} not met at chi = {params.chi:g}: estimated relative "

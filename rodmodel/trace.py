@@ -25,8 +25,8 @@ from continuation import ContinuationOptions, ContinuationProblem, continuation
 from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
-from .solve import (ORDERS, ConvergenceError, check_rtol, halved_mesh_estimate, scheme_for,
-                    solve, solve_at)
+from .solve import (ORDERS, ConvergenceError, check_rtol, halved_mesh_estimate, relative,
+                    scheme_for, solve, solve_at)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -313,7 +313,7 @@ def _worst_relative(out):
 
     def see(err, value, what):
         nonlocal worst, where
-        rel = err / max(abs(value), 1e-300)
+        rel = relative(err, value)
         if rel > worst:
             worst, where = rel, what
     for rb in out.branches:
