@@ -272,9 +272,12 @@ def run_phase(params, args, out, plot=None):
                    alpha_max=math.radians(args.alpha_max), chi_max=args.chi_max,
                    nodes=args.nodes, jobs=args.jobs, scheme=args.scheme,
                    progress=lambda v: _Signals.check(),
-                   error_estimate=getattr(args, "error_estimate", False))
+                   error_estimate=getattr(args, "error_estimate", False),
+                   rtol=getattr(args, "rtol", None))
     _Signals.check()
     write_phase(out, result)
+    if result.rtol is not None:
+        print(f"rtol = {result.rtol:g}: scheme {result.scheme}, {result.mesh.nodes} nodes")
     for c in result.fold_curves:
         print(f"{c.name}: {len(c.chi)} points, alpha {math.degrees(c.first.min()):.4g} .. "
               f"{math.degrees(c.first.max()):.4g} deg, chi {c.chi.min():.4g} .. "
@@ -292,6 +295,11 @@ def run_phase(params, args, out, plot=None):
                   f"chi {est.error['chi']:.2g}, z_end {est.error['z_end']:.2g}{r}")
     if not result.cusps:
         print("cusp: none in range")
+    for c in result.fold_curves:
+        if c.seed_estimate:
+            print(f"{c.name} starts at the fold chi = {c.seed.value:.8g} (alpha = "
+                  f"{math.degrees(result.seed_alpha):g} deg); estimated error: chi "
+                  f"{c.seed_estimate['chi']:.2g}, z_end {c.seed_estimate['z_end']:.2g}")
     from .phase import point_on_curve
     for c in result.fold_curves:
         hits = sorted(math.degrees(q[0]) for q in point_on_curve(c, 1, args.chi_max))
@@ -313,8 +321,14 @@ def _cmd_phase(args):
     if args.jobs < 1:
         raise ValueError(f"--jobs = {args.jobs} is out of range: allowed >= 1")
     params = _parameters(args)
+    _check_rtol_flag(args)
     _check_outputs(args)
-    run_phase(params, args, args.output, args.plot)
+    from .solve import ConvergenceError
+    try:
+        run_phase(params, args, args.output, args.plot)
+    except ConvergenceError as e:
+        sys.stderr.write(f"twirl phase: {e}\n")
+        return 1
     print(f"wrote {args.output}" + (f" and {args.plot}" if args.plot else ""))
     return 0
 
@@ -512,12 +526,17 @@ def build_parser():
     p.add_argument("--chi-max", type=_real, default=1e4, help="largest chi (default 1e4)")
     p.add_argument("--nodes", type=_positive_int, default=DEFAULT_PHASE_NODES,
                    help=f"mesh points (default {DEFAULT_PHASE_NODES})")
-    p.add_argument("--scheme", choices=SCHEME_CHOICES, default=DEFAULT_PHASE_SCHEME,
-                   help=f"discretization (default {DEFAULT_PHASE_SCHEME})")
+    p.add_argument("--scheme", choices=SCHEME_CHOICES, default=None,
+                   help=f"discretization (default {DEFAULT_PHASE_SCHEME}, or the choice of "
+                   "--rtol)")
     p.add_argument("--jobs", type=int, default=1, help="parallel processes for the sweeps")
     p.add_argument("-o", "--output", required=True, help="HDF5 file to write")
     p.add_argument("--plot", help="also write this PNG")
     _add_error_estimate(p)
+    p.add_argument("--rtol", type=_real, default=None,
+                   help="relative accuracy target for the cusp (alpha, chi, z_end) and the "
+                   "seed folds (chi, z_end): picks scheme and mesh (overrides --nodes), and "
+                   "checks it")
     p.set_defaults(func=_cmd_phase, alpha=90.0)
 
     p = sub.add_parser("plot", help="figures of a trace file")

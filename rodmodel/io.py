@@ -85,6 +85,8 @@ def write_phase(path, result):
                        alpha_min_deg=math.degrees(result.alpha_min),
                        alpha_max_deg=math.degrees(result.alpha_max), chi_max=result.chi_max,
                        seed_alpha_deg=math.degrees(result.seed_alpha), scheme=result.scheme)
+        if result.rtol is not None:
+            f.attrs["rtol"] = result.rtol
         f.attrs.pop("alpha_deg", None)
         g = f.create_group("fold_curves")
         for c in result.fold_curves:
@@ -95,6 +97,10 @@ def write_phase(path, result):
             cg.create_dataset("chi", data=c.chi)
             cg.create_dataset("z_end", data=c.z_end)
             cg.attrs["stop_reasons"] = "; ".join(c.stop_reasons)
+            if c.seed is not None:
+                cg.attrs.update(seed_chi=c.seed.value, seed_z_end=c.seed.values["z_end"])
+            for k, e in (c.seed_estimate or {}).items():
+                cg.attrs[f"seed_{k}_error_estimate"] = e
             t = cg.create_group("turns")
             t.create_dataset("component", data=np.array([x.component for x in c.turns], int))
             t.create_dataset("alpha_deg", data=np.degrees([x.point[0] for x in c.turns]))

@@ -23,7 +23,8 @@ from continuation.palc import _fix, correct
 
 from .model import observables, rod_mesh, rod_system
 from .parameters import CHI, KINK0
-from .trace import _trace_from_rest, default_options, label_of, trace
+from .solve import check_rtol, relative, scheme_for
+from .trace import _rtol_mesh, _trace_from_rest, default_options, label_of, refined_for, trace
 
 PARAMETERS = {"alpha": (KINK0 + 1, False), "l1": (KINK0, False), "chi": (CHI, True)}
 CUSP_TOL = 1e-6
@@ -53,6 +54,8 @@ class FoldCurve:
     stop_reasons: list
     problem: object = None
     points: list = field(default_factory=list, repr=False)
+    seed: object = None
+    seed_estimate: dict = None
 
 
 def fold_problem(params, mesh, first="alpha", scheme="box"):
@@ -160,8 +163,8 @@ def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, sc
 
 
 def _sweep_job(args):
-    params, nodes, chi, start, amin, amax, scheme = args
-    br = alpha_sweep(params, rod_mesh(params, nodes), chi, start, amin, amax, scheme=scheme)
+    params, mesh, chi, start, amin, amax, scheme = args
+    br = alpha_sweep(params, mesh, chi, start, amin, amax, scheme=scheme)
     return dict(chi=chi, start=start, alpha=np.array(br.value), z_end=br.array("z_end"),
                 twist_held=br.array("twist_held"), stop_reason=br.stop_reason,
                 start_label=br.start_label,
@@ -184,18 +187,31 @@ class PhaseResult:
     options: object
     cusp_estimates: list = field(default_factory=list)
     scheme: str = "box"
+    rtol: float = None
 
 
 def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_max=1e4,
           nodes=DEFAULT_PHASE_NODES, sweeps=DEFAULT_SWEEPS, jobs=1, seed_alpha=math.pi / 2,
-          chi_floor=10.0, mesh=None, progress=None, error_estimate=False,
-          scheme=DEFAULT_PHASE_SCHEME):
+          chi_floor=10.0, mesh=None, progress=None, error_estimate=False, scheme=None,
+          rtol=None):
     """Fold curves, cusp and alpha sweeps of the rod `params` (its alpha and
     chi are ignored).
 
     With `error_estimate`, every cusp is located again on the halved mesh
     and `cusp_estimates` holds, per cusp, a `rodmodel.accuracy.Estimate`
-    (or None where it was not found there, with a note).
+    (or None where it was not found there, with a note); so is the fold of
+    the seed trace that starts each fold curve (the curve's
+    `seed_estimate`: absolute errors of its chi and z_end).
+
+    With `rtol` (instead of `nodes` or `mesh`) the scheme is
+    `scheme_for(rtol)` unless given, and the mesh is the one
+    `solve(..., rtol=rtol)` picks at chi_max and `seed_alpha` on the
+    connected branch (as for `trace(rtol=...)`).  The diagram on it is
+    checked as with `error_estimate`: if the relative error estimated for a
+    cusp (alpha, chi, z_end) or a seed fold (chi, z_end) is above rtol, the
+    mesh is refined by the factor the scheme's order predicts and the
+    diagram made once more; an estimate still above rtol is reported in
+    `notes`.
 
     `progress(value)` is called after every point of the seed trace and of
     the fold curves (True stops them).
@@ -210,16 +226,86 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     if not math.isfinite(chi_max) or chi_max <= chi_floor:
         raise ValueError(f"chi_max = {chi_max} is out of range: allowed {chi_floor:g} < "
                          f"chi_max < inf")
-    mesh = mesh if mesh is not None else rod_mesh(params, nodes)
+    run = (params, alpha_min, alpha_max, chi_max, sweeps, jobs, seed_alpha, chi_floor, progress)
+    if rtol is not None:
+        check_rtol(rtol)
+        if mesh is not None:
+            raise ValueError("mesh and rtol exclude each other: rtol chooses the mesh")
+        return _phase_to_rtol(run, scheme or scheme_for(rtol), rtol)
+    out = _phase_on(run, mesh if mesh is not None else rod_mesh(params, nodes),
+                    scheme or DEFAULT_PHASE_SCHEME)
+    if error_estimate:
+        _estimate(out)
+    return out
+
+
+def _phase_to_rtol(run, scheme, rtol):
+    params, chi_max, seed_alpha = run[0], run[3], run[6]
+    mesh = _rtol_mesh(params.replace(alpha=seed_alpha), chi_max, scheme, rtol)
+    for attempt in range(2):
+        out = _phase_on(run, mesh, scheme)
+        _estimate(out)
+        worst, where = _worst_relative(out)
+        if worst <= rtol or attempt == 1:
+            break
+        mesh = refined_for(mesh, worst, rtol, scheme)
+    out.rtol = rtol
+    if where is None:
+        out.notes.append(f"rtol = {rtol:g}: no cusp or fold to check; the mesh is the one "
+                         f"solve picks at chi_max")
+    elif worst > rtol:
+        out.notes.append(f"rtol = {rtol:g} not met: estimated relative error {worst:.1e} "
+                         f"({where}) on {mesh.nodes} nodes")
+    return out
+
+
+def _worst_relative(out):
+    """The largest estimated relative error of a diagram and where it is
+    (None where nothing was estimated)."""
+    seen = []
+    for c, est in zip(out.cusps, out.cusp_estimates):
+        if est is not None:
+            seen += [(relative(est.error[k], est.coarse[k]), f"{k} of the cusp")
+                     for k in ("alpha", "chi", "z_end")]
+    for cv in out.fold_curves:
+        if cv.seed_estimate:
+            seen += [(relative(cv.seed_estimate["chi"], cv.seed.value),
+                      f"chi of the seed fold of {cv.name}"),
+                     (relative(cv.seed_estimate["z_end"], cv.seed.values["z_end"]),
+                      f"z_end at the seed fold of {cv.name}")]
+    return max(seen, key=lambda x: x[0]) if seen else (0.0, None)
+
+
+def _estimate(out):
+    """Cusp and seed-fold error estimates of `out`, from the halved mesh."""
+    from .accuracy import cusp_estimate, fold_estimate
+    from .solve import ConvergenceError
+    out.cusp_estimates = []
+    for cv in out.fold_curves:
+        for c in cv.cusps:
+            try:
+                out.cusp_estimates.append(cusp_estimate(out.params, cv, c, out.scheme))
+            except ConvergenceError as e:
+                out.cusp_estimates.append(None)
+                out.notes.append(f"no error estimate for the cusp: {e}")
+        try:
+            cv.seed_estimate = fold_estimate(out.params.replace(alpha=out.seed_alpha), out.mesh,
+                                             cv.seed, out.scheme).error
+        except ConvergenceError as e:
+            out.notes.append(f"no error estimate for the seed fold of {cv.name}: {e}")
+
+
+def _phase_on(run, mesh, scheme):
+    params, alpha_min, alpha_max, chi_max, sweeps, jobs, seed_alpha, chi_floor, progress = run
     notes = []
     # sweeps from the extended end first; one from the folded end only where
     # the first did not already arrive there folded (then it is the same curve)
-    jobs_args = [(params, nodes, float(c), "extended", alpha_min, alpha_max, scheme)
+    jobs_args = [(params, mesh, float(c), "extended", alpha_min, alpha_max, scheme)
                  for c in sweeps]
     pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
     futures = [pool.submit(_sweep_job, a) for a in jobs_args] if pool else None
     try:
-        seed = trace(params.replace(alpha=seed_alpha), chi_max, nodes=nodes, mesh=mesh,
+        seed = trace(params.replace(alpha=seed_alpha), chi_max, mesh=mesh,
                      scheme=scheme, progress=(lambda phase, v: progress(v)) if progress
                      else None)
         folds = [f for b in seed.branches for f in b.branch.folds if f.located]
@@ -234,12 +320,13 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
                                      chi_bounds=(chi_floor, chi_max),
                                      name=f"fold_curve_{len(curves)}", progress=progress,
                                      scheme=scheme))
+            curves[-1].seed = f
         if not folds:
             notes.append(f"no fold at alpha = {math.degrees(seed_alpha):g} deg up to "
                          f"chi = {chi_max:g}: no fold curve")
         sweeps_out = ([fu.result() for fu in futures] if pool
                       else [_sweep_job(a) for a in jobs_args])
-        more = [(params, nodes, s["chi"], "folded", alpha_min, alpha_max, scheme)
+        more = [(params, mesh, s["chi"], "folded", alpha_min, alpha_max, scheme)
                 for s in sweeps_out
                 if not (s["stop_reason"].startswith("reached the upper")
                         and label_of(s["z_end"][-1], params) == "folded")]
@@ -250,16 +337,5 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
         if pool:
             pool.shutdown(cancel_futures=True)
     cusps = [c for cv in curves for c in cv.cusps]
-    estimates = []
-    if error_estimate:
-        from .accuracy import cusp_estimate
-        from .solve import ConvergenceError
-        for cv in curves:
-            for c in cv.cusps:
-                try:
-                    estimates.append(cusp_estimate(params, cv, c, scheme))
-                except ConvergenceError as e:
-                    estimates.append(None)
-                    notes.append(f"no error estimate for the cusp: {e}")
     return PhaseResult(params, mesh, alpha_min, alpha_max, chi_max, seed_alpha, curves, cusps,
-                       sweeps_out, notes, default_options(), estimates, scheme)
+                       sweeps_out, notes, default_options(), [], scheme)

@@ -260,7 +260,6 @@ def _rtol_mesh(params, chi_max, scheme, rtol):
 
 
 def _trace_to_rtol(run, scheme, rtol):
-    from relax import Mesh
     mesh = _rtol_mesh(run[0], run[2], scheme, rtol)
     for attempt in range(2):
         out = _trace_on(run, mesh, scheme)
@@ -269,14 +268,21 @@ def _trace_to_rtol(run, scheme, rtol):
         worst, where = _worst_relative(out)
         if worst <= rtol or attempt == 1:
             break
-        # aim at half the target, as solve does: the estimates are O(h) rough
-        shrink = (worst / (0.5 * rtol)) ** (1.0 / ORDERS[scheme])
-        mesh = Mesh(mesh.breaks, [int(math.ceil(m * shrink)) for m in mesh.intervals])
+        mesh = refined_for(mesh, worst, rtol, scheme)
     out.rtol = rtol
     if worst > rtol:
         out.notes.append(f"rtol = {rtol:g} not met: estimated relative error {worst:.1e} "
                          f"({where}) on {mesh.nodes} nodes")
     return out
+
+
+def refined_for(mesh, worst, rtol, scheme):
+    """`mesh` with its intervals multiplied by the factor that brings an
+    estimated relative error `worst` of a scheme to half of rtol (half, as
+    solve aims: the estimates are O(h) rough)."""
+    from relax import Mesh
+    shrink = (worst / (0.5 * rtol)) ** (1.0 / ORDERS[scheme])
+    return Mesh(mesh.breaks, [int(math.ceil(m * shrink)) for m in mesh.intervals])
 
 
 def _stable_end(rb, chi_max):

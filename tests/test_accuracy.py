@@ -120,15 +120,94 @@ def test_gauss3_phase_cusp_is_sixth_order_and_its_sweeps_agree():
     far below box's error on 100 nodes (1e-4)."""
     from rodmodel.phase import point_on_curve
     r1 = phase(ROD, nodes=20, sweeps=(1500.0,), error_estimate=True, scheme="gauss3")
-    r2 = phase(ROD, mesh=r1.mesh.refined(2), sweeps=(), error_estimate=True, scheme="gauss3")
+    r2 = phase(ROD, mesh=r1.mesh.refined(2), sweeps=(1500.0,), error_estimate=True,
+               scheme="gauss3")
     (e1,), (e2,) = r1.cusp_estimates, r2.cusp_estimates
     for k in ("alpha", "chi"):
         assert abs(e1.fine[k] - e2.coarse[k]) < 1e-10 * abs(e2.coarse[k])
         assert 2 ** 5.8 < e1.error[k] / e2.error[k] < 2 ** 6.2
         true = abs(e1.coarse[k] - e2.fine[k])
         assert 0.9 < e1.error[k] / true < 1.1
-    (sw,) = r1.sweeps
-    crossings = [q[0] for q in point_on_curve(r1.fold_curves[0], 1, sw["chi"])]
-    assert len(sw["folds"]) == len(crossings) == 2
-    for f in sw["folds"]:
-        assert min(abs(f[0] / c - 1) for c in crossings) < 1e-7
+    # the seed fold's estimate is its error against the finer diagram's
+    (c1,), (c2,) = r1.fold_curves, r2.fold_curves
+    true = abs(c1.seed.value - c2.seed.value)
+    assert 0.8 < c1.seed_estimate["chi"] / true < 1.25
+    # the sweeps run on the diagram's own mesh (42 nodes for r2, not the
+    # default of `nodes`: 20 nodes would be off by 1e-6 from r2's curve)
+    for r, tol in ((r1, 1e-7), (r2, 1e-9)):
+        (sw,) = r.sweeps
+        crossings = [q[0] for q in point_on_curve(r.fold_curves[0], 1, sw["chi"])]
+        assert len(sw["folds"]) == len(crossings) == 2
+        for f in sw["folds"]:
+            assert min(abs(f[0] / c - 1) for c in crossings) < tol
+
+
+# the phase diagrams checked for rtol stop at chi = 2000: the cusp (963) and
+# the seed fold at alpha = 90 deg lie below, and the fold curve is shorter
+PHASE_CHI_MAX = 2000.0
+
+
+@pytest.fixture(scope="module")
+def reference_cusp():
+    """The cusp of a gauss3 diagram on 82 nodes located again on 162:
+    about 1e-13 off in alpha and chi."""
+    r = phase(ROD, nodes=80, sweeps=(), chi_max=PHASE_CHI_MAX, error_estimate=True,
+              scheme="gauss3")
+    (est,) = r.cusp_estimates
+    return est.fine
+
+
+def _assert_phase_within_rtol(res, reference_cusp, reference_fold, rtol, estimated):
+    """The cusp and the seed fold of `res` within rtol (relative) of the
+    references, and the estimates of the cusp's `estimated` values and of
+    the fold near their true errors."""
+    (cusp,), (est,) = res.cusps, res.cusp_estimates
+    for k in ("alpha", "chi", "z_end"):
+        true = abs(est.coarse[k] - reference_cusp[k])
+        assert true < rtol * abs(reference_cusp[k]), (k, true)
+        if k in estimated:
+            assert 0.8 < est.error[k] / true < 1.25, (k, est.error[k], true)
+    (cv,) = res.fold_curves
+    true = abs(cv.seed.value - reference_fold.value)
+    assert true < rtol * reference_fold.value
+    assert 0.8 < cv.seed_estimate["chi"] / true < 1.25
+    assert abs(cv.seed.values["z_end"] - reference_fold.values["z_end"]) < \
+        rtol * abs(reference_fold.values["z_end"])
+
+
+def test_phase_rtol_meets_its_target_and_is_written(reference_cusp, reference_fold, tmp_path):
+    import h5py
+    from rodmodel.io import write_phase
+    res = phase(ROD, sweeps=(), chi_max=PHASE_CHI_MAX, rtol=1e-8)
+    assert res.rtol == 1e-8 and res.scheme == "gauss3" and res.notes == []
+    assert res.mesh.nodes < 80
+    # z_end at the cusp is then 1.1e-10 off (60x below the target), where
+    # its halved-mesh estimate is not yet its error (3.5e-11): the same cusp
+    # located on 49, 96 and 190 nodes gives z_end scattered by 1-2e-11, not
+    # converging at sixth order, as alpha and chi do
+    _assert_phase_within_rtol(res, reference_cusp, reference_fold, 1e-8, ("alpha", "chi"))
+    write_phase(tmp_path / "p.h5", res)
+    with h5py.File(tmp_path / "p.h5", "r") as f:
+        assert f.attrs["rtol"] == 1e-8 and f.attrs["scheme"] == "gauss3"
+        g = f["fold_curves/fold_curve_0"]
+        assert g.attrs["seed_chi"] == res.fold_curves[0].seed.value
+        assert g.attrs["seed_chi_error_estimate"] == res.fold_curves[0].seed_estimate["chi"]
+        assert f["cusp"].attrs["chi_error_estimate"] == res.cusp_estimates[0].error["chi"]
+
+
+def test_phase_rtol_refines_a_mesh_that_misses_it(reference_cusp, reference_fold, monkeypatch):
+    # a pilot that picks too coarse a mesh (gauss2 on 24 nodes: 1e-5 in the
+    # cusp's chi) must be caught by the check of the diagram and refined once
+    import rodmodel.phase as P
+    coarse = rod_mesh(ROD, 24)
+    monkeypatch.setattr(P, "_rtol_mesh", lambda *a: coarse)
+    runs = []
+    real = P._phase_on
+    monkeypatch.setattr(P, "_phase_on", lambda run, mesh, scheme: runs.append(mesh.nodes) or
+                        real(run, mesh, scheme))
+    res = P.phase(ROD, sweeps=(), chi_max=PHASE_CHI_MAX, rtol=1e-6)
+    assert res.scheme == "gauss2"
+    assert len(runs) == 2 and runs[0] == coarse.nodes and runs[1] > 2 * runs[0]
+    assert res.notes == [] and res.mesh.nodes == runs[1]
+    _assert_phase_within_rtol(res, reference_cusp, reference_fold, 1e-6,
+                              ("alpha", "chi", "z_end"))

@@ -202,6 +202,8 @@ PHASE = ["phase", "--nodes", "60"]
     (["--l1", "1.5"], "--l1"),
     (["--gravity", "nan"], "--gravity"),
     (["--nodes", "two"], "--nodes"),
+    (["--rtol", "0"], "--rtol"),
+    (["--rtol", "1"], "--rtol"),
 ])
 def test_phase_bad_arguments(tmp_path, capsys, extra, name):
     with pytest.raises(SystemExit) as e:

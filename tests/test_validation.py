@@ -60,6 +60,17 @@ def test_trace_rtol_is_checked_and_excludes_a_mesh():
         trace(rod, 1e4, rtol=1e-8, mesh=rod_mesh(rod, 40))
 
 
+def test_phase_rtol_is_checked_and_excludes_a_mesh():
+    from rodmodel.model import rod_mesh
+    from rodmodel.phase import phase
+    rod = RodParameters(chi=0.0)
+    for bad in (0.0, 1.0, 1e-14, "1e-8", True):
+        with pytest.raises(ValueError, match="rtol"):
+            phase(rod, rtol=bad)
+    with pytest.raises(ValueError, match="mesh and rtol"):
+        phase(rod, rtol=1e-8, mesh=rod_mesh(rod, 40))
+
+
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
 
