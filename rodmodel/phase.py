@@ -24,7 +24,8 @@ from continuation.palc import _fix, correct
 from .model import observables, rod_mesh, rod_system
 from .parameters import CHI, KINK0
 from .solve import check_rtol, relative, scheme_for
-from .trace import _rtol_mesh, _trace_from_rest, default_options, label_of, refined_for, trace
+from .trace import (_rtol_mesh, _trace_from_rest, default_options, label_of, run_to_rtol,
+                    trace)
 
 PARAMETERS = {"alpha": (KINK0 + 1, False), "l1": (KINK0, False), "chi": (CHI, True)}
 CUSP_TOL = 1e-6
@@ -241,21 +242,16 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
 
 def _phase_to_rtol(run, scheme, rtol):
     params, chi_max, seed_alpha = run[0], run[3], run[6]
-    mesh = _rtol_mesh(params.replace(alpha=seed_alpha), chi_max, scheme, rtol)
-    for attempt in range(2):
+
+    def checked(mesh):
         out = _phase_on(run, mesh, scheme)
         _estimate(out)
-        worst, where = _worst_relative(out)
-        if worst <= rtol or attempt == 1:
-            break
-        mesh = refined_for(mesh, worst, rtol, scheme)
-    out.rtol = rtol
+        return out, _worst_relative(out)
+    out, where = run_to_rtol(checked, _rtol_mesh(params.replace(alpha=seed_alpha), chi_max,
+                                                 scheme, rtol), rtol, scheme)
     if where is None:
         out.notes.append(f"rtol = {rtol:g}: no cusp or fold to check; the mesh is the one "
                          f"solve picks at chi_max")
-    elif worst > rtol:
-        out.notes.append(f"rtol = {rtol:g} not met: estimated relative error {worst:.1e} "
-                         f"({where}) on {mesh.nodes} nodes")
     return out
 
 

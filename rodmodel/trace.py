@@ -260,29 +260,33 @@ def _rtol_mesh(params, chi_max, scheme, rtol):
 
 
 def _trace_to_rtol(run, scheme, rtol):
-    mesh = _rtol_mesh(run[0], run[2], scheme, rtol)
-    for attempt in range(2):
+    def checked(mesh):
         out = _trace_on(run, mesh, scheme)
         _estimate_folds(out)
         _estimate_ends(out)
-        worst, where = _worst_relative(out)
+        return out, _worst_relative(out)
+    return run_to_rtol(checked, _rtol_mesh(run[0], run[2], scheme, rtol), rtol, scheme)[0]
+
+
+def run_to_rtol(checked, mesh, rtol, scheme):
+    """``checked(mesh)`` gives a result (with `notes`) and its largest
+    estimated relative error and where it is; when that misses rtol, the
+    mesh is refined by the factor that the scheme's order predicts (aiming
+    at half of rtol, as solve does: the estimates are O(h) rough) and the
+    run made once more; a miss after that goes into the result's notes.
+    Returns the result (its `rtol` set) and where its worst error is."""
+    from relax import Mesh
+    for attempt in range(2):
+        out, (worst, where) = checked(mesh)
         if worst <= rtol or attempt == 1:
             break
-        mesh = refined_for(mesh, worst, rtol, scheme)
+        shrink = (worst / (0.5 * rtol)) ** (1.0 / ORDERS[scheme])
+        mesh = Mesh(mesh.breaks, [int(math.ceil(m * shrink)) for m in mesh.intervals])
     out.rtol = rtol
     if worst > rtol:
         out.notes.append(f"rtol = {rtol:g} not met: estimated relative error {worst:.1e} "
                          f"({where}) on {mesh.nodes} nodes")
-    return out
-
-
-def refined_for(mesh, worst, rtol, scheme):
-    """`mesh` with its intervals multiplied by the factor that brings an
-    estimated relative error `worst` of a scheme to half of rtol (half, as
-    solve aims: the estimates are O(h) rough)."""
-    from relax import Mesh
-    shrink = (worst / (0.5 * rtol)) ** (1.0 / ORDERS[scheme])
-    return Mesh(mesh.breaks, [int(math.ceil(m * shrink)) for m in mesh.intervals])
+    return out, where
 
 
 def _stable_end(rb, chi_max):

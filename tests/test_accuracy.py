@@ -80,16 +80,23 @@ def test_trace_rtol_meets_its_target(reference):
     _assert_within_rtol(res, reference, 1e-8)
 
 
+def _forced_pilot(monkeypatch, module, runner, mesh):
+    """Make `module` pick `mesh` for rtol; the nodes of every run of its
+    `runner` are recorded in the list returned."""
+    monkeypatch.setattr(module, "_rtol_mesh", lambda *a: mesh)
+    runs = []
+    real = getattr(module, runner)
+    monkeypatch.setattr(module, runner, lambda run, m, scheme: runs.append(m.nodes) or
+                        real(run, m, scheme))
+    return runs
+
+
 def test_trace_rtol_refines_a_mesh_that_misses_it(reference, monkeypatch):
     # a pilot that picks too coarse a mesh (gauss3 on 20 nodes: 1e-6) must
     # be caught by the check of the trace and refined once
     import rodmodel.trace as T
     coarse = rod_mesh(ROD, 20)
-    monkeypatch.setattr(T, "_rtol_mesh", lambda *a: coarse)
-    runs = []
-    real = T._trace_on
-    monkeypatch.setattr(T, "_trace_on", lambda run, mesh, scheme: runs.append(mesh.nodes) or
-                        real(run, mesh, scheme))
+    runs = _forced_pilot(monkeypatch, T, "_trace_on", coarse)
     res = T.trace(ROD, 1e4, rtol=1e-8)
     assert len(runs) == 2 and runs[0] == coarse.nodes and runs[1] > 2 * runs[0]
     assert res.notes == [] and res.mesh.nodes == runs[1]
@@ -161,7 +168,8 @@ def _assert_phase_within_rtol(res, reference_cusp, reference_fold, rtol, estimat
     """The cusp and the seed fold of `res` within rtol (relative) of the
     references, and the estimates of the cusp's `estimated` values and of
     the fold near their true errors."""
-    (cusp,), (est,) = res.cusps, res.cusp_estimates
+    assert len(res.cusps) == 1
+    (est,) = res.cusp_estimates
     for k in ("alpha", "chi", "z_end"):
         true = abs(est.coarse[k] - reference_cusp[k])
         assert true < rtol * abs(reference_cusp[k]), (k, true)
@@ -200,11 +208,7 @@ def test_phase_rtol_refines_a_mesh_that_misses_it(reference_cusp, reference_fold
     # cusp's chi) must be caught by the check of the diagram and refined once
     import rodmodel.phase as P
     coarse = rod_mesh(ROD, 24)
-    monkeypatch.setattr(P, "_rtol_mesh", lambda *a: coarse)
-    runs = []
-    real = P._phase_on
-    monkeypatch.setattr(P, "_phase_on", lambda run, mesh, scheme: runs.append(mesh.nodes) or
-                        real(run, mesh, scheme))
+    runs = _forced_pilot(monkeypatch, P, "_phase_on", coarse)
     res = P.phase(ROD, sweeps=(), chi_max=PHASE_CHI_MAX, rtol=1e-6)
     assert res.scheme == "gauss2"
     assert len(runs) == 2 and runs[0] == coarse.nodes and runs[1] > 2 * runs[0]
