@@ -19,7 +19,7 @@ from continuation import continuation
 from continuation.codim2 import FoldProblem
 from continuation.palc import _fix, correct
 
-from .phase import _cusps, fold_problem
+from .phase import _cusps, crossings, fold_problem
 from .solve import ConvergenceError, halved_mesh_estimate
 from .trace import default_options
 
@@ -38,19 +38,27 @@ def _estimate(coarse, fine, scheme):
     return Estimate(dict(coarse), dict(fine), *halved_mesh_estimate(coarse, fine, scheme))
 
 
+def _fold_on_halved(params, mesh, state, null, lam, fixed, scheme, what, options=None):
+    """The fold of the extended system on the halved mesh, from `state`
+    and null vector `null` on `mesh` interpolated, with parameter `fixed`
+    (0: alpha, 1: log chi) held at its value in `lam`: (problem, point);
+    ConvergenceError naming `what` when Newton fails there."""
+    fine = mesh.refined(2)
+    fp = fold_problem(params, fine, scheme=scheme)
+    Z, fp.ell = FoldProblem.start(mesh.transfer(state, fine), mesh.transfer(null, fine))
+    pt = correct(fp, Z, lam, _fix(Z, 2, fixed), lam[fixed], options or default_options())
+    if pt is None:
+        raise ConvergenceError(f"{what} was not found on the halved mesh ({fine.nodes} nodes)")
+    return fp, pt
+
+
 def fold_estimate(params, mesh, fold, scheme, options=None):
     """Error estimate of a fold (chi and z_end) of a trace in chi at
     ``params.alpha`` on `mesh`; raises ConvergenceError when the fold cannot
     be found on the halved mesh."""
-    fine = mesh.refined(2)
-    fp = fold_problem(params, fine, scheme=scheme)
-    Z, fp.ell = FoldProblem.start(mesh.transfer(fold.state, fine),
-                                  mesh.transfer(fold.tangent[0], fine))
-    lam = np.array([params.alpha, fold.lam])
-    pt = correct(fp, Z, lam, _fix(Z, 2, 0), params.alpha, options or default_options())
-    if pt is None:
-        raise ConvergenceError(f"the fold at chi = {fold.value:.6g} was not found on the "
-                               f"halved mesh ({fine.nodes} nodes)")
+    fp, pt = _fold_on_halved(params, mesh, fold.state, fold.tangent[0],
+                             np.array([params.alpha, fold.lam]), 0, scheme,
+                             f"the fold at chi = {fold.value:.6g}", options)
     chi = float(fp.value_of(pt.lam)[1])
     return _estimate(dict(chi=fold.value, z_end=fold.values["z_end"]),
                      dict(chi=chi, z_end=float(pt.Y[-1, 2])), scheme)
@@ -91,3 +99,22 @@ def cusp_estimate(params, curve, cusp, scheme="box", box=(math.radians(2.0), 0.1
     return _estimate(dict(alpha=a_c, chi=chi_c, z_end=z_c),
                      dict(alpha=float(c.point[0]), chi=float(c.point[1]),
                           z_end=float(c.state[-1, 2])), scheme)
+
+
+def crossing_estimates(params, curve, chi, scheme="box"):
+    """Error estimates of the folds where the fold curve `curve` meets
+    `chi` (alpha and z_end; the ends of the bistable range there), each
+    solved again on the halved mesh with chi fixed, from its state and
+    null vector interpolated; raises ConvergenceError when one is not found
+    there."""
+    mesh = curve.problem.system.mesh
+    n = curve.problem.n
+    out = []
+    for a, c, z, Z in crossings(curve, 1, chi):
+        fp, pt = _fold_on_halved(params, mesh, Z[:, :n], Z[:, n:], np.array([a, math.log(chi)]),
+                                 1, scheme, f"the fold at alpha = {math.degrees(a):.6g} deg, "
+                                 f"chi = {chi:.6g}")
+        out.append(_estimate(dict(alpha=a, z_end=z),
+                             dict(alpha=float(fp.value_of(pt.lam)[0]),
+                                  z_end=float(pt.Y[-1, 2])), scheme))
+    return out

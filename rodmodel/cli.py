@@ -302,10 +302,19 @@ def run_phase(params, args, out, plot=None):
                   f"{c.seed_estimate['chi']:.2g}, z_end {c.seed_estimate['z_end']:.2g}")
     from .phase import point_on_curve
     for c in result.fold_curves:
-        hits = sorted(math.degrees(q[0]) for q in point_on_curve(c, 1, args.chi_max))
+        if c.ends:
+            ends = sorted(c.ends, key=lambda e: e.coarse["alpha"])
+            hits = [math.degrees(e.coarse["alpha"]) for e in ends]
+        else:
+            ends, hits = None, sorted(math.degrees(q[0]) for q in
+                                      point_on_curve(c, 1, args.chi_max))
         if len(hits) >= 2:
+            est = ""
+            if ends:
+                est = (f" (estimated errors {math.degrees(ends[0].error['alpha']):.2g}, "
+                       f"{math.degrees(ends[-1].error['alpha']):.2g} deg)")
             print(f"bistable at chi = {args.chi_max:g}: alpha in [{hits[0]:.6g}, "
-                  f"{hits[-1]:.6g}] deg")
+                  f"{hits[-1]:.6g}] deg{est}")
     for note in result.notes:
         print(f"note: {note}")
     if plot:

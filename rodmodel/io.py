@@ -101,6 +101,13 @@ def write_phase(path, result):
                 cg.attrs.update(seed_chi=c.seed.value, seed_z_end=c.seed.values["z_end"])
             for k, e in (c.seed_estimate or {}).items():
                 cg.attrs[f"seed_{k}_error_estimate"] = e
+            if c.ends:
+                cg.attrs.update(
+                    chi_max_alpha_deg=np.degrees([e.coarse["alpha"] for e in c.ends]),
+                    chi_max_z_end=[e.coarse["z_end"] for e in c.ends],
+                    chi_max_alpha_deg_error_estimate=np.degrees([e.error["alpha"]
+                                                                 for e in c.ends]),
+                    chi_max_z_end_error_estimate=[e.error["z_end"] for e in c.ends])
             t = cg.create_group("turns")
             t.create_dataset("component", data=np.array([x.component for x in c.turns], int))
             t.create_dataset("alpha_deg", data=np.degrees([x.point[0] for x in c.turns]))

@@ -57,6 +57,7 @@ class FoldCurve:
     points: list = field(default_factory=list, repr=False)
     seed: object = None
     seed_estimate: dict = None
+    ends: list = field(default_factory=list)
 
 
 def fold_problem(params, mesh, first="alpha", scheme="box"):
@@ -111,9 +112,15 @@ def _cusps(turns):
 
 
 def point_on_curve(curve, fixed, value):
-    """The fold of `curve` where parameter `fixed` (0: first, 1: chi) equals
-    `value`, corrected from the nearest stored segment; (first, chi, z_end)
-    or None."""
+    """The folds of `curve` where parameter `fixed` (0: first, 1: chi)
+    equals `value`, each corrected from the stored segment that spans it; a
+    list of (first, chi, z_end)."""
+    return [q[:3] for q in crossings(curve, fixed, value)]
+
+
+def crossings(curve, fixed, value):
+    """`point_on_curve` with the state (and null vector) of every point:
+    a list of (first, chi, z_end, Z)."""
     fp = curve.problem
     x = curve.first if fixed == 0 else curve.chi
     target = value if fixed == 0 else math.log(value)
@@ -132,7 +139,7 @@ def point_on_curve(curve, fixed, value):
         pt = correct(fp, Z, lam, _fix(Z, 2, fixed), target, replace(default_options()))
         if pt is not None:
             v = fp.value_of(pt.lam)
-            out.append((float(v[0]), float(v[1]), float(pt.Y[-1, 2])))
+            out.append((float(v[0]), float(v[1]), float(pt.Y[-1, 2]), pt.Y))
     return out
 
 
@@ -202,14 +209,17 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     and `cusp_estimates` holds, per cusp, a `rodmodel.accuracy.Estimate`
     (or None where it was not found there, with a note); so is the fold of
     the seed trace that starts each fold curve (the curve's
-    `seed_estimate`: absolute errors of its chi and z_end).
+    `seed_estimate`: absolute errors of its chi and z_end), and every point
+    where a fold curve meets chi_max, the ends of the bistable range there
+    (the curve's `ends`, one `Estimate` of alpha and z_end each).
 
     With `rtol` (instead of `nodes` or `mesh`) the scheme is
     `scheme_for(rtol)` unless given, and the mesh is the one
     `solve(..., rtol=rtol)` picks at chi_max and `seed_alpha` on the
     connected branch (as for `trace(rtol=...)`).  The diagram on it is
     checked as with `error_estimate`: if the relative error estimated for a
-    cusp (alpha, chi, z_end) or a seed fold (chi, z_end) is above rtol, the
+    cusp (alpha, chi, z_end), a seed fold (chi, z_end) or an end of the
+    bistable range at chi_max (alpha, z_end) is above rtol, the
     mesh is refined by the factor the scheme's order predicts and the
     diagram made once more; an estimate still above rtol is reported in
     `notes`.
@@ -269,12 +279,15 @@ def _worst_relative(out):
                       f"chi of the seed fold of {cv.name}"),
                      (relative(cv.seed_estimate["z_end"], cv.seed.values["z_end"]),
                       f"z_end at the seed fold of {cv.name}")]
+        for e in cv.ends:
+            seen += [(relative(e.error[k], e.coarse[k]),
+                      f"{k} where {cv.name} meets chi_max") for k in ("alpha", "z_end")]
     return max(seen, key=lambda x: x[0]) if seen else (0.0, None)
 
 
 def _estimate(out):
     """Cusp and seed-fold error estimates of `out`, from the halved mesh."""
-    from .accuracy import cusp_estimate, fold_estimate
+    from .accuracy import crossing_estimates, cusp_estimate, fold_estimate
     from .solve import ConvergenceError
     out.cusp_estimates = []
     for cv in out.fold_curves:
@@ -289,6 +302,10 @@ def _estimate(out):
                                              cv.seed, out.scheme).error
         except ConvergenceError as e:
             out.notes.append(f"no error estimate for the seed fold of {cv.name}: {e}")
+        try:
+            cv.ends = crossing_estimates(out.params, cv, out.chi_max, out.scheme)
+        except ConvergenceError as e:
+            out.notes.append(f"no error estimate for the ends of {cv.name} at chi_max: {e}")
 
 
 def _phase_on(run, mesh, scheme):

@@ -156,12 +156,14 @@ PHASE_CHI_MAX = 2000.0
 
 @pytest.fixture(scope="module")
 def reference_cusp():
-    """The cusp of a gauss3 diagram on 82 nodes located again on 162:
-    about 1e-13 off in alpha and chi."""
+    """The cusp and the ends of the bistable range at chi_max of a gauss3
+    diagram on 82 nodes, each located again on 162: about 1e-13 off in
+    alpha and chi."""
     r = phase(ROD, nodes=80, sweeps=(), chi_max=PHASE_CHI_MAX, error_estimate=True,
               scheme="gauss3")
-    (est,) = r.cusp_estimates
-    return est.fine
+    (est,), (cv,) = r.cusp_estimates, r.fold_curves
+    assert len(cv.ends) == 2
+    return dict(est.fine, ends=[e.fine for e in sorted(cv.ends, key=lambda e: e.coarse["alpha"])])
 
 
 def _assert_phase_within_rtol(res, reference_cusp, reference_fold, rtol, estimated):
@@ -176,6 +178,13 @@ def _assert_phase_within_rtol(res, reference_cusp, reference_fold, rtol, estimat
         if k in estimated:
             assert 0.8 < est.error[k] / true < 1.25, (k, est.error[k], true)
     (cv,) = res.fold_curves
+    ends = sorted(cv.ends, key=lambda e: e.coarse["alpha"])
+    assert len(ends) == 2
+    for e, ref in zip(ends, reference_cusp["ends"]):
+        for k in ("alpha", "z_end"):
+            true = abs(e.coarse[k] - ref[k])
+            assert true < rtol * abs(ref[k]), (k, true)
+            assert 0.8 < e.error[k] / true < 1.25, (k, e.error[k], true)
     true = abs(cv.seed.value - reference_fold.value)
     assert true < rtol * reference_fold.value
     assert 0.8 < cv.seed_estimate["chi"] / true < 1.25
@@ -201,6 +210,10 @@ def test_phase_rtol_meets_its_target_and_is_written(reference_cusp, reference_fo
         assert g.attrs["seed_chi"] == res.fold_curves[0].seed.value
         assert g.attrs["seed_chi_error_estimate"] == res.fold_curves[0].seed_estimate["chi"]
         assert f["cusp"].attrs["chi_error_estimate"] == res.cusp_estimates[0].error["chi"]
+        ends = res.fold_curves[0].ends
+        assert list(g.attrs["chi_max_z_end_error_estimate"]) == [e.error["z_end"] for e in ends]
+        assert list(g.attrs["chi_max_alpha_deg"]) == [math.degrees(e.coarse["alpha"])
+                                                      for e in ends]
 
 
 def test_phase_rtol_refines_a_mesh_that_misses_it(reference_cusp, reference_fold, monkeypatch):
