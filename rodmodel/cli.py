@@ -271,6 +271,7 @@ def run_phase(params, args, out, plot=None):
     result = phase(params, alpha_min=math.radians(args.alpha_min),
                    alpha_max=math.radians(args.alpha_max), chi_max=args.chi_max,
                    nodes=args.nodes, jobs=args.jobs, scheme=args.scheme,
+                   seed_alpha=math.radians(_seed_alpha(args)),
                    progress=lambda v: _Signals.check(),
                    error_estimate=getattr(args, "error_estimate", False),
                    rtol=getattr(args, "rtol", None))
@@ -323,10 +324,23 @@ def run_phase(params, args, out, plot=None):
     return result
 
 
+def _seed_alpha(args):
+    """--seed-alpha, or 90 deg, or the middle of the range when 90 is outside."""
+    seed = getattr(args, "seed_alpha", None)
+    if seed is not None:
+        return seed
+    return 90.0 if args.alpha_min <= 90.0 <= args.alpha_max else \
+        0.5 * (args.alpha_min + args.alpha_max)
+
+
 def _cmd_phase(args):
     if not 0 <= args.alpha_min < args.alpha_max <= 180:
         raise ValueError(f"--alpha-min {args.alpha_min:g}, --alpha-max {args.alpha_max:g}: "
                          "allowed 0 <= alpha-min < alpha-max <= 180 degrees")
+    if not args.alpha_min <= _seed_alpha(args) <= args.alpha_max:
+        raise ValueError(f"--seed-alpha = {args.seed_alpha:g} is out of range: allowed "
+                         f"--alpha-min <= seed-alpha <= --alpha-max ({args.alpha_min:g} .. "
+                         f"{args.alpha_max:g})")
     if args.jobs < 1:
         raise ValueError(f"--jobs = {args.jobs} is out of range: allowed >= 1")
     params = _parameters(args)
@@ -533,6 +547,9 @@ def build_parser():
     p.add_argument("--alpha-min", type=_real, default=30.0, help="degrees (default 30)")
     p.add_argument("--alpha-max", type=_real, default=150.0, help="degrees (default 150)")
     p.add_argument("--chi-max", type=_real, default=1e4, help="largest chi (default 1e4)")
+    p.add_argument("--seed-alpha", type=_real, default=None,
+                   help="degrees: the angle of the trace in chi whose folds start the fold "
+                   "curves (default 90, or the middle of the range when 90 is outside)")
     p.add_argument("--nodes", type=_positive_int, default=DEFAULT_PHASE_NODES,
                    help=f"mesh points (default {DEFAULT_PHASE_NODES})")
     p.add_argument("--scheme", choices=SCHEME_CHOICES, default=None,

@@ -234,6 +234,10 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     if not 0 <= alpha_min < alpha_max <= math.pi:
         raise ValueError("alpha_min, alpha_max out of range: allowed 0 <= alpha_min < "
                          "alpha_max <= 180 deg")
+    if not alpha_min <= seed_alpha <= alpha_max:
+        raise ValueError(f"seed_alpha = {math.degrees(seed_alpha):g} deg is out of range: "
+                         f"allowed alpha_min <= seed_alpha <= alpha_max "
+                         f"({math.degrees(alpha_min):g} .. {math.degrees(alpha_max):g} deg)")
     if not math.isfinite(chi_max) or chi_max <= chi_floor:
         raise ValueError(f"chi_max = {chi_max} is out of range: allowed {chi_floor:g} < "
                          f"chi_max < inf")

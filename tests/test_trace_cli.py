@@ -204,6 +204,7 @@ PHASE = ["phase", "--nodes", "60"]
     (["--nodes", "two"], "--nodes"),
     (["--rtol", "0"], "--rtol"),
     (["--rtol", "1"], "--rtol"),
+    (["--alpha-min", "100", "--seed-alpha", "90"], "--seed-alpha"),
 ])
 def test_phase_bad_arguments(tmp_path, capsys, extra, name):
     with pytest.raises(SystemExit) as e:
@@ -212,6 +213,16 @@ def test_phase_bad_arguments(tmp_path, capsys, extra, name):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and name in err
     assert not (tmp_path / "p.h5").exists()
+
+
+def test_phase_seed_angle_lies_in_the_range():
+    import argparse
+    from rodmodel.cli import _seed_alpha
+    ns = lambda lo, hi, seed=None: argparse.Namespace(alpha_min=lo, alpha_max=hi, seed_alpha=seed)
+    assert _seed_alpha(ns(30, 150)) == 90
+    assert _seed_alpha(ns(140, 150)) == 145
+    assert _seed_alpha(ns(10, 60)) == 35
+    assert _seed_alpha(ns(30, 150, 120)) == 120
 
 
 def test_phase_unwritable_output(tmp_path, capsys):

@@ -69,6 +69,9 @@ def test_phase_rtol_is_checked_and_excludes_a_mesh():
             phase(rod, rtol=bad)
     with pytest.raises(ValueError, match="mesh and rtol"):
         phase(rod, rtol=1e-8, mesh=rod_mesh(rod, 40))
+    # the seed trace's folds start the fold curves: its angle must lie in range
+    with pytest.raises(ValueError, match="seed_alpha"):
+        phase(rod, alpha_min=math.radians(140), alpha_max=math.radians(150))
 
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
