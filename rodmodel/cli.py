@@ -272,6 +272,7 @@ def run_phase(params, args, out, plot=None):
                    alpha_max=math.radians(args.alpha_max), chi_max=args.chi_max,
                    nodes=args.nodes, jobs=args.jobs, scheme=args.scheme,
                    seed_alpha=math.radians(_seed_alpha(args)),
+                   sweeps=getattr(args, "sweeps", None),
                    progress=lambda v: _Signals.check(),
                    error_estimate=getattr(args, "error_estimate", False),
                    rtol=getattr(args, "rtol", None))
@@ -337,6 +338,10 @@ def _cmd_phase(args):
     if not 0 <= args.alpha_min < args.alpha_max <= 180:
         raise ValueError(f"--alpha-min {args.alpha_min:g}, --alpha-max {args.alpha_max:g}: "
                          "allowed 0 <= alpha-min < alpha-max <= 180 degrees")
+    for c in args.sweeps or ():
+        if not 0 < c <= args.chi_max:
+            raise ValueError(f"--sweeps: chi = {c:g} is out of range: allowed 0 < chi <= "
+                             f"--chi-max = {args.chi_max:g}")
     if not args.alpha_min <= _seed_alpha(args) <= args.alpha_max:
         raise ValueError(f"--seed-alpha = {args.seed_alpha:g} is out of range: allowed "
                          f"--alpha-min <= seed-alpha <= --alpha-max ({args.alpha_min:g} .. "
@@ -547,6 +552,9 @@ def build_parser():
     p.add_argument("--alpha-min", type=_real, default=30.0, help="degrees (default 30)")
     p.add_argument("--alpha-max", type=_real, default=150.0, help="degrees (default 150)")
     p.add_argument("--chi-max", type=_real, default=1e4, help="largest chi (default 1e4)")
+    p.add_argument("--sweeps", type=_real, nargs="*", default=None, metavar="CHI",
+                   help="chi of the sweeps in alpha, each <= --chi-max (default 500 1500 3000 "
+                   "1e4, those up to --chi-max; none when the flag has no values)")
     p.add_argument("--seed-alpha", type=_real, default=None,
                    help="degrees: the angle of the trace in chi whose folds start the fold "
                    "curves (default 90, or the middle of the range when 90 is outside)")

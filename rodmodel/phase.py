@@ -199,7 +199,7 @@ class PhaseResult:
 
 
 def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_max=1e4,
-          nodes=DEFAULT_PHASE_NODES, sweeps=DEFAULT_SWEEPS, jobs=1, seed_alpha=math.pi / 2,
+          nodes=DEFAULT_PHASE_NODES, sweeps=None, jobs=1, seed_alpha=math.pi / 2,
           chi_floor=10.0, mesh=None, progress=None, error_estimate=False, scheme=None,
           rtol=None):
     """Fold curves, cusp and alpha sweeps of the rod `params` (its alpha and
@@ -224,6 +224,9 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     diagram made once more; an estimate still above rtol is reported in
     `notes`.
 
+    `sweeps` are the values of chi of the sweeps in alpha, each in
+    (0, chi_max] (default: those of DEFAULT_SWEEPS up to chi_max).
+
     `progress(value)` is called after every point of the seed trace and of
     the fold curves (True stops them).
 
@@ -241,6 +244,13 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     if not math.isfinite(chi_max) or chi_max <= chi_floor:
         raise ValueError(f"chi_max = {chi_max} is out of range: allowed {chi_floor:g} < "
                          f"chi_max < inf")
+    if sweeps is None:
+        sweeps = [c for c in DEFAULT_SWEEPS if c <= chi_max]
+    sweeps = [float(c) for c in sweeps]
+    for c in sweeps:
+        if not 0 < c <= chi_max:
+            raise ValueError(f"sweeps: chi = {c:g} is out of range: allowed 0 < chi <= "
+                             f"chi_max = {chi_max:g}")
     run = (params, alpha_min, alpha_max, chi_max, sweeps, jobs, seed_alpha, chi_floor, progress)
     if rtol is not None:
         check_rtol(rtol)

@@ -108,3 +108,8 @@ def test_cusp_near_the_chi_floor_is_found_at_the_defaults():
     assert np.max(np.abs(cusp.tangent[1])) < 1e-6
     assert cusp.point[1] == pytest.approx(curve.chi.min(), rel=1e-6)
     assert 110 < math.degrees(cusp.point[0]) < 125
+
+
+def test_default_sweeps_stop_at_chi_max():
+    r = phase(G0, nodes=20, chi_max=2000.0, scheme="box")
+    assert sorted({sw["chi"] for sw in r.sweeps}) == [500.0, 1500.0]

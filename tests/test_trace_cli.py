@@ -205,6 +205,8 @@ PHASE = ["phase", "--nodes", "60"]
     (["--rtol", "0"], "--rtol"),
     (["--rtol", "1"], "--rtol"),
     (["--alpha-min", "100", "--seed-alpha", "90"], "--seed-alpha"),
+    (["--sweeps", "500", "2e4"], "--sweeps"),
+    (["--sweeps", "-1"], "--sweeps"),
 ])
 def test_phase_bad_arguments(tmp_path, capsys, extra, name):
     with pytest.raises(SystemExit) as e:

@@ -72,6 +72,9 @@ def test_phase_rtol_is_checked_and_excludes_a_mesh():
     # the seed trace's folds start the fold curves: its angle must lie in range
     with pytest.raises(ValueError, match="seed_alpha"):
         phase(rod, alpha_min=math.radians(140), alpha_max=math.radians(150))
+    for bad in ((500.0, 2e4), (0.0,), (-1.0,)):
+        with pytest.raises(ValueError, match="sweeps"):
+            phase(rod, sweeps=bad)
 
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
