@@ -298,7 +298,8 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
         if guess is None:
             guess = rest_state(params, mesh)
     else:
-        from .trace import connected_branch, label_of, other_state
+        from .trace import SAME_STATE_RTOL, _relative_distance, connected_branch, label_of, \
+            other_state
         br = connected_branch(params, mesh, min(chi_start, chi), chi, scheme=scheme)
         if abs(br.last_lam - math.log(chi)) > 1e-12 * max(1.0, abs(math.log(chi))):
             raise ConvergenceError(f"could not reach chi = {chi:g} on the connected branch: "
@@ -310,6 +311,11 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
                                      scheme=scheme)
             if guess is None:
                 raise BranchNotFound(f"no second state at chi = {chi:g}: {why}")
+            # below the cusp (or outside the bistable range) the continuation
+            # in alpha from a rod that is `want` arrives on the connected state
+            if _relative_distance(guess, br.last_state) < SAME_STATE_RTOL:
+                raise BranchNotFound(f"no second state at chi = {chi:g}: the {want} state "
+                                     f"found by continuation in alpha is the connected one")
     result = solve_at(params, mesh, guess, scheme, **newton_options)
     if not result.converged:
         raise ConvergenceError(f"Newton at chi = {chi:g}: {result.message}", result, chi)

@@ -200,3 +200,23 @@ def test_the_parameter_column_is_a_forward_difference_that_moves_no_fold(monkeyp
     forward = fold()
     monkeypatch.setattr(ContinuationProblem, "dresidual", central)
     assert abs(fold().value / forward.value - 1) < 1e-10
+
+
+def test_solve_second_branch_is_the_traced_one_and_absent_below_the_fold():
+    """solve(branch="second") gives the folded state of the trace's second
+    branch where it exists (alpha 90: for chi above its fold, 1677), and
+    says BranchNotFound below the fold, where the continuation in alpha
+    from a folded rod ends on the connected state."""
+    import pytest
+    from rodmodel import BranchNotFound, solve
+    from rodmodel.model import observables
+    rod = RodParameters(chi=5000.0, alpha=math.pi / 2)
+    sol = solve(rod, branch="second")
+    tr = trace(rod, 5000.0)
+    assert [b.name for b in tr.branches] == ["connected", "second"]
+    second = tr.branches[1].branch
+    z = observables(rod, tr.mesh, second.states[0])["z_end"]
+    assert abs(sol.z_end - z) < 1e-9
+    assert abs(sol.z_end - tr.branches[0].branch.array("z_end")[-1]) > 0.1
+    with pytest.raises(BranchNotFound, match="no second state at chi = 100"):
+        solve(rod.replace(chi=100.0), branch="second")
