@@ -235,23 +235,41 @@ def _estimate(sol, fine):
 # is then checked on that mesh halved (see _solve_to_rtol)
 ASYMPTOTIC = 1e-3
 RTOL_ROUNDS = 3
+# doublings of a pilot whose continuation does not follow the branch as
+# the doubled mesh's does, at most
+PILOT_ROUNDS = 4
+
+
+def _same_state(a, b, newton_options):
+    """Whether `a` carried by Newton to the mesh of `b` is `b` itself."""
+    from .trace import SAME_STATE_RTOL, _relative_distance
+    try:
+        return _relative_distance(refine(a, b.mesh, **newton_options).state,
+                                  b.state) < SAME_STATE_RTOL
+    except ConvergenceError:
+        return False
 
 
 def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
-    """A pilot pair (N, 2N) estimates the error of the finer; the mesh is
-    scaled by the factor the scheme's order predicts for half the target.
-    That prediction is trusted when the pair agree to ASYMPTOTIC; else the
-    scaled mesh is itself halved, and so on, RTOL_ROUNDS times at most.
-    Where the coarser state is too far off for Newton on the finer mesh,
-    the finer is solved afresh (continuation from chi_start)."""
+    """A pilot pair (N, 2N), both by continuation and doubled until they
+    are the same state (PILOT_ROUNDS times at most), estimates the error
+    of the finer; the mesh is scaled by the factor the scheme's order
+    predicts for half the target.  That prediction is trusted when the pair
+    agree to ASYMPTOTIC; else the scaled mesh is itself halved, and so on,
+    RTOL_ROUNDS times at most.  Where the coarser state is too far off for
+    Newton on the finer mesh, the finer is solved afresh (continuation from
+    chi_start)."""
     from relax import Mesh
     p = ORDERS[scheme]
+
+    def fresh(mesh, nodes=None):
+        return _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options)
 
     def on(prev, mesh):
         try:
             return refine(prev, mesh, **newton_options)
         except ConvergenceError:
-            return _solve_on(params, None, branch, mesh, chi_start, scheme, newton_options)
+            return fresh(mesh)
 
     def estimate(a, b):
         """The pair's relative difference, and the estimated errors of b
@@ -260,8 +278,26 @@ def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
         err = {k: abs(getattr(b, k) - getattr(a, k)) / (2.0 ** p - 1.0) for k in TARGETED}
         return diff, err, max(relative(err[k], getattr(b, k)) for k in TARGETED)
 
-    a = _solve_on(params, PILOT_NODES[scheme], branch, None, chi_start, scheme, newton_options)
-    b = on(a, a.mesh.refined(2))
+    # Which state: a pilot mesh too coarse to follow the branch (rotational
+    # drag can make it fold many times: the 24-node gauss2 pilot of alpha
+    # 45, l1 0.4, kappa_r 0.1 arrives at chi = 1e4 on another state, which
+    # Newton then carried to every finer mesh with a small error estimate)
+    # is caught by reaching the finer pilot by continuation as well: on one
+    # mesh the two are the same solution or two different ones.  Until
+    # they are the same, the pilot is doubled.
+    a = fresh(None, PILOT_NODES[scheme])
+    b = fresh(a.mesh.refined(2))
+    doublings = 0
+    while not _same_state(a, b, newton_options):
+        if doublings < PILOT_ROUNDS:
+            a, b = b, fresh(b.mesh.refined(2))
+            doublings += 1
+            continue
+        import warnings
+        warnings.warn(f"the branch to chi = {params.chi:g} is not followed alike on {a.mesh.nodes} "
+                      f"and {b.mesh.nodes} nodes: the state found may not be the {branch} one",
+                      RuntimeWarning, stacklevel=3)
+        break
     for _ in range(RTOL_ROUNDS):
         diff, err, rel = estimate(a, b)
         # aim at half the target: the estimate is itself only accurate to O(h)

@@ -126,27 +126,37 @@ def _true_relative_errors(sol, factor=3):
 
 
 def test_accuracy_target_is_met_where_the_pilot_is_far_off():
-    # a rod with rotational drag whose branch folds 8 times on the way to
-    # chi = 1e4: the pilot pair (26, 50 nodes) differ by 1.4 %, so the mesh
-    # they predict (319) is checked against its halving before the last
-    # step; trusting it gave 1e-3 instead of 1e-6
+    """A rod with rotational drag whose connected branch folds 8 times on
+    the way to chi = 1e4.  The 24-node gauss2 pilot does not follow it: it
+    arrives on another state (z_end 0.38 against 0.26), and refining that
+    state by Newton met rtol for the wrong solution.  The reference is the
+    connected state by continuation on gauss3/130 (where 66 and 130 nodes
+    follow the branch alike), carried by Newton to 6x the nodes."""
+    from relax import Mesh
+    from rodmodel.solve import refine
     rod = RodParameters(chi=1e4, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
     sol = solve(rod, rtol=1e-6)
-    for k, e in _true_relative_errors(sol).items():
+    coarse = solve(rod, nodes=130, scheme="gauss3")
+    ref = refine(coarse, Mesh(coarse.mesh.breaks, [6 * k for k in coarse.mesh.intervals]))
+    for k in ("z_end", "twist_held"):
+        e = abs(getattr(sol, k) / getattr(ref, k) - 1)
         assert e < 1e-6, (k, e)
         assert 0.7 < sol.error_estimate[k] / abs(getattr(sol, k)) / e < 1.4
 
 
 def test_accuracy_target_when_newton_cannot_carry_a_state_to_the_finer_mesh(monkeypatch):
     # where the coarse state is out of Newton's reach on the finer mesh, the
-    # finer one is solved afresh (continuation): the target is met the same
+    # finer one is solved afresh (continuation): the target is met the same,
+    # but whether the pilots follow the branch alike cannot be told, and
+    # the solve says so
     import importlib
     S = importlib.import_module("rodmodel.solve")
 
     def refuse(sol, mesh, **kw):
         raise S.ConvergenceError("refused by the test")
     monkeypatch.setattr(S, "refine", refuse)
-    sol = solve(CASE_A, rtol=1e-8)
+    with pytest.warns(RuntimeWarning, match="not followed alike"):
+        sol = solve(CASE_A, rtol=1e-8)
     for k, e in _true_relative_errors(sol).items():
         assert e < 1e-8, (k, e)
 
