@@ -55,6 +55,9 @@ class RodSolution:
         Estimated absolute error per observable (see `solve`).
     richardson : dict or None
         Box scheme only: the Richardson-extrapolated observables.
+    path_folds : int
+        Turning points in chi of the continuation of the connected branch
+        that led to this state (0 where Newton started from rest).
     """
     params: RodParameters
     mesh: object
@@ -68,6 +71,7 @@ class RodSolution:
     error_estimate: dict = None
     richardson: dict = None
     rtol: float = None
+    path_folds: int = 0
 
     def __post_init__(self):
         for k, v in self.values.items():
@@ -240,26 +244,17 @@ RTOL_ROUNDS = 3
 PILOT_ROUNDS = 4
 
 
-def _same_state(a, b, newton_options):
-    """Whether `a` carried by Newton to the mesh of `b` is `b` itself."""
-    from .trace import SAME_STATE_RTOL, _relative_distance
-    try:
-        return _relative_distance(refine(a, b.mesh, **newton_options).state,
-                                  b.state) < SAME_STATE_RTOL
-    except ConvergenceError:
-        return False
-
-
 def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
-    """A pilot pair (N, 2N), both by continuation and doubled until they
-    are the same state (PILOT_ROUNDS times at most), estimates the error
-    of the finer; the mesh is scaled by the factor the scheme's order
-    predicts for half the target.  That prediction is trusted when the pair
+    """A pilot pair (N, 2N) estimates the error of the finer (where the
+    pilot's path may not follow the branch, it is checked and doubled,
+    PILOT_ROUNDS times at most); the mesh is scaled by the factor the
+    scheme's order predicts for half the target.  That prediction is trusted when the pair
     agree to ASYMPTOTIC; else the scaled mesh is itself halved, and so on,
     RTOL_ROUNDS times at most.  Where the coarser state is too far off for
     Newton on the finer mesh, the finer is solved afresh (continuation from
     chi_start)."""
     from relax import Mesh
+    from .trace import SAME_STATE_RTOL, _relative_distance
     p = ORDERS[scheme]
 
     def fresh(mesh, nodes=None):
@@ -282,22 +277,32 @@ def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
     # drag can make it fold many times: the 24-node gauss2 pilot of alpha
     # 45, l1 0.4, kappa_r 0.1 arrives at chi = 1e4 on another state, which
     # Newton then carried to every finer mesh with a small error estimate)
-    # is caught by reaching the finer pilot by continuation as well: on one
-    # mesh the two are the same solution or two different ones.  Until
-    # they are the same, the pilot is doubled.
+    # shows where the path to chi turns or the pair is not yet asymptotic.
+    # There the finer pilot is reached by continuation as well: on one mesh
+    # the two are the same solution or two different ones, and until they
+    # are the same the pilot is doubled.
+    def carried(prev, mesh):
+        try:
+            return refine(prev, mesh, **newton_options)
+        except ConvergenceError:
+            return None
+
     a = fresh(None, PILOT_NODES[scheme])
-    b = fresh(a.mesh.refined(2))
+    b = carried(a, a.mesh.refined(2))
     doublings = 0
-    while not _same_state(a, b, newton_options):
-        if doublings < PILOT_ROUNDS:
-            a, b = b, fresh(b.mesh.refined(2))
-            doublings += 1
-            continue
-        import warnings
-        warnings.warn(f"the branch to chi = {params.chi:g} is not followed alike on {a.mesh.nodes} "
-                      f"and {b.mesh.nodes} nodes: the state found may not be the {branch} one",
-                      RuntimeWarning, stacklevel=3)
-        break
+    while b is None or a.path_folds or estimate(a, b)[0] > ASYMPTOTIC:
+        c = fresh(a.mesh.refined(2))
+        if b is not None and _relative_distance(b.state, c.state) < SAME_STATE_RTOL:
+            break
+        if doublings == PILOT_ROUNDS:
+            import warnings
+            warnings.warn(f"the branch to chi = {params.chi:g} is not followed alike on "
+                          f"{a.mesh.nodes} and {c.mesh.nodes} nodes: the state found may not "
+                          f"be the {branch} one", RuntimeWarning, stacklevel=3)
+            b = c
+            break
+        a, b = c, carried(c, c.mesh.refined(2))
+        doublings += 1
     for _ in range(RTOL_ROUNDS):
         diff, err, rel = estimate(a, b)
         # aim at half the target: the estimate is itself only accurate to O(h)
@@ -329,6 +334,7 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
     elif not np.allclose(mesh.breaks, params.breaks, rtol=0, atol=1e-15):
         raise ValueError(f"mesh breaks {mesh.breaks.tolist()} are not the kinks {params.breaks}")
     chi = params.chi
+    path_folds = 0
     if branch == "connected" and chi <= chi_start:
         guess = _rest_under_gravity(params, mesh, scheme, newton_options) if params.G else None
         if guess is None:
@@ -341,6 +347,7 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
             raise ConvergenceError(f"could not reach chi = {chi:g} on the connected branch: "
                                    f"{br.stop_reason}", None, br.value[-1] if br.value else None)
         guess = br.last_state
+        path_folds = len(br.folds)
         if branch == "second":
             want = "extended" if label_of(guess[-1, 2], params) == "folded" else "folded"
             guess, why = other_state(params, mesh, chi, want, min(chi_start, chi),
@@ -355,7 +362,9 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
     result = solve_at(params, mesh, guess, scheme, **newton_options)
     if not result.converged:
         raise ConvergenceError(f"Newton at chi = {chi:g}: {result.message}", result, chi)
-    return _solution(params, mesh, result, scheme)
+    sol = _solution(params, mesh, result, scheme)
+    sol.path_folds = path_folds
+    return sol
 
 
 def _rest_under_gravity(params, mesh, scheme, newton_options):

@@ -147,8 +147,8 @@ def test_accuracy_target_is_met_where_the_pilot_is_far_off():
 def test_accuracy_target_when_newton_cannot_carry_a_state_to_the_finer_mesh(monkeypatch):
     # where the coarse state is out of Newton's reach on the finer mesh, the
     # finer one is solved afresh (continuation): the target is met the same,
-    # but whether the pilots follow the branch alike cannot be told, and
-    # the solve says so
+    # but whether the pilots follow the branch alike cannot be told (that
+    # takes Newton from one to the other), and the solve says so
     import importlib
     S = importlib.import_module("rodmodel.solve")
 
