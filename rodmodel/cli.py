@@ -593,6 +593,12 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if args.command == "trace" and args.profile_stride < 0:
         parser.error("argument --profile-stride: must be >= 0")
+    # a library warning (an accuracy target missed, a branch not followed
+    # alike) is one line on stderr, as errors are
+    import warnings
+    shown = warnings.showwarning
+    warnings.showwarning = lambda message, category, *rest: sys.stderr.write(
+        f"twirl {args.command}: warning: {' '.join(str(message).split())}\n")
     # SIGINT and SIGTERM unwind the trace, so temporary files are removed
     _Signals.pending = False
     previous = {s: signal.signal(s, _Signals.handler) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -618,6 +624,7 @@ def main(argv=None):
                          f"{kept}\n")
         return 130
     finally:
+        warnings.showwarning = shown
         for s, h in previous.items():
             signal.signal(s, h)
 

@@ -196,9 +196,31 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
     scheme = scheme or DEFAULT_SCHEME
     sol = _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options)
     if error_estimate:
-        fine = refine(sol, sol.mesh.refined(2), **newton_options)
-        _estimate(sol, fine)
+        _estimate(sol, _halved(sol, branch, chi_start, newton_options))
     return sol
+
+
+def _halved(sol, branch, chi_start, newton_options):
+    """The solution on sol's mesh halved, for its error estimate: Newton
+    from sol; but where sol's path to chi turned, or Newton cannot carry
+    it, the state continuation reaches there (the halved mesh may follow
+    the branch to another state, and the estimate must say so; a
+    RuntimeWarning where the two differ)."""
+    from .trace import SAME_STATE_RTOL, _relative_distance
+    mesh = sol.mesh.refined(2)
+    try:
+        fine = refine(sol, mesh, **newton_options)
+    except ConvergenceError:
+        fine = None
+    if fine is not None and not sol.path_folds:
+        return fine
+    path = _solve_on(sol.params, None, branch, mesh, chi_start, sol.scheme, newton_options)
+    if fine is not None and _relative_distance(fine.state, path.state) >= SAME_STATE_RTOL:
+        import warnings
+        warnings.warn(f"at chi = {sol.params.chi:g} the {branch} branch on {mesh.nodes} nodes "
+                      f"reaches another state than on {sol.mesh.nodes}: the error estimate is "
+                      f"against that state", RuntimeWarning, stacklevel=3)
+    return path
 
 
 def refine(sol, mesh, **newton_options):

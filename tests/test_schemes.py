@@ -145,6 +145,22 @@ def test_accuracy_target_is_met_where_the_pilot_is_far_off():
         assert 0.7 < sol.error_estimate[k] / abs(getattr(sol, k)) / e < 1.4
 
 
+def test_error_estimate_says_when_the_halved_mesh_follows_the_branch_elsewhere():
+    """gauss3 on 36 nodes follows the rotational-drag rod's branch (8 folds)
+    to another state at chi = 1e4 than 70 nodes do (z_end 0.230 against
+    0.256).  Newton from it onto the halved mesh landed on a third state and
+    estimated 0.015 for an error of 0.026, silently; the estimate is now
+    against the state continuation reaches on the halved mesh, it is the
+    true error to 25 %, and a warning says why."""
+    rod = RodParameters(chi=1e4, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
+    with pytest.warns(RuntimeWarning, match="reaches another state"):
+        sol = solve(rod, nodes=34, scheme="gauss3", error_estimate=True)
+    connected = 0.2560143  # z_end of the connected state (see above)
+    true = abs(sol.z_end - connected)
+    assert true > 0.01
+    assert 0.8 * true < sol.error_estimate["z_end"] < 1.25 * true
+
+
 def test_accuracy_target_when_newton_cannot_carry_a_state_to_the_finer_mesh(monkeypatch):
     # where the coarse state is out of Newton's reach on the finer mesh, the
     # finer one is solved afresh (continuation): the target is met the same,

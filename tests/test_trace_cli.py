@@ -279,3 +279,18 @@ def test_interrupted_phase_leaves_no_file(tmp_path):
     assert proc.returncode == 130
     assert out.read_bytes() == b"previous result"
     assert os.listdir(tmp_path) == ["p.h5"]
+
+
+def test_library_warnings_are_one_line_on_stderr(monkeypatch, capsys):
+    import importlib
+    import warnings
+    S = importlib.import_module("rodmodel.solve")
+
+    def warn_then_fail(*a, **k):
+        warnings.warn("the target\n  was missed", RuntimeWarning)
+        raise S.ConvergenceError("not reached", None, 1.0)
+    monkeypatch.setattr(S, "solve", warn_then_fail)
+    assert main(["solve", "--chi", "1"]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "twirl solve: warning: the target was missed"
+    assert len(err) == 2
