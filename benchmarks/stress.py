@@ -49,7 +49,7 @@ GAMMAS = [0.5, 1.0, 2.0]
 RHOS = [0.5, 1.0]
 KAPPAS = [0.01, 0.1, 1.0]
 REASONS = ("reached the upper bound", "reached the lower bound", "minimum step", "step budget",
-           "corrector failed at the start", "could not start")
+           "corrector failed at the start", "could not start", "closed curve")
 
 
 def invariant_error(Y, mesh, rotational_drag=False):

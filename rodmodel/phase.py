@@ -87,6 +87,10 @@ def fold_curve(params, mesh, fold, first="alpha", first_bounds=(0.0, math.pi),
         halves.append(continuation(fp, Z0, lam0, opts, direction=direction, observe=obs,
                                    profile_stride=1, name=f"{name}{direction:+d}",
                                    progress=progress))
+        if halves[0].stop_reason.startswith("closed curve"):
+            # the other way round is the same curve
+            halves.append(_start_only(halves[0]))
+            break
     back, ahead = halves
     value = np.array(back.value[::-1] + ahead.value[1:])
     z = np.array(back.values["z_end"][::-1] + ahead.values["z_end"][1:])
@@ -96,6 +100,16 @@ def fold_curve(params, mesh, fold, first="alpha", first_bounds=(0.0, math.pi),
     cusps = _cusps(turns)
     return FoldCurve(name, first, value[:, 0], value[:, 1], z, turns, cusps,
                      [back.stop_reason, ahead.stop_reason], fp, points)
+
+
+def _start_only(br):
+    """The first point of a continuation branch as a branch of its own."""
+    from continuation import Branch
+    one = Branch(name=br.name, param_name=br.param_name)
+    one.value, one.lam, one.states = br.value[:1], br.lam[:1], br.states[:1]
+    one.values = {k: v[:1] for k, v in br.values.items()}
+    one.stop_reason = "closed curve (the other way round is the same)"
+    return one
 
 
 def _cusps(turns):
@@ -350,7 +364,8 @@ def _phase_on(run, mesh, scheme):
             curves[-1].seed = f
         if not folds:
             notes.append(f"no fold at alpha = {math.degrees(seed_alpha):g} deg up to "
-                         f"chi = {chi_max:g}: no fold curve")
+                         f"chi = {chi_max:g}: no fold curve (the sweeps show any bistability at other "
+                         f"angles; another seed angle may start a curve there)")
         sweeps_out = ([fu.result() for fu in futures] if pool
                       else [_sweep_job(a) for a in jobs_args])
         more = [(params, mesh, s["chi"], "folded", alpha_min, alpha_max, scheme)

@@ -220,3 +220,48 @@ def test_solve_second_branch_is_the_traced_one_and_absent_below_the_fold():
     assert abs(sol.z_end - tr.branches[0].branch.array("z_end")[-1]) > 0.1
     with pytest.raises(BranchNotFound, match="no second state at chi = 100"):
         solve(rod.replace(chi=100.0), branch="second")
+
+
+def _circle_problem():
+    """y' = 0 on [0, 1] with y(0)^2 + lam^2 = 1: its solutions are the
+    circle of radius 1 in (y, lam), a closed curve with two folds."""
+    from numba import njit
+    from relax import BoxSystem, BVProblem, Mesh
+
+    @njit
+    def rhs(s, y, p, f, J, want_jac):
+        for i in range(y.shape[0]):
+            f[i, 0] = 0.0
+            if want_jac:
+                J[i, 0, 0] = 0.0
+
+    @njit
+    def none(*args):
+        pass
+
+    @njit
+    def left(y, p, E, J, want_jac):
+        E[0] = y[0] * y[0] + p[0] * p[0] - 1.0
+        if want_jac:
+            J[0, 0] = 2.0 * y[0]
+
+    mesh = Mesh([0.0, 1.0], [4])
+    system = BoxSystem(BVProblem(1, 1, rhs, none, left, none, name="circle"), mesh)
+    return ContinuationProblem(system, [0.0], 0, name="lam"), mesh
+
+
+def test_a_closed_curve_stops_where_it_closes():
+    """Continuation around a closed solution curve stops once round, not at
+    the step budget (a fold curve around an island of bistability went
+    round 4000 steps, minutes), with both folds located."""
+    from continuation import ContinuationOptions
+    cp, mesh = _circle_problem()
+    br = continuation(cp, np.ones((mesh.nodes, 1)), 0.0,
+                      ContinuationOptions(ds=0.1, ds_max=0.2, max_steps=500), direction=1)
+    assert br.stop_reason.startswith("closed curve")
+    # once round: the chords add up to the circumference (in the metric
+    # dY^2 + dlam^2, theta = 1), less at most the last step
+    assert 2 * math.pi - 0.25 < br.arclength[-1] < 2 * math.pi
+    assert sorted(round(f.value, 9) for f in br.folds) == [-1.0, 1.0]
+    for Y, lam in zip(br.states, [br.lam[i] for i in br.state_index]):
+        assert abs(Y[0, 0] ** 2 + lam ** 2 - 1) < 1e-12

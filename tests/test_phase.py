@@ -113,3 +113,17 @@ def test_cusp_near_the_chi_floor_is_found_at_the_defaults():
 def test_default_sweeps_stop_at_chi_max():
     r = phase(G0, nodes=20, chi_max=2000.0, scheme="box")
     assert sorted({sw["chi"] for sw in r.sweeps}) == [500.0, 1500.0]
+
+
+def test_a_closed_fold_curve_is_traced_once_round():
+    """With rotational drag (kappa_r 0.01) the folds seeded at alpha 45 deg
+    lie on a closed fold curve around an island of bistability near chi =
+    9000: traced once round (it went round for 2 x 2000 steps), its ends
+    the same point."""
+    rod = G0.replace(kappa_r=0.01)
+    r = phase(rod, seed_alpha=math.radians(45), sweeps=())
+    (c,) = r.fold_curves
+    assert c.stop_reasons[0].startswith("closed curve")
+    assert len(c.chi) < 200
+    assert 5000 < c.chi.min() and c.chi.max() < 1e4
+    assert abs(c.chi[0] / c.chi[-1] - 1) < 0.05 and abs(c.first[0] - c.first[-1]) < 0.05
