@@ -110,6 +110,16 @@ def relative(err, value):
     return err / max(abs(value), 1e-300)
 
 
+# two states of one mesh closer than this (max-norm, relative to the first's
+# largest entry) are one solution: distinct solutions are far further apart
+SAME_STATE_RTOL = 1e-6
+
+
+def same_state(Y1, Y2):
+    """Whether two converged states on one mesh are the same solution."""
+    return float(np.max(np.abs(Y1 - Y2)) / max(1.0, np.max(np.abs(Y1)))) < SAME_STATE_RTOL
+
+
 def check_rtol(rtol):
     """ValueError unless rtol is a number in [1e-13, 1)."""
     if isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or not 1e-13 <= rtol < 1:
@@ -206,7 +216,6 @@ def _halved(sol, branch, chi_start, newton_options):
     it, the state continuation reaches there (the halved mesh may follow
     the branch to another state, and the estimate must say so; a
     RuntimeWarning where the two differ)."""
-    from .trace import SAME_STATE_RTOL, _relative_distance
     mesh = sol.mesh.refined(2)
     try:
         fine = refine(sol, mesh, **newton_options)
@@ -215,7 +224,7 @@ def _halved(sol, branch, chi_start, newton_options):
     if fine is not None and not sol.path_folds:
         return fine
     path = _solve_on(sol.params, None, branch, mesh, chi_start, sol.scheme, newton_options)
-    if fine is not None and _relative_distance(fine.state, path.state) >= SAME_STATE_RTOL:
+    if fine is not None and not same_state(fine.state, path.state):
         import warnings
         warnings.warn(f"at chi = {sol.params.chi:g} the {branch} branch on {mesh.nodes} nodes "
                       f"reaches another state than on {sol.mesh.nodes}: the error estimate is "
@@ -270,23 +279,26 @@ def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
     """A pilot pair (N, 2N) estimates the error of the finer (where the
     pilot's path may not follow the branch, it is checked and doubled,
     PILOT_ROUNDS times at most); the mesh is scaled by the factor the
-    scheme's order predicts for half the target.  That prediction is trusted when the pair
-    agree to ASYMPTOTIC; else the scaled mesh is itself halved, and so on,
-    RTOL_ROUNDS times at most.  Where the coarser state is too far off for
-    Newton on the finer mesh, the finer is solved afresh (continuation from
-    chi_start)."""
+    scheme's order predicts for half the target.  That prediction is
+    trusted when the pair agree to ASYMPTOTIC; else the scaled mesh is
+    itself halved, and so on, RTOL_ROUNDS times at most.  Where the coarser
+    state is too far off for Newton on the finer mesh, the finer is solved
+    afresh (continuation from chi_start)."""
     from relax import Mesh
-    from .trace import SAME_STATE_RTOL, _relative_distance
     p = ORDERS[scheme]
 
     def fresh(mesh, nodes=None):
         return _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options)
 
-    def on(prev, mesh):
+    def carried(prev, mesh):
         try:
             return refine(prev, mesh, **newton_options)
         except ConvergenceError:
-            return fresh(mesh)
+            return None
+
+    def on(prev, mesh):
+        c = carried(prev, mesh)
+        return c if c is not None else fresh(mesh)
 
     def estimate(a, b):
         """The pair's relative difference, and the estimated errors of b
@@ -303,18 +315,12 @@ def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
     # There the finer pilot is reached by continuation as well: on one mesh
     # the two are the same solution or two different ones, and until they
     # are the same the pilot is doubled.
-    def carried(prev, mesh):
-        try:
-            return refine(prev, mesh, **newton_options)
-        except ConvergenceError:
-            return None
-
     a = fresh(None, PILOT_NODES[scheme])
     b = carried(a, a.mesh.refined(2))
     doublings = 0
     while b is None or a.path_folds or estimate(a, b)[0] > ASYMPTOTIC:
         c = fresh(a.mesh.refined(2))
-        if b is not None and _relative_distance(b.state, c.state) < SAME_STATE_RTOL:
+        if b is not None and same_state(b.state, c.state):
             break
         if doublings == PILOT_ROUNDS:
             import warnings
@@ -362,8 +368,7 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
         if guess is None:
             guess = rest_state(params, mesh)
     else:
-        from .trace import SAME_STATE_RTOL, _relative_distance, connected_branch, label_of, \
-            other_state
+        from .trace import connected_branch, label_of, other_state
         br = connected_branch(params, mesh, min(chi_start, chi), chi, scheme=scheme)
         if abs(br.last_lam - math.log(chi)) > 1e-12 * max(1.0, abs(math.log(chi))):
             raise ConvergenceError(f"could not reach chi = {chi:g} on the connected branch: "
@@ -378,7 +383,7 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
                 raise BranchNotFound(f"no second state at chi = {chi:g}: {why}")
             # below the cusp (or outside the bistable range) the continuation
             # in alpha from a rod that is `want` arrives on the connected state
-            if _relative_distance(guess, br.last_state) < SAME_STATE_RTOL:
+            if same_state(guess, br.last_state):
                 raise BranchNotFound(f"no second state at chi = {chi:g}: the {want} state "
                                      f"found by continuation in alpha is the connected one")
     result = solve_at(params, mesh, guess, scheme, **newton_options)

@@ -26,6 +26,7 @@ from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
 from .solve import (ORDERS, ConvergenceError, check_rtol, halved_mesh_estimate, relative,
+                    same_state,
                     scheme_for, solve, solve_at)
 
 ALPHA_FOLDS = math.radians(150.0)
@@ -34,7 +35,6 @@ DEFAULT_TRACE_NODES = 40
 # the cheapest setting for about 1e-8 relative error up to chi = 1e4
 # (benchmarks/bench_work_precision.py): 6th-order Gauss collocation on 40 nodes
 DEFAULT_TRACE_SCHEME = "gauss3"
-SAME_STATE_RTOL = 1e-6
 
 
 def default_options(**changes):
@@ -119,10 +119,6 @@ def _trace_from_rest(params, mesh, chi_min, chi_max, opts, observe, stride, prog
 
 def _with_bounds(opts, lo, hi):
     return replace(opts, lam_min=lo, lam_max=hi)
-
-
-def _relative_distance(Y1, Y2):
-    return float(np.max(np.abs(Y1 - Y2)) / max(1.0, np.max(np.abs(Y1))))
 
 
 def _reached(br, lam):
@@ -364,7 +360,7 @@ def _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride
     if state is None:
         out.notes.append(f"no second branch: {why}")
         return out
-    if _relative_distance(state, conn.last_state) < SAME_STATE_RTOL:
+    if same_state(state, conn.last_state):
         out.notes.append(f"no second branch at chi = {chi_max:g}: the {want} state is the "
                          f"connected branch's end")
         return out
@@ -373,9 +369,9 @@ def _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride
                           direction=-1, observe=observe, profile_stride=profile_stride,
                           name="second", progress=hook("second"))
     same = (_reached(second, math.log(chi_max)) and
-            _relative_distance(second.last_state, conn.last_state) < SAME_STATE_RTOL) or \
+            same_state(second.last_state, conn.last_state)) or \
         (_reached(second, math.log(chi_min)) and
-         _relative_distance(second.last_state, conn.states[0]) < SAME_STATE_RTOL)
+         same_state(second.last_state, conn.states[0]))
     if same:
         out.notes.append("the other state at chi_max lies on the connected branch (traced "
                          "through its folds); not stored twice")
