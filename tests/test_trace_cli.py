@@ -294,3 +294,26 @@ def test_library_warnings_are_one_line_on_stderr(monkeypatch, capsys):
     err = capsys.readouterr().err.splitlines()
     assert err[0] == "twirl solve: warning: the target was missed"
     assert len(err) == 2
+
+
+def _stubborn():
+    # a child that does not unwind on SIGTERM
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    time.sleep(60)
+
+
+def test_a_child_that_does_not_stop_is_killed_after_the_grace_period(monkeypatch):
+    """twirl paper's Fig. 4 children: when the parent stops early, a child
+    that does not end on SIGTERM (under load one blocked for ever in a
+    multiprocessing.Pool's queues, and the parent with it) is killed once
+    the grace period is over."""
+    from rodmodel.cli import _Side
+    monkeypatch.setattr(_Side, "GRACE_S", 0.5)
+    t = time.time()
+    with pytest.raises(KeyboardInterrupt):
+        with _Side(True) as side:
+            job = side.submit(_stubborn, ())
+            time.sleep(0.5)
+            raise KeyboardInterrupt
+    assert time.time() - t < 10
+    assert not job[0].is_alive() and job[0].exitcode == -signal.SIGKILL
