@@ -351,20 +351,19 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
         if progress is not None and progress(_scalar(cp.value_of(pt.lam), k)):
             br.stop_reason = "stopped by the caller"
             break
-        if landed is None:
-            # a closed curve (an isola, or a fold curve around a region)
-            # comes back through its first point, heading the same way
-            gap = (pt.Y - first.Y, pt.lam - first.lam)
-            d = math.sqrt(_dot(gap, gap, w))
-            farthest = max(farthest, d)
-            if d <= ds_try and farthest >= 4.0 * ds_try and _dot(pt.t, first.t, w) > 0:
-                br.stop_reason = f"closed curve: back at the start after {len(br.lam) - 1} points"
-                break
         if landed is not None:
             i, bound = landed
             side = "upper" if bound == hi[i] else "lower"
             br.stop_reason = (f"reached the {side} bound {_name(cp, i)} = "
                               f"{np.atleast_1d(cp.value_of(pt.lam))[i]:.6g}")
+            break
+        # a closed curve (an isola, or a fold curve around a region) comes
+        # back through its first point, heading the same way
+        gap = (pt.Y - first.Y, pt.lam - first.lam)
+        d = math.sqrt(_dot(gap, gap, w))
+        farthest = max(farthest, d)
+        if d <= ds_try and farthest >= 4.0 * ds_try and _dot(pt.t, first.t, w) > 0:
+            br.stop_reason = f"closed curve: back at the start after {len(br.lam) - 1} points"
             break
         if new.iterations <= 3:
             ds = min(opts.ds_max, ds * opts.grow)

@@ -610,9 +610,9 @@ def build_parser():
     p.add_argument("--plot", help="also write this PNG")
     _add_error_estimate(p)
     p.add_argument("--rtol", type=_real, default=None,
-                   help="relative accuracy target for the cusp (alpha, chi, z_end) and the "
-                   "seed folds (chi, z_end): picks scheme and mesh (overrides --nodes), and "
-                   "checks it")
+                   help="relative accuracy target for the cusp (alpha, chi, z_end), the "
+                   "seed folds (chi, z_end) and the ends of the bistable range at --chi-max "
+                   "(alpha, z_end): picks scheme and mesh (overrides --nodes), and checks it")
     p.set_defaults(func=_cmd_phase, alpha=90.0)
 
     p = sub.add_parser("plot", help="figures of a trace file")
