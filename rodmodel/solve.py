@@ -120,6 +120,15 @@ def same_state(Y1, Y2):
     return float(np.max(np.abs(Y1 - Y2)) / max(1.0, np.max(np.abs(Y1)))) < SAME_STATE_RTOL
 
 
+def scaled_for(mesh, rel, rtol, scheme):
+    """The factor that brings an estimated relative error `rel` of `scheme`
+    to half of rtol (half: the estimate is itself only accurate to O(h)),
+    and `mesh` with its intervals scaled by it (rounded up)."""
+    from relax import Mesh
+    shrink = (rel / (0.5 * rtol)) ** (1.0 / ORDERS[scheme])
+    return shrink, Mesh(mesh.breaks, [int(math.ceil(m * shrink)) for m in mesh.intervals])
+
+
 def check_rtol(rtol):
     """ValueError unless rtol is a number in [1e-13, 1)."""
     if isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or not 1e-13 <= rtol < 1:
@@ -284,7 +293,6 @@ def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
     itself halved, and so on, RTOL_ROUNDS times at most.  Where the coarser
     state is too far off for Newton on the finer mesh, the finer is solved
     afresh (continuation from chi_start)."""
-    from relax import Mesh
     p = ORDERS[scheme]
 
     def fresh(mesh, nodes=None):
@@ -333,11 +341,9 @@ def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
         doublings += 1
     for _ in range(RTOL_ROUNDS):
         diff, err, rel = estimate(a, b)
-        # aim at half the target: the estimate is itself only accurate to O(h)
-        shrink = (rel / (0.5 * rtol)) ** (1.0 / p)
+        shrink, mesh = scaled_for(b.mesh, rel, rtol, scheme)
         if shrink <= 1.0:
             break
-        mesh = Mesh(b.mesh.breaks, [int(math.ceil(m * shrink)) for m in b.mesh.intervals])
         c = on(b, mesh)
         if diff <= ASYMPTOTIC:
             ratio = max(x / y for x, y in zip(mesh.intervals, b.mesh.intervals))

@@ -25,9 +25,8 @@ from continuation import ContinuationOptions, ContinuationProblem, continuation
 from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
-from .solve import (ORDERS, ConvergenceError, check_rtol, halved_mesh_estimate, relative,
-                    same_state,
-                    scheme_for, solve, solve_at)
+from .solve import (ConvergenceError, check_rtol, halved_mesh_estimate, relative, same_state,
+                    scaled_for, scheme_for, solve, solve_at)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -267,17 +266,15 @@ def _trace_to_rtol(run, scheme, rtol):
 def run_to_rtol(checked, mesh, rtol, scheme):
     """``checked(mesh)`` gives a result (with `notes`) and its largest
     estimated relative error and where it is; when that misses rtol, the
-    mesh is refined by the factor that the scheme's order predicts (aiming
-    at half of rtol, as solve does: the estimates are O(h) rough) and the
-    run made once more; a miss after that goes into the result's notes.
+    mesh is refined by the factor that the scheme's order predicts and the
+    run made once more (`scaled_for`); a miss after that goes into the
+    result's notes.
     Returns the result (its `rtol` set) and where its worst error is."""
-    from relax import Mesh
     for attempt in range(2):
         out, (worst, where) = checked(mesh)
         if worst <= rtol or attempt == 1:
             break
-        shrink = (worst / (0.5 * rtol)) ** (1.0 / ORDERS[scheme])
-        mesh = Mesh(mesh.breaks, [int(math.ceil(m * shrink)) for m in mesh.intervals])
+        mesh = scaled_for(mesh, worst, rtol, scheme)[1]
     out.rtol = rtol
     if worst > rtol:
         out.notes.append(f"rtol = {rtol:g} not met: estimated relative error {worst:.1e} "
