@@ -23,7 +23,7 @@ from continuation.palc import _fix, correct
 
 from .model import observables, rod_mesh, rod_system
 from .parameters import CHI, KINK0
-from .solve import check_rtol, relative, scheme_for
+from .solve import check_rtol, relative
 from .trace import (_rtol_mesh, _trace_from_rest, default_options, label_of, run_to_rtol,
                     trace)
 
@@ -227,9 +227,9 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     where a fold curve meets chi_max, the ends of the bistable range there
     (the curve's `ends`, one `Estimate` of alpha and z_end each).
 
-    With `rtol` (instead of `nodes` or `mesh`) the scheme is
-    `scheme_for(rtol)` unless given, and the mesh is the one
-    `solve(..., rtol=rtol)` picks at chi_max and `seed_alpha` on the
+    With `rtol` (instead of `nodes` or `mesh`) the scheme (unless given)
+    and the mesh are the ones `solve(..., rtol=rtol)` picks at chi_max
+    and `seed_alpha` on the
     connected branch (as for `trace(rtol=...)`).  The diagram on it is
     checked as with `error_estimate`: if the relative error estimated for a
     cusp (alpha, chi, z_end), a seed fold (chi, z_end) or an end of the
@@ -270,7 +270,7 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
         check_rtol(rtol)
         if mesh is not None:
             raise ValueError("mesh and rtol exclude each other: rtol chooses the mesh")
-        return _phase_to_rtol(run, scheme or scheme_for(rtol), rtol)
+        return _phase_to_rtol(run, scheme, rtol)
     out = _phase_on(run, mesh if mesh is not None else rod_mesh(params, nodes),
                     scheme or DEFAULT_PHASE_SCHEME)
     if error_estimate:
@@ -280,13 +280,13 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
 
 def _phase_to_rtol(run, scheme, rtol):
     params, chi_max, seed_alpha = run[0], run[3], run[6]
+    scheme, mesh = _rtol_mesh(params.replace(alpha=seed_alpha), chi_max, scheme, rtol)
 
     def checked(mesh):
         out = _phase_on(run, mesh, scheme)
         _estimate(out)
         return out, _worst_relative(out)
-    out, where = run_to_rtol(checked, _rtol_mesh(params.replace(alpha=seed_alpha), chi_max,
-                                                 scheme, rtol), rtol, scheme)
+    out, where = run_to_rtol(checked, mesh, rtol, scheme)
     if where is None:
         out.notes.append(f"rtol = {rtol:g}: no cusp or fold to check; the mesh is the one "
                          f"solve picks at chi_max")

@@ -178,7 +178,9 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
         of order p; for the box scheme `richardson` holds the extrapolated
         values q_2N + (q_2N - q_N) / 3.
     rtol : float, optional
-        Accuracy target instead of a mesh: the scheme (`scheme_for`) and
+        Accuracy target instead of a mesh: the scheme (`scheme_for`, or
+        one of higher order where its pilots predict a mesh that costs
+        less, as for rotational drag; the result's `scheme`) and
         the mesh are chosen so that the estimated relative error of
         `z_end` and `twist_held` is below rtol, from a pilot pair of small
         meshes (checked on a halved mesh when the pair is not yet in its
@@ -210,7 +212,7 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
         raise ValueError(f"scheme = {scheme!r} is not one of {tuple(ORDERS)}")
     if rtol is not None:
         check_rtol(rtol)
-        return _solve_to_rtol(params, branch, chi_start, scheme or scheme_for(rtol), rtol,
+        return _solve_to_rtol(params, branch, chi_start, scheme, rtol,
                               newton_options)
     scheme = scheme or DEFAULT_SCHEME
     sol = _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options)
@@ -292,74 +294,135 @@ def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
     trusted when the pair agree to ASYMPTOTIC; else the scaled mesh is
     itself halved, and so on, RTOL_ROUNDS times at most.  Where the coarser
     state is too far off for Newton on the finer mesh, the finer is solved
-    afresh (continuation from chi_start)."""
-    p = ORDERS[scheme]
+    afresh (continuation from chi_start).
 
-    def fresh(mesh, nodes=None):
-        return _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options)
+    With `scheme` None, the scheme is `scheme_for(rtol)`, or one of higher
+    order where the pilots predict that it costs less (`_cheaper`)."""
+    run = _RtolRun(params, branch, chi_start, rtol, newton_options)
+    scheme, (a, b) = run.cheapest(scheme or scheme_for(rtol), climb=scheme is None)
+    return run.refined(scheme, a, b)
 
-    def carried(prev, mesh):
+
+# cost of a node per Newton iteration against gauss2, from
+# benchmarks/bench_scaling.py (1e3 nodes: box 6.8, gauss2 39.6, gauss3 86.4
+# us per node and solve): what the steps of a trace on the mesh cost
+NODE_COST = {"box": 0.17, "gauss2": 1.0, "gauss3": 2.2}
+HIGHER = {"box": "gauss2", "gauss2": "gauss3"}
+
+
+class _RtolRun:
+    """The steps of `_solve_to_rtol` for one rod, branch and target."""
+
+    def __init__(self, params, branch, chi_start, rtol, newton_options):
+        self.params, self.branch, self.chi_start = params, branch, chi_start
+        self.rtol, self.newton_options = rtol, newton_options
+
+    def fresh(self, scheme, mesh, nodes=None):
+        return _solve_on(self.params, nodes, self.branch, mesh, self.chi_start, scheme,
+                         self.newton_options)
+
+    def carried(self, prev, mesh):
         try:
-            return refine(prev, mesh, **newton_options)
+            return refine(prev, mesh, **self.newton_options)
         except ConvergenceError:
             return None
 
-    def on(prev, mesh):
-        c = carried(prev, mesh)
-        return c if c is not None else fresh(mesh)
+    def on(self, prev, mesh):
+        c = self.carried(prev, mesh)
+        return c if c is not None else self.fresh(prev.scheme, mesh)
 
+    @staticmethod
     def estimate(a, b):
         """The pair's relative difference, and the estimated errors of b
         (absolute, per observable) and their largest relative value."""
+        p = ORDERS[b.scheme]
         diff = max(relative(abs(getattr(b, k) - getattr(a, k)), getattr(b, k)) for k in TARGETED)
         err = {k: abs(getattr(b, k) - getattr(a, k)) / (2.0 ** p - 1.0) for k in TARGETED}
         return diff, err, max(relative(err[k], getattr(b, k)) for k in TARGETED)
 
-    # Which state: a pilot mesh too coarse to follow the branch (rotational
-    # drag can make it fold many times: the 24-node gauss2 pilot of alpha
-    # 45, l1 0.4, kappa_r 0.1 arrives at chi = 1e4 on another state, which
-    # Newton then carried to every finer mesh with a small error estimate)
-    # shows where the path to chi turns or the pair is not yet asymptotic.
-    # There the finer pilot is reached by continuation as well: on one mesh
-    # the two are the same solution or two different ones, and until they
-    # are the same the pilot is doubled.
-    a = fresh(None, PILOT_NODES[scheme])
-    b = carried(a, a.mesh.refined(2))
-    doublings = 0
-    while b is None or a.path_folds or estimate(a, b)[0] > ASYMPTOTIC:
-        c = fresh(a.mesh.refined(2))
-        if b is not None and same_state(b.state, c.state):
-            break
-        if doublings == PILOT_ROUNDS:
+    def pilot(self, scheme):
+        """The pilot pair (a, b) of `scheme`.
+
+        Which state: a pilot mesh too coarse to follow the branch
+        (rotational drag can make it fold many times: the 24-node gauss2
+        pilot of alpha 45, l1 0.4, kappa_r 0.1 arrives at chi = 1e4 on
+        another state, which Newton then carried to every finer mesh with a
+        small error estimate) shows where the path to chi turns or the pair
+        is not yet asymptotic.  There the finer pilot is reached by
+        continuation as well: on one mesh the two are the same solution or
+        two different ones, and until they are the same the pilot is
+        doubled."""
+        a = self.fresh(scheme, None, PILOT_NODES[scheme])
+        b = self.carried(a, a.mesh.refined(2))
+        doublings = 0
+        while b is None or a.path_folds or self.estimate(a, b)[0] > ASYMPTOTIC:
+            c = self.fresh(scheme, a.mesh.refined(2))
+            if b is not None and same_state(b.state, c.state):
+                break
+            if doublings == PILOT_ROUNDS:
+                import warnings
+                warnings.warn(f"the branch to chi = {self.params.chi:g} is not followed alike "
+                              f"on {a.mesh.nodes} and {c.mesh.nodes} nodes: the state found "
+                              f"may not be the {self.branch} one", RuntimeWarning, stacklevel=5)
+                b = c
+                break
+            a, b = c, self.carried(c, c.mesh.refined(2))
+            doublings += 1
+        return a, b
+
+    def cost(self, a, b):
+        """What the mesh the pair predicts for rtol costs per iteration."""
+        mesh = scaled_for(b.mesh, self.estimate(a, b)[2], self.rtol, b.scheme)[1]
+        return NODE_COST[b.scheme] * max(mesh.nodes, b.mesh.nodes)
+
+    def cheapest(self, scheme, climb=True):
+        """From `scheme` up the orders (with `climb`; else `scheme`): the
+        scheme whose pilots predict the cheapest mesh, and its pilot pair.  A higher order is piloted only
+        where it could cost less than half as much (its pilot pair's finer
+        mesh being its cheapest): for the benchmark rods the scheme of
+        `scheme_for` wins or nearly, but a rod with rotational drag needs 4
+        to 5 times fewer gauss3 nodes than gauss2 (alpha 150, kappa_r 1,
+        chi 1e3 at 1e-6: 1440 against 7562, 87 s against 164 s)."""
+        pair = self.pilot(scheme)
+        cost = self.cost(*pair)
+        while climb and scheme in HIGHER:
+            up = HIGHER[scheme]
+            if cost <= 2.0 * NODE_COST[up] * 2 * PILOT_NODES[up]:
+                break
+            try:
+                pair_up = self.pilot(up)
+            except ConvergenceError:
+                break
+            cost_up = self.cost(*pair_up)
+            if cost_up >= cost:
+                break
+            scheme, pair, cost = up, pair_up, cost_up
+        return scheme, pair
+
+    def refined(self, scheme, a, b):
+        """From the pilot pair, the solution on the mesh that meets rtol."""
+        rtol, p = self.rtol, ORDERS[scheme]
+        for _ in range(RTOL_ROUNDS):
+            diff, err, rel = self.estimate(a, b)
+            shrink, mesh = scaled_for(b.mesh, rel, rtol, scheme)
+            if shrink <= 1.0:
+                break
+            c = self.on(b, mesh)
+            if diff <= ASYMPTOTIC:
+                ratio = max(x / y for x, y in zip(mesh.intervals, b.mesh.intervals))
+                b, err, rel = c, {k: e / ratio ** p for k, e in err.items()}, rel / ratio ** p
+                break
+            a, b = c, self.on(c, c.mesh.refined(2))
+        else:
+            diff, err, rel = self.estimate(a, b)
+        if rel > rtol:
             import warnings
-            warnings.warn(f"the branch to chi = {params.chi:g} is not followed alike on "
-                          f"{a.mesh.nodes} and {c.mesh.nodes} nodes: the state found may not "
-                          f"be the {branch} one", RuntimeWarning, stacklevel=3)
-            b = c
-            break
-        a, b = c, carried(c, c.mesh.refined(2))
-        doublings += 1
-    for _ in range(RTOL_ROUNDS):
-        diff, err, rel = estimate(a, b)
-        shrink, mesh = scaled_for(b.mesh, rel, rtol, scheme)
-        if shrink <= 1.0:
-            break
-        c = on(b, mesh)
-        if diff <= ASYMPTOTIC:
-            ratio = max(x / y for x, y in zip(mesh.intervals, b.mesh.intervals))
-            b, err, rel = c, {k: e / ratio ** p for k, e in err.items()}, rel / ratio ** p
-            break
-        a, b = c, on(c, c.mesh.refined(2))
-    else:
-        diff, err, rel = estimate(a, b)
-    if rel > rtol:
-        import warnings
-        warnings.warn(f"rtol = {rtol:g} not met at chi = {params.chi:g}: estimated relative "
-                      f"error {rel:.1e} on {b.mesh.nodes} nodes after {RTOL_ROUNDS} rounds",
-                      RuntimeWarning, stacklevel=3)
-    b.error_estimate = err
-    b.rtol = rtol
-    return b
+            warnings.warn(f"rtol = {rtol:g} not met at chi = {self.params.chi:g}: estimated "
+                          f"relative error {rel:.1e} on {b.mesh.nodes} nodes after {RTOL_ROUNDS} "
+                          f"rounds", RuntimeWarning, stacklevel=4)
+        b.error_estimate = err
+        b.rtol = rtol
+        return b
 
 
 def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):

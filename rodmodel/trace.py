@@ -26,7 +26,7 @@ from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
 from .solve import (ConvergenceError, check_rtol, halved_mesh_estimate, relative, same_state,
-                    scaled_for, scheme_for, solve, solve_at)
+                    scaled_for, solve, solve_at)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -192,7 +192,7 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
     scheme : {"box", "gauss2", "gauss3"}, optional
         Discretization (orders 2, 4, 6); the defaults (gauss3 on 40 nodes)
         give observables and folds to about 1e-8 relative up to chi = 1e4.
-        With `rtol`, the default is the cheapest scheme for it (`scheme_for`).
+        With `rtol`, the default is the scheme `solve(rtol=...)` picks.
     error_estimate : bool
         Locate every fold again on the mesh with every interval halved and
         set its `error_estimate` (absolute errors of chi and z_end, see
@@ -227,7 +227,7 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
         check_rtol(rtol)
         if mesh is not None:
             raise ValueError("mesh and rtol exclude each other: rtol chooses the mesh")
-        return _trace_to_rtol(run, scheme or scheme_for(rtol), rtol)
+        return _trace_to_rtol(run, scheme, rtol)
     mesh = mesh if mesh is not None else rod_mesh(params, nodes)
     out = _trace_on(run, mesh, scheme or DEFAULT_TRACE_SCHEME)
     if error_estimate:
@@ -245,9 +245,11 @@ def _trace_on(run, mesh, scheme):
 
 
 def _rtol_mesh(params, chi_max, scheme, rtol):
-    """The mesh `solve` picks for rtol at chi_max on the connected branch."""
+    """The scheme (`scheme`, or if None solve's choice) and the mesh `solve`
+    picks for rtol at chi_max on the connected branch."""
     try:
-        return solve(params.replace(chi=chi_max), scheme=scheme, rtol=rtol).mesh
+        sol = solve(params.replace(chi=chi_max), scheme=scheme, rtol=rtol)
+        return sol.scheme, sol.mesh
     except ConvergenceError as e:
         raise ConvergenceError(f"rtol = {rtol:g} chooses the mesh at chi_max = {chi_max:g} on "
                                f"the connected branch, which was not reached ({e}); give "
@@ -255,12 +257,14 @@ def _rtol_mesh(params, chi_max, scheme, rtol):
 
 
 def _trace_to_rtol(run, scheme, rtol):
+    scheme, mesh = _rtol_mesh(run[0], run[2], scheme, rtol)
+
     def checked(mesh):
         out = _trace_on(run, mesh, scheme)
         _estimate_folds(out)
         _estimate_ends(out)
         return out, _worst_relative(out)
-    return run_to_rtol(checked, _rtol_mesh(run[0], run[2], scheme, rtol), rtol, scheme)[0]
+    return run_to_rtol(checked, mesh, rtol, scheme)[0]
 
 
 def run_to_rtol(checked, mesh, rtol, scheme):

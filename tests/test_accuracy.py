@@ -83,7 +83,9 @@ def test_trace_rtol_meets_its_target(reference):
 def _forced_pilot(monkeypatch, module, runner, mesh):
     """Make `module` pick `mesh` for rtol; the nodes of every run of its
     `runner` are recorded in the list returned."""
-    monkeypatch.setattr(module, "_rtol_mesh", lambda *a: mesh)
+    from rodmodel.solve import scheme_for
+    monkeypatch.setattr(module, "_rtol_mesh", lambda params, chi_max, scheme, rtol:
+                        (scheme or scheme_for(rtol), mesh))
     runs = []
     real = getattr(module, runner)
     monkeypatch.setattr(module, runner, lambda run, m, scheme: runs.append(m.nodes) or
