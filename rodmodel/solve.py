@@ -178,9 +178,7 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
         of order p; for the box scheme `richardson` holds the extrapolated
         values q_2N + (q_2N - q_N) / 3.
     rtol : float, optional
-        Accuracy target instead of a mesh: the scheme (`scheme_for`, or
-        one of higher order where its pilots predict a mesh that costs
-        less, as for rotational drag; the result's `scheme`) and
+        Accuracy target instead of a mesh: the scheme (`scheme_for`) and
         the mesh are chosen so that the estimated relative error of
         `z_end` and `twist_held` is below rtol, from a pilot pair of small
         meshes (checked on a halved mesh when the pair is not yet in its
@@ -212,7 +210,7 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
         raise ValueError(f"scheme = {scheme!r} is not one of {tuple(ORDERS)}")
     if rtol is not None:
         check_rtol(rtol)
-        return _solve_to_rtol(params, branch, chi_start, scheme, rtol,
+        return solve_to_rtol(params, branch, chi_start, scheme or scheme_for(rtol), rtol,
                               newton_options)
     scheme = scheme or DEFAULT_SCHEME
     sol = _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options)
@@ -278,7 +276,7 @@ def _estimate(sol, fine):
 
 # a pilot pair whose z_end or twist_held differ by more than this is taken
 # as not yet in its asymptotic range: the error it predicts for a finer mesh
-# is then checked on that mesh halved (see _solve_to_rtol)
+# is then checked on that mesh halved (see solve_to_rtol)
 ASYMPTOTIC = 1e-3
 RTOL_ROUNDS = 3
 # doublings of a pilot whose continuation does not follow the branch as
@@ -286,7 +284,7 @@ RTOL_ROUNDS = 3
 PILOT_ROUNDS = 4
 
 
-def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
+def solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options, climb=False):
     """A pilot pair (N, 2N) estimates the error of the finer (where the
     pilot's path may not follow the branch, it is checked and doubled,
     PILOT_ROUNDS times at most); the mesh is scaled by the factor the
@@ -296,10 +294,15 @@ def _solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options):
     state is too far off for Newton on the finer mesh, the finer is solved
     afresh (continuation from chi_start).
 
-    With `scheme` None, the scheme is `scheme_for(rtol)`, or one of higher
-    order where the pilots predict that it costs less (`_cheaper`)."""
+    With `climb`, a scheme of higher order where the pilots predict that
+    its mesh costs less per Newton iteration (`_RtolRun.cheapest`): for a
+    trace or a diagram, which take hundreds of steps on the mesh.  A single
+    solve does not climb: its cost is its pilots' continuation, and
+    piloting a second scheme costs more than the smaller mesh saves (alpha
+    45, l1 0.4, kappa_r 0.1, chi 1e4 at 1e-6: gauss2 on 2326 nodes, 15 s,
+    gauss3 on 602, 18 s; climbing, 29 s)."""
     run = _RtolRun(params, branch, chi_start, rtol, newton_options)
-    scheme, (a, b) = run.cheapest(scheme or scheme_for(rtol), climb=scheme is None)
+    scheme, (a, b) = run.cheapest(scheme, climb)
     return run.refined(scheme, a, b)
 
 
@@ -311,7 +314,7 @@ HIGHER = {"box": "gauss2", "gauss2": "gauss3"}
 
 
 class _RtolRun:
-    """The steps of `_solve_to_rtol` for one rod, branch and target."""
+    """The steps of `solve_to_rtol` for one rod, branch and target."""
 
     def __init__(self, params, branch, chi_start, rtol, newton_options):
         self.params, self.branch, self.chi_start = params, branch, chi_start
@@ -375,7 +378,7 @@ class _RtolRun:
         mesh = scaled_for(b.mesh, self.estimate(a, b)[2], self.rtol, b.scheme)[1]
         return NODE_COST[b.scheme] * max(mesh.nodes, b.mesh.nodes)
 
-    def cheapest(self, scheme, climb=True):
+    def cheapest(self, scheme, climb):
         """From `scheme` up the orders (with `climb`; else `scheme`): the
         scheme whose pilots predict the cheapest mesh, and its pilot pair.  A higher order is piloted only
         where it could cost less than half as much (its pilot pair's finer

@@ -25,8 +25,8 @@ from continuation import ContinuationOptions, ContinuationProblem, continuation
 from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
-from .solve import (ConvergenceError, check_rtol, halved_mesh_estimate, relative, same_state,
-                    scaled_for, solve, solve_at)
+from .solve import (CHI_START, ConvergenceError, check_rtol, halved_mesh_estimate, relative,
+                    same_state, scaled_for, scheme_for, solve, solve_at, solve_to_rtol)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -192,7 +192,8 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
     scheme : {"box", "gauss2", "gauss3"}, optional
         Discretization (orders 2, 4, 6); the defaults (gauss3 on 40 nodes)
         give observables and folds to about 1e-8 relative up to chi = 1e4.
-        With `rtol`, the default is the scheme `solve(rtol=...)` picks.
+        With `rtol`, the default is `scheme_for(rtol)`, or the scheme of
+        higher order where its mesh costs less per step (see `_rtol_mesh`).
     error_estimate : bool
         Locate every fold again on the mesh with every interval halved and
         set its `error_estimate` (absolute errors of chi and z_end, see
@@ -245,10 +246,13 @@ def _trace_on(run, mesh, scheme):
 
 
 def _rtol_mesh(params, chi_max, scheme, rtol):
-    """The scheme (`scheme`, or if None solve's choice) and the mesh `solve`
-    picks for rtol at chi_max on the connected branch."""
+    """The scheme and the mesh for rtol at chi_max on the connected branch,
+    as `solve(rtol=...)` picks them, but with no scheme given, the one of
+    `scheme_for` or of higher order whose mesh costs less per step
+    (a trace takes hundreds of steps on it; `solve_to_rtol`)."""
     try:
-        sol = solve(params.replace(chi=chi_max), scheme=scheme, rtol=rtol)
+        sol = solve_to_rtol(params.replace(chi=chi_max), "connected", CHI_START,
+                             scheme or scheme_for(rtol), rtol, {}, climb=scheme is None)
         return sol.scheme, sol.mesh
     except ConvergenceError as e:
         raise ConvergenceError(f"rtol = {rtol:g} chooses the mesh at chi_max = {chi_max:g} on "

@@ -3,7 +3,8 @@ import math
 
 import pytest
 
-from rodmodel import RodParameters
+from relax import Mesh
+from rodmodel import RodParameters, solve
 from rodmodel.model import observables, rod_mesh
 from rodmodel.phase import phase
 from rodmodel.trace import _stable_end, trace
@@ -103,6 +104,37 @@ def test_trace_rtol_refines_a_mesh_that_misses_it(reference, monkeypatch):
     assert len(runs) == 2 and runs[0] == coarse.nodes and runs[1] > 2 * runs[0]
     assert res.notes == [] and res.mesh.nodes == runs[1]
     _assert_within_rtol(res, reference, 1e-8)
+
+
+def test_trace_rtol_climbs_to_the_order_whose_mesh_costs_less_per_step():
+    """scheme_for(1e-6) is gauss2, the cheapest for the benchmark rods, and
+    solve keeps it.  The rotational-drag rod to chi = 1e3 needs 4x fewer
+    gauss3 nodes than gauss2 (128 against 482), so a trace's step costs
+    less on gauss3 despite its dearer node: the trace climbs to it (5.9 s
+    against 7.6 s on gauss2), and its connected end still meets rtol."""
+    from rodmodel.solve import NODE_COST, scheme_for
+    rod = RodParameters(chi=1e3, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
+    res = trace(rod, 1e3, rtol=1e-6)
+    sol = solve(rod, rtol=1e-6)
+    assert scheme_for(1e-6) == sol.scheme == "gauss2" and res.scheme == "gauss3"
+    assert NODE_COST["gauss3"] * res.mesh.nodes < NODE_COST["gauss2"] * sol.mesh.nodes
+    assert not [n for n in res.notes if "rtol" in n]
+    end = res.branches[0]
+    ref = _true_end(sol)
+    for k in ("z_end", "twist_held"):
+        assert abs(end.end_values[k] / ref[k] - 1) < 1e-6, k
+    assert trace(ROD, 1e4, rtol=1e-6).scheme == "gauss2"
+
+
+def _true_end(sol, factor=3):
+    """z_end and twist_held of gauss3 on sol's mesh made `factor` times
+    finer (Newton from sol)."""
+    from rodmodel.model import observables
+    from rodmodel.solve import solve_at
+    m = Mesh(sol.mesh.breaks, [factor * k for k in sol.mesh.intervals])
+    r = solve_at(sol.params, m, sol.mesh.transfer(sol.state, m), "gauss3")
+    assert r.converged
+    return observables(sol.params, m, r.y)
 
 
 def test_cusp_error_estimate_is_second_order_and_consistent():

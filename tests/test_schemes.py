@@ -145,23 +145,6 @@ def test_accuracy_target_is_met_where_the_pilot_is_far_off():
         assert 0.7 < sol.error_estimate[k] / abs(getattr(sol, k)) / e < 1.4
 
 
-def test_accuracy_target_climbs_to_the_order_whose_mesh_costs_less():
-    """scheme_for(1e-6) is gauss2, the cheapest for the benchmark rods
-    (CASE_A stays on it).  The rotational-drag rod at chi = 1e3 needs 4x
-    fewer gauss3 nodes than gauss2 (128 against 482), so a Newton
-    iteration, and a trace's step, costs less on gauss3 despite its
-    dearer node: solve climbs to it, and still meets the target."""
-    from rodmodel.solve import NODE_COST
-    rod = RodParameters(chi=1e3, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
-    sol = solve(rod, rtol=1e-6)
-    assert sol.scheme == "gauss3"
-    two = solve(rod, rtol=1e-6, scheme="gauss2")
-    assert NODE_COST["gauss3"] * sol.mesh.nodes < NODE_COST["gauss2"] * two.mesh.nodes
-    for k, e in _true_relative_errors(sol).items():
-        assert e < 1e-6, (k, e)
-    assert solve(CASE_A, rtol=1e-6).scheme == "gauss2"
-
-
 def test_error_estimate_says_when_the_halved_mesh_follows_the_branch_elsewhere():
     """gauss3 on 36 nodes follows the rotational-drag rod's branch (8 folds)
     to another state at chi = 1e4 than 70 nodes do (z_end 0.230 against
