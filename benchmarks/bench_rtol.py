@@ -15,7 +15,14 @@ chi 1e5, connected) and rtol = 1e-6 and 1e-8:
   cheapest of the three by median wall time.
 
 Goal (issue 5): true error below rtol, and cost at most twice the
-cheapest.  The whole pipeline is timed (continuation from chi = 1e-2 up to
+cheapest.
+
+Then the choice of scheme of `trace(rtol=...)`: a rotational-drag rod
+(alpha 45, l1 0.4, kappa_r 0.1) to chi = 1e3 at rtol 1e-6, where
+scheme_for gives gauss2 but the trace climbs to gauss3 (its predicted mesh
+costs less per step): the trace with no scheme against the same trace
+forced to gauss2 and to gauss3 (median of REPEATS each), with the true
+relative error of its connected end (gauss3 on 400 nodes).  The whole pipeline is timed (continuation from chi = 1e-2 up to
 chi included) because that is what either way costs the user.
 
 Usage: python benchmarks/bench_rtol.py [--quick]
@@ -42,6 +49,7 @@ if str(ROOT) not in sys.path:
 
 from benchmarks._common import load  # noqa: E402
 from rodmodel import RodParameters, solve  # noqa: E402
+from rodmodel.trace import trace  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "results" / "rtol.json"
 OBS = ("z_end", "twist_held")
@@ -94,6 +102,26 @@ def cheapest(params, branch, ref, rtol, repeats, schemes):
     return best, found
 
 
+def trace_climb(repeats, rtol=1e-6):
+    rod = RodParameters(chi=1e3, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
+    ref = solve(rod, nodes=400, scheme="gauss3")
+    out = {}
+    for scheme in (None, "gauss2", "gauss3"):
+        res, t, ts = timed(lambda: trace(rod, 1e3, rtol=rtol, scheme=scheme), repeats)
+        end = res.branches[0]
+        err = max(abs(end.end_values[k] / getattr(ref, k) - 1.0) for k in OBS)
+        out[scheme or "default"] = dict(scheme=res.scheme, nodes=res.mesh.nodes, seconds=t,
+                                        runs=ts, points=len(end.branch.lam), true_error=err,
+                                        load=load())
+        print(f"trace rtol {rtol:.0e}, kappa_r rod, scheme {scheme or 'not given'}: "
+              f"{res.scheme} on {res.mesh.nodes} nodes, {len(end.branch.lam)} points, "
+              f"{t:.2f} s, connected end's true error {err:.1e}", flush=True)
+    d = out["default"]["seconds"]
+    print("trace climb: default / gauss2 " f"{d / out['gauss2']['seconds']:.2f}x, "
+          f"default / gauss3 {d / out['gauss3']['seconds']:.2f}x", flush=True)
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="rtol 1e-8 only, 1 repeat")
@@ -124,9 +152,11 @@ def main():
                   f"({'within' if row['within_2x'] else 'NOT within'} 2x); others: " +
                   ", ".join(f"{s} {v['nodes']} nodes {v['seconds']:.3f} s"
                             for s, v in found.items() if s != best), flush=True)
+    climb = trace_climb(repeats)
     rec = dict(quick=args.quick, date=time.strftime("%Y-%m-%d %H:%M"),
                machine=dict(cpus=os.cpu_count(), python=platform.python_version()),
-               reference="gauss3, 400 nodes", rows=rows, wall_s=time.perf_counter() - t_all)
+               reference="gauss3, 400 nodes", rows=rows, trace_climb=climb,
+               wall_s=time.perf_counter() - t_all)
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(rec, indent=1, default=float))
     print(f"wrote {OUT} ({time.perf_counter() - t_all:.0f} s)")

@@ -24,7 +24,7 @@ from continuation.palc import _fix, correct
 from .model import observables, rod_mesh, rod_system
 from .parameters import CHI, KINK0
 from .solve import check_rtol, relative
-from .trace import (_rtol_mesh, _trace_from_rest, default_options, label_of, run_to_rtol,
+from .trace import (_rtol_solution, _trace_from_rest, default_options, label_of, run_to_rtol,
                     trace)
 
 PARAMETERS = {"alpha": (KINK0 + 1, False), "l1": (KINK0, False), "chi": (CHI, True)}
@@ -280,7 +280,8 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
 
 def _phase_to_rtol(run, scheme, rtol):
     params, chi_max, seed_alpha = run[0], run[3], run[6]
-    scheme, mesh = _rtol_mesh(params.replace(alpha=seed_alpha), chi_max, scheme, rtol)
+    sol = _rtol_solution(params.replace(alpha=seed_alpha), chi_max, scheme, rtol)
+    scheme, mesh = sol.scheme, sol.mesh
 
     def checked(mesh):
         out = _phase_on(run, mesh, scheme)

@@ -25,8 +25,9 @@ from continuation import ContinuationOptions, ContinuationProblem, continuation
 from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
-from .solve import (CHI_START, ConvergenceError, check_rtol, halved_mesh_estimate, relative,
-                    same_state, scaled_for, scheme_for, solve, solve_at, solve_to_rtol)
+from .solve import (CHI_START, ConvergenceError, check_rtol, halved_mesh_estimate, refine,
+                    relative, same_state, scaled_for, scheme_for, solve, solve_at,
+                    solve_to_rtol)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -193,7 +194,7 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
         Discretization (orders 2, 4, 6); the defaults (gauss3 on 40 nodes)
         give observables and folds to about 1e-8 relative up to chi = 1e4.
         With `rtol`, the default is `scheme_for(rtol)`, or the scheme of
-        higher order where its mesh costs less per step (see `_rtol_mesh`).
+        higher order where its mesh costs less per step (see `_rtol_solution`).
     error_estimate : bool
         Locate every fold again on the mesh with every interval halved and
         set its `error_estimate` (absolute errors of chi and z_end, see
@@ -245,15 +246,14 @@ def _trace_on(run, mesh, scheme):
     return out
 
 
-def _rtol_mesh(params, chi_max, scheme, rtol):
-    """The scheme and the mesh for rtol at chi_max on the connected branch,
-    as `solve(rtol=...)` picks them, but with no scheme given, the one of
-    `scheme_for` or of higher order whose mesh costs less per step
-    (a trace takes hundreds of steps on it; `solve_to_rtol`)."""
+def _rtol_solution(params, chi_max, scheme, rtol):
+    """The solution at chi_max on the connected branch whose scheme and mesh
+    serve rtol, as `solve(rtol=...)` picks them, but with no scheme given,
+    the one of `scheme_for` or of higher order whose mesh costs less per
+    step (a trace takes hundreds of steps on it; `solve_to_rtol`)."""
     try:
-        sol = solve_to_rtol(params.replace(chi=chi_max), "connected", CHI_START,
+        return solve_to_rtol(params.replace(chi=chi_max), "connected", CHI_START,
                              scheme or scheme_for(rtol), rtol, {}, climb=scheme is None)
-        return sol.scheme, sol.mesh
     except ConvergenceError as e:
         raise ConvergenceError(f"rtol = {rtol:g} chooses the mesh at chi_max = {chi_max:g} on "
                                f"the connected branch, which was not reached ({e}); give "
@@ -261,14 +261,36 @@ def _rtol_mesh(params, chi_max, scheme, rtol):
 
 
 def _trace_to_rtol(run, scheme, rtol):
-    scheme, mesh = _rtol_mesh(run[0], run[2], scheme, rtol)
+    sol = _rtol_solution(run[0], run[2], scheme, rtol)
 
     def checked(mesh):
-        out = _trace_on(run, mesh, scheme)
+        out = _trace_on(run, mesh, sol.scheme)
+        _check_end(out, sol)
         _estimate_folds(out)
         _estimate_ends(out)
         return out, _worst_relative(out)
-    return run_to_rtol(checked, mesh, rtol, scheme)[0]
+    return run_to_rtol(checked, sol.mesh, rtol, sol.scheme)[0]
+
+
+def _check_end(out, sol):
+    """A note where the connected branch arrives at chi_max on another state
+    than `sol`, whose path solve_to_rtol checked by continuation on two
+    meshes: the trace then did not follow the branch on its mesh, which
+    its own estimates (Newton carries of its states) cannot tell."""
+    conn = out.branches[0].branch
+    if not _reached(conn, math.log(out.chi_max)):
+        return
+    if out.mesh is not sol.mesh:
+        try:
+            sol = refine(sol, out.mesh)
+        except ConvergenceError as e:
+            out.notes.append(f"the connected end at chi_max was not checked: {e}")
+            return
+    if not same_state(conn.last_state, sol.state):
+        out.notes.append(f"the connected branch on {out.mesh.nodes} nodes arrives at chi_max "
+                         f"on another state (z_end {conn.last_state[-1, 2]:.6g}) than the "
+                         f"one its path was checked to reach (z_end {sol.z_end:.6g}): the "
+                         f"trace does not follow the branch there")
 
 
 def run_to_rtol(checked, mesh, rtol, scheme):

@@ -85,8 +85,9 @@ def _forced_pilot(monkeypatch, module, runner, mesh):
     """Make `module` pick `mesh` for rtol; the nodes of every run of its
     `runner` are recorded in the list returned."""
     from rodmodel.solve import scheme_for
-    monkeypatch.setattr(module, "_rtol_mesh", lambda params, chi_max, scheme, rtol:
-                        (scheme or scheme_for(rtol), mesh))
+    monkeypatch.setattr(module, "_rtol_solution", lambda params, chi_max, scheme, rtol:
+                        solve(params.replace(chi=chi_max), mesh=mesh,
+                              scheme=scheme or scheme_for(rtol)))
     runs = []
     real = getattr(module, runner)
     monkeypatch.setattr(module, runner, lambda run, m, scheme: runs.append(m.nodes) or
@@ -104,6 +105,24 @@ def test_trace_rtol_refines_a_mesh_that_misses_it(reference, monkeypatch):
     assert len(runs) == 2 and runs[0] == coarse.nodes and runs[1] > 2 * runs[0]
     assert res.notes == [] and res.mesh.nodes == runs[1]
     _assert_within_rtol(res, reference, 1e-8)
+
+
+def test_trace_rtol_notes_a_connected_end_off_the_checked_state(monkeypatch):
+    # the trace's connected end at chi_max is compared with the state whose
+    # path solve_to_rtol checked by continuation on two meshes; swapped here
+    # for the rod's other state there (the second branch's), as a trace
+    # that followed the branch elsewhere would end, it must be noted (the
+    # unswapped trace has no note: test_trace_rtol_meets_its_target)
+    import rodmodel.trace as T
+    real = T._rtol_solution
+
+    def other(params, chi_max, scheme, rtol):
+        sol = real(params, chi_max, scheme, rtol)
+        return solve(params.replace(chi=chi_max), mesh=sol.mesh, scheme=sol.scheme,
+                     branch="second")
+    monkeypatch.setattr(T, "_rtol_solution", other)
+    res = T.trace(ROD, 1e4, rtol=1e-8)
+    assert [n for n in res.notes if "arrives at chi_max on another state" in n]
 
 
 def test_trace_rtol_climbs_to_the_order_whose_mesh_costs_less_per_step():
