@@ -105,6 +105,8 @@ def cheapest(params, branch, ref, rtol, repeats, schemes):
 def trace_climb(repeats, rtol=1e-6):
     rod = RodParameters(chi=1e3, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
     ref = solve(rod, nodes=400, scheme="gauss3")
+    for scheme in ("gauss2", "gauss3"):  # load the rotational-drag kernels, untimed
+        trace(rod, 10.0, nodes=20, scheme=scheme)
     out = {}
     for scheme in (None, "gauss2", "gauss3"):
         res, t, ts = timed(lambda: trace(rod, 1e3, rtol=rtol, scheme=scheme), repeats)

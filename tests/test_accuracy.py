@@ -129,8 +129,9 @@ def test_trace_rtol_climbs_to_the_order_whose_mesh_costs_less_per_step():
     """scheme_for(1e-6) is gauss2, the cheapest for the benchmark rods, and
     solve keeps it.  The rotational-drag rod to chi = 1e3 needs 4x fewer
     gauss3 nodes than gauss2 (128 against 482), so a trace's step costs
-    less on gauss3 despite its dearer node: the trace climbs to it (5.9 s
-    against 7.6 s on gauss2), and its connected end still meets rtol."""
+    less on gauss3 despite its dearer node: the trace climbs to it (5.1 s
+    against 6.9 s on gauss2, bench_rtol.py), and its connected end still
+    meets rtol."""
     from rodmodel.solve import NODE_COST, scheme_for
     rod = RodParameters(chi=1e3, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
     res = trace(rod, 1e3, rtol=1e-6)
