@@ -228,9 +228,8 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     (the curve's `ends`, one `Estimate` of alpha and z_end each).
 
     With `rtol` (instead of `nodes` or `mesh`) the scheme (unless given)
-    and the mesh are the ones `solve(..., rtol=rtol)` picks at chi_max
-    and `seed_alpha` on the
-    connected branch (as for `trace(rtol=...)`).  The diagram on it is
+    and the mesh are chosen as for `trace(rtol=...)`, at chi_max and
+    `seed_alpha` on the connected branch.  The diagram on it is
     checked as with `error_estimate`: if the relative error estimated for a
     cusp (alpha, chi, z_end), a seed fold (chi, z_end) or an end of the
     bistable range at chi_max (alpha, z_end) is above rtol, the

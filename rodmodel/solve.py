@@ -311,6 +311,7 @@ def solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options, climb
 # us per node and solve): what the steps of a trace on the mesh cost
 NODE_COST = {"box": 0.17, "gauss2": 1.0, "gauss3": 2.2}
 HIGHER = {"box": "gauss2", "gauss2": "gauss3"}
+CLIMB_GAIN = 2.0
 
 
 class _RtolRun:
@@ -380,17 +381,18 @@ class _RtolRun:
 
     def cheapest(self, scheme, climb):
         """From `scheme` up the orders (with `climb`; else `scheme`): the
-        scheme whose pilots predict the cheapest mesh, and its pilot pair.  A higher order is piloted only
-        where it could cost less than half as much (its pilot pair's finer
-        mesh being its cheapest): for the benchmark rods the scheme of
-        `scheme_for` wins or nearly, but a rod with rotational drag needs 4
-        to 5 times fewer gauss3 nodes than gauss2 (alpha 150, kappa_r 1,
-        chi 1e3 at 1e-6: 1440 against 7562, 87 s against 164 s)."""
+        scheme whose pilots predict the cheapest mesh, and its pilot pair.
+        A higher order is piloted only where it could cost CLIMB_GAIN times
+        less (its cheapest mesh being its pilot pair's finer one).  For the
+        benchmark rods `scheme_for`'s scheme is the cheapest, or nearly;
+        rotational drag needs 4 to 5 times fewer gauss3 nodes than gauss2
+        (alpha 90, kappa_r 0.3, to chi 1e3 at 1e-6: the trace on gauss3/250
+        92 s, on gauss2/1076 165 s)."""
         pair = self.pilot(scheme)
         cost = self.cost(*pair)
         while climb and scheme in HIGHER:
             up = HIGHER[scheme]
-            if cost <= 2.0 * NODE_COST[up] * 2 * PILOT_NODES[up]:
+            if cost <= CLIMB_GAIN * NODE_COST[up] * 2 * PILOT_NODES[up]:
                 break
             try:
                 pair_up = self.pilot(up)
