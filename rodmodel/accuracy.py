@@ -118,3 +118,18 @@ def crossing_estimates(params, curve, chi, scheme="box"):
                              dict(alpha=float(fp.value_of(pt.lam)[0]),
                                   z_end=float(pt.Y[-1, 2])), scheme))
     return out
+
+
+def sweep_fold_estimate(params, mesh, chi, fold, scheme="box"):
+    """Error estimate of a fold (alpha and z_end) of a sweep in alpha at
+    fixed `chi` on `mesh` (`fold`: its alpha, z_end, state and null
+    vector), solved again on the halved mesh with chi fixed, as
+    `crossing_estimates` does for a fold curve; raises ConvergenceError
+    when it is not found there."""
+    alpha, z_end, state, null = fold
+    fp, pt = _fold_on_halved(params, mesh, state, null, np.array([alpha, math.log(chi)]), 1,
+                             scheme, f"the fold of the sweep at chi = {chi:.6g}, alpha = "
+                             f"{math.degrees(alpha):.6g} deg")
+    return _estimate(dict(alpha=alpha, z_end=z_end),
+                     dict(alpha=float(fp.value_of(pt.lam)[0]), z_end=float(pt.Y[-1, 2])),
+                     scheme)

@@ -135,6 +135,13 @@ def write_phase(path, result):
             fo.create_dataset("z_end", data=np.array([x[1] for x in sw["folds"]], float))
             fo.create_dataset("det_sign_changed", data=np.array([x[3] for x in sw["folds"]],
                                                                 bool))
+            est = sw.get("fold_estimates")
+            # only where every fold of the sweep has one (a missing one is in notes)
+            if est and all(e is not None for e in est):
+                fo.create_dataset("alpha_deg_error_estimate",
+                                  data=np.degrees([e.error["alpha"] for e in est]))
+                fo.create_dataset("z_end_error_estimate",
+                                  data=np.array([e.error["z_end"] for e in est], float))
 
 
 def read_phase(path):

@@ -187,11 +187,15 @@ def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, sc
 def _sweep_job(args):
     params, mesh, chi, start, amin, amax, scheme = args
     br = alpha_sweep(params, mesh, chi, start, amin, amax, scheme=scheme)
+    # each located fold's state and null vector go back too (a few kB), for
+    # its error estimate on the halved mesh
     return dict(chi=chi, start=start, alpha=np.array(br.value), z_end=br.array("z_end"),
                 twist_held=br.array("twist_held"), stop_reason=br.stop_reason,
                 start_label=br.start_label,
                 folds=[(f.value, f.values["z_end"], f.values["twist_held"], f.det_sign_changed)
-                       for f in br.folds])
+                       for f in br.folds],
+                fold_states=[(f.value, f.values["z_end"], f.state, f.tangent[0])
+                             if f.located else None for f in br.folds])
 
 
 @dataclass
@@ -225,14 +229,17 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     the seed trace that starts each fold curve (the curve's
     `seed_estimate`: absolute errors of its chi and z_end), and every point
     where a fold curve meets chi_max, the ends of the bistable range there
-    (the curve's `ends`, one `Estimate` of alpha and z_end each).
+    (the curve's `ends`, one `Estimate` of alpha and z_end each), and every
+    fold of every sweep (the sweep's ``fold_estimates``, one `Estimate` of
+    alpha and z_end per fold, None for one not located or not found).
 
     With `rtol` (instead of `nodes` or `mesh`) the scheme (unless given)
     and the mesh are chosen as for `trace(rtol=...)`, at chi_max and
     `seed_alpha` on the connected branch.  The diagram on it is
     checked as with `error_estimate`: if the relative error estimated for a
-    cusp (alpha, chi, z_end), a seed fold (chi, z_end) or an end of the
-    bistable range at chi_max (alpha, z_end) is above rtol, the
+    cusp (alpha, chi, z_end), a seed fold (chi, z_end), an end of the
+    bistable range at chi_max or a fold of a sweep (alpha, z_end) is above
+    rtol, the
     mesh is refined by the factor the scheme's order predicts and the
     diagram made once more; an estimate still above rtol is reported in
     `notes`.
@@ -310,12 +317,19 @@ def _worst_relative(out):
         for e in cv.ends:
             seen += [(relative(e.error[k], e.coarse[k]),
                       f"{k} where {cv.name} meets chi_max") for k in ("alpha", "z_end")]
+    for sw in out.sweeps:
+        for e in sw.get("fold_estimates") or ():
+            if e is not None:
+                seen += [(relative(e.error[k], e.coarse[k]),
+                          f"{k} at a fold of the sweep at chi = {sw['chi']:g}")
+                         for k in ("alpha", "z_end")]
     return max(seen, key=lambda x: x[0]) if seen else (0.0, None)
 
 
 def _estimate(out):
-    """Cusp and seed-fold error estimates of `out`, from the halved mesh."""
-    from .accuracy import crossing_estimates, cusp_estimate, fold_estimate
+    """Error estimates of the cusp, the seed folds, the ends at chi_max and
+    the sweeps' folds of `out`, from the halved mesh."""
+    from .accuracy import crossing_estimates, cusp_estimate, fold_estimate, sweep_fold_estimate
     from .solve import ConvergenceError
     out.cusp_estimates = []
     for cv in out.fold_curves:
@@ -334,6 +348,16 @@ def _estimate(out):
             cv.ends = crossing_estimates(out.params, cv, out.chi_max, out.scheme)
         except ConvergenceError as e:
             out.notes.append(f"no error estimate for the ends of {cv.name} at chi_max: {e}")
+    for sw in out.sweeps:
+        sw["fold_estimates"] = []
+        for f in sw["fold_states"]:
+            try:
+                est = None if f is None else sweep_fold_estimate(out.params, out.mesh, sw["chi"],
+                                                                 f, out.scheme)
+            except ConvergenceError as e:
+                est = None
+                out.notes.append(f"no error estimate: {e}")
+            sw["fold_estimates"].append(est)
 
 
 def _phase_on(run, mesh, scheme):

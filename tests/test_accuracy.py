@@ -1,6 +1,7 @@
 """Error estimates of folds and cusps: they predict the true error."""
 import math
 
+import numpy as np
 import pytest
 
 from relax import Mesh
@@ -173,7 +174,7 @@ def test_cusp_error_estimate_is_second_order_and_consistent():
         assert 0.9 < e1.error[k] / true < 1.1
 
 
-def test_gauss3_phase_cusp_is_sixth_order_and_its_sweeps_agree():
+def test_gauss3_phase_cusp_is_sixth_order_and_its_sweeps_agree(tmp_path):
     """The default phase scheme: the cusp on 22 and 42 nodes, each located
     again on the halved mesh; the estimates fall by 2^6 (within 0.2 in the
     order), the 22-node estimate is its error against the 82-node cusp, and
@@ -201,6 +202,23 @@ def test_gauss3_phase_cusp_is_sixth_order_and_its_sweeps_agree():
         assert len(sw["folds"]) == len(crossings) == 2
         for f in sw["folds"]:
             assert min(abs(f[0] / c - 1) for c in crossings) < tol
+    # each sweep fold's estimate is its error against the same fold on 82
+    # nodes (r2's, located again on its halved mesh), and r2's sweep, made
+    # by continuation in alpha, has r1's folds' halved-mesh values
+    (s1,), (s2,) = r1.sweeps, r2.sweeps
+    for f1, f2, e1, e2 in zip(s1["folds"], s2["folds"], s1["fold_estimates"],
+                              s2["fold_estimates"]):
+        for k, i in (("alpha", 0), ("z_end", 1)):
+            assert abs(e1.fine[k] - f2[i]) < 1e-9 * abs(f2[i])
+            true = abs(f1[i] - e2.fine[k])
+            assert 0.9 < e1.error[k] / true < 1.1, (k, e1.error[k], true)
+    import h5py
+    from rodmodel.io import write_phase
+    write_phase(tmp_path / "p.h5", r1)
+    with h5py.File(tmp_path / "p.h5") as f:
+        fo = f["alpha_sweeps/1500/from_extended/folds"]
+        assert np.allclose(fo["alpha_deg_error_estimate"][()],
+                           np.degrees([e.error["alpha"] for e in s1["fold_estimates"]]))
 
 
 # the phase diagrams checked for rtol stop at chi = 2000: the cusp (963) and
