@@ -137,7 +137,7 @@ def write_phase(path, result):
                                                                 bool))
             est = sw.get("fold_estimates")
             # only where every fold of the sweep has one (a missing one is in notes)
-            if est and all(e is not None for e in est):
+            if est is not None and all(e is not None for e in est):
                 fo.create_dataset("alpha_deg_error_estimate",
                                   data=np.degrees([e.error["alpha"] for e in est]))
                 fo.create_dataset("z_end_error_estimate",
