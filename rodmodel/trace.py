@@ -199,6 +199,9 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
         Locate every fold again on the mesh with every interval halved and
         set its `error_estimate` (absolute errors of chi and z_end, see
         `rodmodel.accuracy`); a fold not found there gets a note instead.
+        Where the connected branch folds, it is also traced on that mesh,
+        and a note says so if it folds another number of times or ends on
+        another state there (the estimates cannot see that; `_check_path`).
     rtol : float, optional
         Accuracy target instead of a mesh (`nodes` is then ignored).  The
         mesh is the one `solve(..., rtol=rtol)` picks at chi_max on the
@@ -234,6 +237,7 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
     out = _trace_on(run, mesh, scheme or DEFAULT_TRACE_SCHEME)
     if error_estimate:
         _estimate_folds(out)
+        _check_path(out)
     return out
 
 
@@ -270,6 +274,39 @@ def _trace_to_rtol(run, scheme, rtol):
         _estimate_ends(out)
         return out, _worst_relative(out)
     return run_to_rtol(checked, sol.mesh, rtol, sol.scheme)[0]
+
+
+def _check_path(out):
+    """Where the connected branch turned, a note if the mesh with every
+    interval halved follows it otherwise: the fold estimates are Newton
+    carries of this trace's folds to that mesh, blind to fold pairs the
+    coarser mesh adds or misses on the way and to another state at chi_max
+    (rotational drag: alpha 45, l1 0.4, kappa_r 0.1 on 36 gauss3 nodes
+    folds 10 times to z_end 0.230 at chi = 1e4, on 69 nodes 8 times to
+    0.256).  So the connected branch is traced there too, and its number of
+    folds and its end (against this end carried there by Newton) compared."""
+    conn = out.branches[0].branch
+    if not conn.folds:
+        return
+    fine = out.mesh.refined(2)
+    br = connected_branch(out.params, fine, out.chi_min, out.chi_max, out.options,
+                          scheme=out.scheme)
+    end = math.log(out.chi_max)
+    why = []
+    if len(br.folds) != len(conn.folds):
+        why.append(f"folds {len(br.folds)} times, not {len(conn.folds)}")
+    if _reached(br, end) and _reached(conn, end):
+        r = solve_at(out.params.replace(chi=out.chi_max), fine,
+                     out.mesh.transfer(conn.last_state, fine), out.scheme)
+        if not (r.converged and same_state(r.y, br.last_state)):
+            why.append(f"arrives at chi_max at z_end {br.last_state[-1, 2]:.6g}, not "
+                       f"{conn.last_state[-1, 2]:.6g}")
+    elif _reached(conn, end):
+        why.append(f"stops before chi_max ({br.stop_reason})")
+    if why:
+        out.notes.append(f"on the halved mesh ({fine.nodes} nodes) the connected branch "
+                         f"{' and '.join(why)}: this mesh does not follow the branch, and the "
+                         f"error estimates do not cover that (more nodes, or --rtol)")
 
 
 def _check_end(out, sol):

@@ -73,6 +73,28 @@ def _assert_within_rtol(res, reference, rtol):
             assert abs(f.values["z_end"] - fr.values["z_end"]) < rtol * abs(fr.values["z_end"])
 
 
+KAPPA_R_ROD = RodParameters(chi=1e4, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
+FOLLOWS_OTHERWISE = "this mesh does not follow the branch"
+
+
+def test_trace_error_estimate_notes_a_mesh_that_follows_the_branch_otherwise():
+    # 36 gauss3 nodes fold 10 times on the way to chi = 1e4 and arrive at
+    # z_end 0.2304; the halved mesh folds 8 times and arrives at 0.2562 (the
+    # connected state, see test_schemes.py).  The fold estimates, Newton
+    # carries of the 36-node folds, cannot tell; the path check must
+    res = trace(KAPPA_R_ROD, 1e4, nodes=34, scheme="gauss3", error_estimate=True)
+    (note,) = [n for n in res.notes if FOLLOWS_OTHERWISE in n]
+    assert "folds 8 times, not 10" in note and "not 0.230391" in note
+
+
+def test_trace_error_estimate_path_check_is_quiet_where_the_mesh_follows():
+    # to chi = 2000 the same rod folds 4 times on 40 nodes, and so does the
+    # halved mesh, to the same state
+    res = trace(KAPPA_R_ROD, 2000.0, nodes=40, scheme="gauss3", error_estimate=True)
+    assert len(res.branches[0].branch.folds) == 4
+    assert not [n for n in res.notes if FOLLOWS_OTHERWISE in n]
+
+
 def test_trace_rtol_meets_its_target(reference):
     res = trace(ROD, 1e4, rtol=1e-8)
     assert res.rtol == 1e-8 and res.scheme == "gauss3" and res.notes == []
