@@ -25,9 +25,8 @@ from continuation import ContinuationOptions, ContinuationProblem, continuation
 from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
-from .solve import (CHI_START, ConvergenceError, check_rtol, halved_mesh_estimate, refine,
-                    relative, same_state, scaled_for, scheme_for, solve, solve_at,
-                    solve_to_rtol)
+from .solve import (CHI_START, ConvergenceError, check_rtol, halved_mesh_estimate, relative,
+                    same_state, scaled_for, scheme_for, solve, solve_at, solve_to_rtol)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -296,9 +295,7 @@ def _check_path(out):
     if len(br.folds) != len(conn.folds):
         why.append(f"folds {len(br.folds)} times, not {len(conn.folds)}")
     if _reached(br, end) and _reached(conn, end):
-        r = solve_at(out.params.replace(chi=out.chi_max), fine,
-                     out.mesh.transfer(conn.last_state, fine), out.scheme)
-        if not (r.converged and same_state(r.y, br.last_state)):
+        if not _same_end(out, conn.last_state, out.mesh, br.last_state, fine):
             why.append(f"arrives at chi_max at z_end {br.last_state[-1, 2]:.6g}, not "
                        f"{conn.last_state[-1, 2]:.6g}")
     elif _reached(conn, end):
@@ -309,6 +306,15 @@ def _check_path(out):
                          f"error estimates do not cover that (more nodes, or --rtol)")
 
 
+def _same_end(out, Y, mesh, ref, ref_mesh):
+    """Whether the state Y on `mesh` at chi_max is the state `ref` on
+    `ref_mesh`: Y carried there by Newton is `ref` (None where Newton
+    fails)."""
+    r = solve_at(out.params.replace(chi=out.chi_max), ref_mesh, mesh.transfer(Y, ref_mesh),
+                 out.scheme)
+    return same_state(r.y, ref) if r.converged else None
+
+
 def _check_end(out, sol):
     """A note where the connected branch arrives at chi_max on another state
     than `sol`, whose path solve_to_rtol checked by continuation on two
@@ -317,13 +323,11 @@ def _check_end(out, sol):
     conn = out.branches[0].branch
     if not _reached(conn, math.log(out.chi_max)):
         return
-    if out.mesh is not sol.mesh:
-        try:
-            sol = refine(sol, out.mesh)
-        except ConvergenceError as e:
-            out.notes.append(f"the connected end at chi_max was not checked: {e}")
-            return
-    if not same_state(conn.last_state, sol.state):
+    same = _same_end(out, sol.state, sol.mesh, conn.last_state, out.mesh)
+    if same is None:
+        out.notes.append("the connected end at chi_max was not checked: Newton could not "
+                         f"carry the checked state to {out.mesh.nodes} nodes")
+    elif not same:
         out.notes.append(f"the connected branch on {out.mesh.nodes} nodes arrives at chi_max "
                          f"on another state (z_end {conn.last_state[-1, 2]:.6g}) than the "
                          f"one its path was checked to reach (z_end {sol.z_end:.6g}): the "
