@@ -109,27 +109,21 @@ def crossing_estimates(params, curve, chi, scheme="box"):
     there."""
     mesh = curve.problem.system.mesh
     n = curve.problem.n
-    out = []
-    for a, c, z, Z in crossings(curve, 1, chi):
-        fp, pt = _fold_on_halved(params, mesh, Z[:, :n], Z[:, n:], np.array([a, math.log(chi)]),
-                                 1, scheme, f"the fold at alpha = {math.degrees(a):.6g} deg, "
-                                 f"chi = {chi:.6g}")
-        out.append(_estimate(dict(alpha=a, z_end=z),
-                             dict(alpha=float(fp.value_of(pt.lam)[0]),
-                                  z_end=float(pt.Y[-1, 2])), scheme))
-    return out
+    return [chi_fold_estimate(params, mesh, chi, (a, z, Z[:, :n], Z[:, n:]), scheme,
+                              f"the fold at alpha = {math.degrees(a):.6g} deg, chi = {chi:.6g}")
+            for a, c, z, Z in crossings(curve, 1, chi)]
 
 
-def sweep_fold_estimate(params, mesh, chi, fold, scheme="box"):
-    """Error estimate of a fold (alpha and z_end) of a sweep in alpha at
-    fixed `chi` on `mesh` (`fold`: its alpha, z_end, state and null
-    vector), solved again on the halved mesh with chi fixed, as
-    `crossing_estimates` does for a fold curve; raises ConvergenceError
-    when it is not found there."""
+def chi_fold_estimate(params, mesh, chi, fold, scheme="box", what=None):
+    """Error estimate of a fold in alpha at fixed `chi` on `mesh` (alpha and
+    z_end; `fold`: its alpha, z_end, state and null vector), solved again
+    on the halved mesh with chi fixed; raises ConvergenceError naming
+    `what` when it is not found there."""
     alpha, z_end, state, null = fold
+    what = what or (f"the fold of the sweep at chi = {chi:.6g}, alpha = "
+                    f"{math.degrees(alpha):.6g} deg")
     fp, pt = _fold_on_halved(params, mesh, state, null, np.array([alpha, math.log(chi)]), 1,
-                             scheme, f"the fold of the sweep at chi = {chi:.6g}, alpha = "
-                             f"{math.degrees(alpha):.6g} deg")
+                             scheme, what)
     return _estimate(dict(alpha=alpha, z_end=z_end),
                      dict(alpha=float(fp.value_of(pt.lam)[0]), z_end=float(pt.Y[-1, 2])),
                      scheme)

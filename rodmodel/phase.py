@@ -329,7 +329,7 @@ def _worst_relative(out):
 def _estimate(out):
     """Error estimates of the cusp, the seed folds, the ends at chi_max and
     the sweeps' folds of `out`, from the halved mesh."""
-    from .accuracy import crossing_estimates, cusp_estimate, fold_estimate, sweep_fold_estimate
+    from .accuracy import chi_fold_estimate, crossing_estimates, cusp_estimate, fold_estimate
     from .solve import ConvergenceError
     out.cusp_estimates = []
     for cv in out.fold_curves:
@@ -352,8 +352,8 @@ def _estimate(out):
         sw["fold_estimates"] = []
         for f in sw["fold_states"]:
             try:
-                est = None if f is None else sweep_fold_estimate(out.params, out.mesh, sw["chi"],
-                                                                 f, out.scheme)
+                est = None if f is None else chi_fold_estimate(out.params, out.mesh, sw["chi"],
+                                                               f, out.scheme)
             except ConvergenceError as e:
                 est = None
                 out.notes.append(f"no error estimate: {e}")
