@@ -293,11 +293,11 @@ def _check_path(out):
     end = math.log(out.chi_max)
     why = []
     if len(br.folds) != len(conn.folds):
-        why.append(f"folds {len(br.folds)} times, not {len(conn.folds)}")
+        why.append(f"folds {len(br.folds)} times (not {len(conn.folds)})")
     if _reached(br, end) and _reached(conn, end):
         if not _same_end(out, conn.last_state, out.mesh, br.last_state, fine):
-            why.append(f"arrives at chi_max at z_end {br.last_state[-1, 2]:.6g}, not "
-                       f"{conn.last_state[-1, 2]:.6g}")
+            why.append(f"arrives at chi_max at z_end {br.last_state[-1, 2]:.6g} (not "
+                       f"{conn.last_state[-1, 2]:.6g})")
     elif _reached(conn, end):
         why.append(f"stops before chi_max ({br.stop_reason})")
     if why:

@@ -84,7 +84,7 @@ def test_trace_error_estimate_notes_a_mesh_that_follows_the_branch_otherwise():
     # carries of the 36-node folds, cannot tell; the path check must
     res = trace(KAPPA_R_ROD, 1e4, nodes=34, scheme="gauss3", error_estimate=True)
     (note,) = [n for n in res.notes if FOLLOWS_OTHERWISE in n]
-    assert "folds 8 times, not 10" in note and "not 0.230391" in note
+    assert "folds 8 times (not 10)" in note and "z_end 0.256242 (not 0.230391)" in note
 
 
 def test_trace_error_estimate_path_check_is_quiet_where_the_mesh_follows():
