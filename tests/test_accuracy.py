@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from relax import Mesh
+from conftest import finer_gauss3
 from rodmodel import RodParameters, solve
 from rodmodel.model import observables, rod_mesh
 from rodmodel.phase import phase
@@ -163,21 +163,10 @@ def test_trace_rtol_climbs_to_the_order_whose_mesh_costs_less_per_step():
     assert NODE_COST["gauss3"] * res.mesh.nodes < NODE_COST["gauss2"] * sol.mesh.nodes
     assert not [n for n in res.notes if "rtol" in n]
     end = res.branches[0]
-    ref = _true_end(sol)
+    ref = finer_gauss3(sol)
     for k in ("z_end", "twist_held"):
         assert abs(end.end_values[k] / ref[k] - 1) < 1e-6, k
     assert trace(ROD, 1e4, rtol=1e-6).scheme == "gauss2"
-
-
-def _true_end(sol, factor=3):
-    """z_end and twist_held of gauss3 on sol's mesh made `factor` times
-    finer (Newton from sol)."""
-    from rodmodel.model import observables
-    from rodmodel.solve import solve_at
-    m = Mesh(sol.mesh.breaks, [factor * k for k in sol.mesh.intervals])
-    r = solve_at(sol.params, m, sol.mesh.transfer(sol.state, m), "gauss3")
-    assert r.converged
-    return observables(sol.params, m, r.y)
 
 
 def test_cusp_error_estimate_is_second_order_and_consistent():

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import finer_gauss3
 from relax.gauss import tableau
 from relax import newton
 from rodmodel import RodParameters, rod_mesh, rod_system, solve
@@ -115,13 +116,7 @@ def test_accuracy_target_is_met(rtol):
 def _true_relative_errors(sol, factor=3):
     """Against gauss3 on the solution's mesh made `factor` times finer
     (Newton from it)."""
-    from relax import Mesh
-    from rodmodel.model import observables
-    from rodmodel.solve import solve_at
-    m = Mesh(sol.mesh.breaks, [factor * k for k in sol.mesh.intervals])
-    r = solve_at(sol.params, m, sol.mesh.transfer(sol.state, m), "gauss3")
-    assert r.converged
-    ref = observables(sol.params, m, r.y)
+    ref = finer_gauss3(sol, factor)
     return {k: abs(getattr(sol, k) - ref[k]) / abs(ref[k]) for k in ("z_end", "twist_held")}
 
 
