@@ -194,8 +194,8 @@ def _sweep_job(args):
                 start_label=br.start_label,
                 folds=[(f.value, f.values["z_end"], f.values["twist_held"], f.det_sign_changed)
                        for f in br.folds],
-                fold_states=[(f.value, f.values["z_end"], f.state, f.tangent[0])
-                             if f.located else None for f in br.folds])
+                fold_states=[(f.state, f.tangent[0]) if f.located else None
+                             for f in br.folds])
 
 
 @dataclass
@@ -350,10 +350,10 @@ def _estimate(out):
             out.notes.append(f"no error estimate for the ends of {cv.name} at chi_max: {e}")
     for sw in out.sweeps:
         sw["fold_estimates"] = []
-        for f in sw["fold_states"]:
+        for (alpha, z_end, *_), f in zip(sw["folds"], sw["fold_states"]):
             try:
-                est = None if f is None else chi_fold_estimate(out.params, out.mesh, sw["chi"],
-                                                               f, out.scheme)
+                est = None if f is None else chi_fold_estimate(
+                    out.params, out.mesh, sw["chi"], (alpha, z_end, *f), out.scheme)
             except ConvergenceError as e:
                 est = None
                 out.notes.append(f"no error estimate: {e}")
@@ -388,8 +388,8 @@ def _phase_on(run, mesh, scheme):
             curves[-1].seed = f
         if not folds:
             notes.append(f"no fold at alpha = {math.degrees(seed_alpha):g} deg up to "
-                         f"chi = {chi_max:g}: no fold curve (the sweeps show any bistability at other "
-                         f"angles; another seed angle may start a curve there)")
+                         f"chi = {chi_max:g}: no fold curve (the sweeps show any bistability "
+                         f"at other angles; another seed angle may start a curve there)")
         sweeps_out = ([fu.result() for fu in futures] if pool
                       else [_sweep_job(a) for a in jobs_args])
         more = [(params, mesh, s["chi"], "folded", alpha_min, alpha_max, scheme)
