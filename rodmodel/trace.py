@@ -139,8 +139,9 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None, sch
     ``search alpha``).  Returns ``(state, None)`` or ``(None, reason)``.
     """
     # only the end state of the search is kept, so it need not resolve the
-    # parameter finely
-    opts = replace(opts or default_options(), dlam_max=float("inf"))
+    # parameter finely nor locate its folds (a rod with rotational drag can
+    # fold tens of times on the way: 20 folds at 30 deg, kappa_r 0.3)
+    opts = replace(opts or default_options(), dlam_max=float("inf"), locate_folds=False)
     hook = hook or (lambda phase: None)
     alpha_far = ALPHA_FOLDS if want == "folded" else ALPHA_EXTENDS
     far = params.replace(alpha=alpha_far)
@@ -240,12 +241,15 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
     return out
 
 
-def _trace_on(run, mesh, scheme):
+def _trace_on(run, mesh, scheme, before=None):
+    """The trace on `mesh`; `before`, a trace of the same rod on a coarser
+    mesh, lends its second branch's start (see `_second_start`)."""
     params, chi_min, chi_max, opts, profile_stride, progress = run
     observe = _observer(params, mesh)
     out = TraceResult(params, mesh, chi_min, chi_max, opts, scheme=scheme)
     hook = (lambda phase: (lambda v: progress(phase, v))) if progress else (lambda phase: None)
-    _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride, hook, scheme)
+    _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride, hook, scheme,
+              before)
     return out
 
 
@@ -265,9 +269,11 @@ def _rtol_solution(params, chi_max, scheme, rtol):
 
 def _trace_to_rtol(run, scheme, rtol):
     sol = _rtol_solution(run[0], run[2], scheme, rtol)
+    done = []
 
     def checked(mesh):
-        out = _trace_on(run, mesh, sol.scheme)
+        out = _trace_on(run, mesh, sol.scheme, done[-1] if done else None)
+        done.append(out)
         _check_end(out, sol)
         _estimate_folds(out)
         _estimate_ends(out)
@@ -415,7 +421,25 @@ def _estimate_folds(out):
                                  f"{f.value:.6g}: {e}")
 
 
-def _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride, hook, scheme):
+def _second_start(before, params, mesh, chi_max, scheme, conn_end):
+    """The start of `before`'s second branch carried to `mesh` by Newton,
+    or None.  A trace refined for rtol starts its second branch there
+    rather than search for it again (for a rod with rotational drag that
+    search is most of a trace: kappa_r 0.3 at 90 deg, 61 of 81 s).  The
+    coarser trace's errors were near rtol, distinct states are O(1) apart,
+    so Newton lands on the same state; where it fails, or lands on the
+    connected end, the caller searches."""
+    if before is None or len(before.branches) < 2:
+        return None
+    Y = before.branches[1].branch.states[0]
+    r = solve_at(params.replace(chi=chi_max), mesh, before.mesh.transfer(Y, mesh), scheme)
+    if not r.converged or same_state(r.y, conn_end):
+        return None
+    return r.y
+
+
+def _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride, hook, scheme,
+              before=None):
     conn = connected_branch(params, mesh, chi_min, chi_max, opts, observe, profile_stride,
                             hook("connected"), scheme)
     conn_label = label_of(conn.array("z_end")[-1], params)
@@ -424,7 +448,9 @@ def _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride
         out.notes.append(f"connected branch stopped before chi_max: {conn.stop_reason}")
         return out
     want = "extended" if conn_label == "folded" else "folded"
-    state, why = other_state(params, mesh, chi_max, want, chi_min, opts, hook, scheme)
+    state = _second_start(before, params, mesh, chi_max, scheme, conn.last_state)
+    if state is None:
+        state, why = other_state(params, mesh, chi_max, want, chi_min, opts, hook, scheme)
     if state is None:
         out.notes.append(f"no second branch: {why}")
         return out

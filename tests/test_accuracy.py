@@ -113,19 +113,26 @@ def _forced_pilot(monkeypatch, module, runner, mesh):
                               scheme=scheme or scheme_for(rtol)))
     runs = []
     real = getattr(module, runner)
-    monkeypatch.setattr(module, runner, lambda run, m, scheme: runs.append(m.nodes) or
-                        real(run, m, scheme))
+    monkeypatch.setattr(module, runner, lambda run, m, scheme, *more: runs.append(m.nodes) or
+                        real(run, m, scheme, *more))
     return runs
 
 
 def test_trace_rtol_refines_a_mesh_that_misses_it(reference, monkeypatch):
     # a pilot that picks too coarse a mesh (gauss3 on 20 nodes: 1e-6) must
     # be caught by the check of the trace and refined once
+    # The refined run starts its second branch from the coarse run's,
+    # carried there by Newton, instead of searching for it again
     import rodmodel.trace as T
     coarse = rod_mesh(ROD, 20)
     runs = _forced_pilot(monkeypatch, T, "_trace_on", coarse)
+    searches = []
+    real_search = T.other_state
+    monkeypatch.setattr(T, "other_state", lambda params, mesh, *more: searches.append(
+        mesh.nodes) or real_search(params, mesh, *more))
     res = T.trace(ROD, 1e4, rtol=1e-8)
     assert len(runs) == 2 and runs[0] == coarse.nodes and runs[1] > 2 * runs[0]
+    assert searches == [coarse.nodes]
     assert res.notes == [] and res.mesh.nodes == runs[1]
     _assert_within_rtol(res, reference, 1e-8)
 
