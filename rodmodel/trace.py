@@ -53,7 +53,8 @@ class RodBranch:
         ``connected`` or ``second``.
     label : str
         ``extended`` or ``folded``: the end state at chi_max where the branch
-        was entered (its stable end).
+        was entered (its stable end); of two branches, the one whose end
+        there has the larger z_end is ``extended``.
     contains_rest : bool
     branch : continuation.Branch
         Points (chi in `value`), observables, folds, stop reason.
@@ -470,6 +471,11 @@ def _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride
         out.notes.append("the other state at chi_max lies on the connected branch (traced "
                          "through its folds); not stored twice")
         return out
-    out.branches.append(RodBranch("second", label_of(second.array("z_end")[0], params),
-                                  False, second))
+    # two states at chi_max: the less extended is the folded one.  The
+    # absolute test of label_of (z_end nearer 1 or 2 l1 - 1) can give both
+    # one label (kappa_r 0.3 at 90 deg: 0.297 and 0.663, both "folded")
+    extended = second.array("z_end")[0] > conn.array("z_end")[-1]
+    out.branches[0].label = "folded" if extended else "extended"
+    out.branches.append(RodBranch("second", "extended" if extended else "folded", False,
+                                  second))
     return out

@@ -7,7 +7,7 @@ import pytest
 from continuation import ContinuationProblem, continuation
 from relax import newton
 from rodmodel import RodParameters, rod_mesh, rod_system
-from rodmodel.trace import _observer, connected_branch, default_options, trace
+from rodmodel.trace import _observer, connected_branch, default_options, label_of, trace
 
 SYMMETRIC = RodParameters(chi=0.0, alpha=math.pi / 2, G=0.0)
 PAPER = RodParameters(chi=0.0, alpha=math.radians(87), G=6.79)
@@ -265,3 +265,16 @@ def test_a_closed_curve_stops_where_it_closes():
     assert sorted(round(f.value, 9) for f in br.folds) == [-1.0, 1.0]
     for Y, lam in zip(br.states, [br.lam[i] for i in br.state_index]):
         assert abs(Y[0, 0] ** 2 + lam ** 2 - 1) < 1e-12
+
+
+def test_two_states_at_chi_max_get_two_labels_by_which_is_more_extended():
+    # with rotational drag both states at chi_max are nearer the folded
+    # z_end (2 l1 - 1) than 1 by label_of's absolute test; the branches
+    # are told apart by which end is the more extended
+    rod = RodParameters(chi=1.0, alpha=math.pi / 2, l1=2 / 3, kappa_r=0.3)
+    r = trace(rod, 1e3, nodes=47, scheme="gauss3")
+    conn, second = r.branches
+    z_conn, z_second = conn.branch.array("z_end")[-1], second.branch.array("z_end")[0]
+    assert label_of(z_conn, rod) == label_of(z_second, rod) == "folded"
+    assert z_second > z_conn
+    assert (conn.label, second.label) == ("folded", "extended")
