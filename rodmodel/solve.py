@@ -442,8 +442,12 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
         if guess is None:
             guess = rest_state(params, mesh)
     else:
-        from .trace import connected_branch, label_of, other_state
-        br = connected_branch(params, mesh, min(chi_start, chi), chi, scheme=scheme)
+        from .trace import connected_branch, default_options, label_of, other_state
+        # the path's folds are only counted (a pilot whose path turns is
+        # checked), not located: 10 of them on the way to chi = 1e4 at
+        # alpha 45, l1 0.4, kappa_r 0.1
+        br = connected_branch(params, mesh, min(chi_start, chi), chi,
+                              default_options(locate_folds=False), scheme=scheme)
         if abs(br.last_lam - math.log(chi)) > 1e-12 * max(1.0, abs(math.log(chi))):
             raise ConvergenceError(f"could not reach chi = {chi:g} on the connected branch: "
                                    f"{br.stop_reason}", None, br.value[-1] if br.value else None)
