@@ -317,9 +317,14 @@ def _same_end(out, Y, mesh, ref, ref_mesh):
     """Whether the state Y on `mesh` at chi_max is the state `ref` on
     `ref_mesh`: Y carried there by Newton is `ref` (None where Newton
     fails)."""
-    r = solve_at(out.params.replace(chi=out.chi_max), ref_mesh, mesh.transfer(Y, ref_mesh),
-                 out.scheme)
-    return same_state(r.y, ref) if r.converged else None
+    Y = _carried(out.params, out.chi_max, Y, mesh, ref_mesh, out.scheme)
+    return None if Y is None else same_state(Y, ref)
+
+
+def _carried(params, chi, Y, mesh, to, scheme):
+    """The state Y on `mesh` at chi carried to the mesh `to` by Newton, or None."""
+    r = solve_at(params.replace(chi=chi), to, mesh.transfer(Y, to), scheme)
+    return r.y if r.converged else None
 
 
 def _check_end(out, sol):
@@ -432,11 +437,9 @@ def _second_start(before, params, mesh, chi_max, scheme, conn_end):
     connected end, the caller searches."""
     if before is None or len(before.branches) < 2:
         return None
-    Y = before.branches[1].branch.states[0]
-    r = solve_at(params.replace(chi=chi_max), mesh, before.mesh.transfer(Y, mesh), scheme)
-    if not r.converged or same_state(r.y, conn_end):
-        return None
-    return r.y
+    Y = _carried(params, chi_max, before.branches[1].branch.states[0], before.mesh, mesh,
+                 scheme)
+    return None if Y is None or same_state(Y, conn_end) else Y
 
 
 def _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride, hook, scheme,
