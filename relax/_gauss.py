@@ -122,14 +122,18 @@ def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv):
                 for q in range(n):
                     X[i * n + r, q] = 1.0 if r == q else 0.0
         _lu_solve_many(W, piv[j], X)
+        # S_j -= h sum_i b_i J_i X_i, along rows of X (contiguous) and past
+        # the zeros of J (the rod's has 52 nonzeros of 225)
         for r in range(n):
-            for q in range(n):
-                acc = 0.0
-                for i in range(s):
-                    bi = b[i]
-                    for t in range(n):
-                        acc += bi * J[j, i, r, t] * X[i * n + t, q]
-                S[j, r, q] -= hj * acc
+            for i in range(s):
+                c = -hj * b[i]
+                for t in range(n):
+                    jv = J[j, i, r, t]
+                    if jv != 0.0:
+                        jv *= c
+                        row = i * n + t
+                        for q in range(n):
+                            S[j, r, q] += jv * X[row, q]
     return True
 
 
