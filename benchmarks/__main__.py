@@ -14,9 +14,9 @@ they take about 27 minutes (linear_solve 130, terms 14, trace 75, phase
 185, work_precision 150, trace_accuracy 112, scaling 257, rtol 368,
 grading 9 s; load about 1), so by default every script runs with --quick
 except bench_terms and bench_grading, whose full runs cost about as much as
-their quick ones (MODES below): 379 s measured for all nine (2026-12-12
-at 5701ac4, load about 1.1; linear_solve 27, terms 9, trace 26, phase 109,
-work_precision 45, trace_accuracy 50, scaling 89, rtol 19, grading 6 s).  --full runs them
+their quick ones (MODES below): 384 s measured for all nine (2026-12-12
+at e663a80, load about 1.1; linear_solve 13, terms 9, trace 29, phase 116,
+work_precision 47, trace_accuracy 51, scaling 76, rtol 36, grading 6 s).  --full runs them
 all in full mode.  Results go to benchmarks/results/ as usual (quick
 results overwrite full ones).
 """
