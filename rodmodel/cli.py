@@ -32,6 +32,16 @@ def _positive_int(text):
     return v
 
 
+def _steps(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
+    return v
+
+
 def _real(text):
     try:
         v = float(text)
@@ -177,14 +187,16 @@ def _progress(args):
 def run_trace(params, args, out, plot=None, quiet=False):
     """Trace, write `out` atomically, optionally plot; print a summary."""
     from .io import read_trace, write_trace
-    from .trace import trace
+    from .trace import default_options, trace
     args.quiet = quiet or getattr(args, "quiet", False)
     hook, bar = _progress(args)
     try:
+        steps = getattr(args, "max_steps", None)
         result = trace(params, args.chi_max, chi_min=args.chi_min, nodes=args.nodes,
                        scheme=args.scheme, error_estimate=getattr(args, "error_estimate", False),
                        profile_stride=args.profile_stride, progress=hook,
-                       rtol=getattr(args, "rtol", None))
+                       rtol=getattr(args, "rtol", None),
+                       options=default_options(max_steps=steps) if steps else None)
     finally:
         if bar is not None:
             bar.close()
@@ -546,6 +558,8 @@ def _add_error_estimate(p):
 
 
 def build_parser():
+    from continuation import ContinuationOptions
+
     from .solve import DEFAULT_NODES, DEFAULT_SCHEME
     parser = _Parser(prog="twirl", description="Steady states of a twirled kinked rod "
                      "(Koehler & Powers, PRL 85, 4827 (2000)).")
@@ -576,6 +590,10 @@ def build_parser():
     p.add_argument("--plot", help="also write this PNG")
     p.add_argument("--profile-stride", type=int, default=0,
                    help="store the whole state of every k-th point (default: first and last)")
+    p.add_argument("--max-steps", type=_steps, default=None,
+                   help=f"continuation steps per branch, rejected ones included (default "
+                   f"{ContinuationOptions.max_steps}; a rod with strong rotational drag can "
+                   f"fold tens of times on the way to chi_max)")
     _add_trace_arguments(p)
     _add_error_estimate(p)
     p.add_argument("--rtol", type=_real, default=None,

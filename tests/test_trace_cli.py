@@ -58,6 +58,18 @@ def test_default_profiles_first_and_last_only(tmp_path):
             assert g["profiles/state"].shape[0] == 2
 
 
+def test_max_steps_bounds_the_steps_of_a_branch(tmp_path):
+    # 15 steps (the default budget is 2000) end the connected branch
+    # before chi_max, and the file and its notes say why
+    out = tmp_path / "s.h5"
+    assert main(TRACE + ["-o", str(out), "--max-steps", "15"]) == 0
+    with h5py.File(out, "r") as f:
+        g = f["branches/connected"]
+        assert g.attrs["stop_reason"] == "step budget (15 steps) used"
+        assert g["chi"].shape[0] == 16 and g["chi"][-1] < 1e4
+        assert "step budget (15 steps)" in f.attrs["notes"]
+
+
 def test_plot_writes_png(trace_file, tmp_path):
     pytest.importorskip("matplotlib")
     out = tmp_path / "f.png"
@@ -102,6 +114,8 @@ def test_rtol_trace_records_its_target_and_end_estimates(tmp_path, capsys):
     (["--chi-min", "0"], "--chi-min"),
     (["--chi-max", "nan"], "--chi-max"),
     (["--profile-stride", "-1"], "--profile-stride"),
+    (["--max-steps", "0"], "--max-steps"),
+    (["--max-steps", "2.5"], "--max-steps"),
 ])
 def test_trace_bad_arguments(tmp_path, capsys, extra, name):
     with pytest.raises(SystemExit) as e:
