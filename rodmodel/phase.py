@@ -303,11 +303,12 @@ def _phase_to_rtol(run, scheme, rtol):
 def _worst_relative(out):
     """The largest estimated relative error of a diagram and where it is
     (None where nothing was estimated)."""
+    def of(est, keys, where):
+        return [(relative(est.error[k], est.coarse[k]), f"{k} {where}") for k in keys]
     seen = []
     for c, est in zip(out.cusps, out.cusp_estimates):
         if est is not None:
-            seen += [(relative(est.error[k], est.coarse[k]), f"{k} of the cusp")
-                     for k in ("alpha", "chi", "z_end")]
+            seen += of(est, ("alpha", "chi", "z_end"), "of the cusp")
     for cv in out.fold_curves:
         if cv.seed_estimate:
             seen += [(relative(cv.seed_estimate["chi"], cv.seed.value),
@@ -315,14 +316,11 @@ def _worst_relative(out):
                      (relative(cv.seed_estimate["z_end"], cv.seed.values["z_end"]),
                       f"z_end at the seed fold of {cv.name}")]
         for e in cv.ends:
-            seen += [(relative(e.error[k], e.coarse[k]),
-                      f"{k} where {cv.name} meets chi_max") for k in ("alpha", "z_end")]
+            seen += of(e, ("alpha", "z_end"), f"where {cv.name} meets chi_max")
     for sw in out.sweeps:
         for e in sw.get("fold_estimates") or ():
             if e is not None:
-                seen += [(relative(e.error[k], e.coarse[k]),
-                          f"{k} at a fold of the sweep at chi = {sw['chi']:g}")
-                         for k in ("alpha", "z_end")]
+                seen += of(e, ("alpha", "z_end"), f"at a fold of the sweep at chi = {sw['chi']:g}")
     return max(seen, key=lambda x: x[0]) if seen else (0.0, None)
 
 
