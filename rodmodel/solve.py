@@ -387,7 +387,8 @@ class _RtolRun:
         benchmark rods `scheme_for`'s scheme is the cheapest, or nearly;
         rotational drag needs 4 to 5 times fewer gauss3 nodes than gauss2
         (alpha 90, kappa_r 0.3, to chi 1e3 at 1e-6: the trace on gauss3/250
-        92 s, on gauss2/1076 165 s)."""
+        92 s, on gauss2/1076 165 s, both before 21266ad cut the repeated
+        search for its second branch)."""
         pair = self.pilot(scheme)
         cost = self.cost(*pair)
         while climb and scheme in HIGHER:
@@ -444,8 +445,8 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
     else:
         from .trace import connected_branch, default_options, label_of, other_state
         # the path's folds are only counted (a pilot whose path turns is
-        # checked), not located: 10 of them on the way to chi = 1e4 at
-        # alpha 45, l1 0.4, kappa_r 0.1
+        # checked), not located: 8 of them on the way to chi = 1e4 at
+        # alpha 45, l1 0.4, kappa_r 0.1 on gauss3/60 (10 on 34 nodes)
         br = connected_branch(params, mesh, min(chi_start, chi), chi,
                               default_options(locate_folds=False), scheme=scheme)
         if abs(br.last_lam - math.log(chi)) > 1e-12 * max(1.0, abs(math.log(chi))):
