@@ -15,15 +15,15 @@ chi 1e5, connected) and rtol = 1e-6 and 1e-8:
   cheapest of the three by median wall time.
 
 Goal (issue 5): true error below rtol, and cost at most twice the
-cheapest.
+cheapest.  The whole pipeline is timed (continuation from chi = 1e-2 up to
+chi included) because that is what either way costs the user.
 
 Then the choice of scheme of `trace(rtol=...)`: a rotational-drag rod
 (alpha 45, l1 0.4, kappa_r 0.1) to chi = 1e3 at rtol 1e-6, where
 scheme_for gives gauss2 but the trace climbs to gauss3 (its predicted mesh
 costs less per step): the trace with no scheme against the same trace
 forced to gauss2 and to gauss3 (median of REPEATS each), with the true
-relative error of its connected end (gauss3 on 400 nodes).  The whole pipeline is timed (continuation from chi = 1e-2 up to
-chi included) because that is what either way costs the user.
+relative error of its connected end (gauss3 on 400 nodes).
 
 Usage: python benchmarks/bench_rtol.py [--quick]
   --quick: rtol 1e-8 only, 1 repeat, box left out of the search (it needs
@@ -119,7 +119,7 @@ def trace_climb(repeats, rtol=1e-6):
               f"{res.scheme} on {res.mesh.nodes} nodes, {len(end.branch.lam)} points, "
               f"{t:.2f} s, connected end's true error {err:.1e}", flush=True)
     d = out["default"]["seconds"]
-    print("trace climb: default / gauss2 " f"{d / out['gauss2']['seconds']:.2f}x, "
+    print(f"trace climb: default / gauss2 {d / out['gauss2']['seconds']:.2f}x, "
           f"default / gauss3 {d / out['gauss3']['seconds']:.2f}x", flush=True)
     return out
 
