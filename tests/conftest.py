@@ -32,10 +32,9 @@ def fd(fun, x, h=1e-6):
 def finer_gauss3(sol, factor=3):
     """The observables of gauss3 on sol's mesh made `factor` times finer
     (Newton from sol): a reference for sol's true error."""
-    from relax import Mesh
     from rodmodel.model import observables
     from rodmodel.solve import solve_at
-    m = Mesh(sol.mesh.breaks, [factor * k for k in sol.mesh.intervals])
+    m = sol.mesh.refined(factor)
     r = solve_at(sol.params, m, sol.mesh.transfer(sol.state, m), "gauss3")
     assert r.converged
     return observables(sol.params, m, r.y)
