@@ -101,11 +101,14 @@ def _cmd_solve(args):
     params = _parameters(args)
     _check_rtol_flag(args)
     try:
+        # the continuations on the way check for a signal at every point
         sol = solve(params, nodes=args.nodes, branch=args.branch, scheme=args.scheme,
-                    rtol=args.rtol, error_estimate=args.error_estimate)
+                    rtol=args.rtol, error_estimate=args.error_estimate,
+                    progress=lambda value: _Signals.check())
     except (ConvergenceError, BranchNotFound) as e:
         sys.stderr.write(f"twirl solve: {e}\n")
         return 1
+    _Signals.check()
     record = dict(parameters=_parameter_record(params), branch=args.branch)
     record.update({k: getattr(sol, k) for k in OBSERVABLES})
     record.update(converged=sol.converged, newton_iterations=sol.newton_iterations,

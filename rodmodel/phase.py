@@ -286,7 +286,7 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
 
 def _phase_to_rtol(run, scheme, rtol):
     params, chi_max, seed_alpha = run[0], run[3], run[6]
-    sol = _rtol_solution(params.replace(alpha=seed_alpha), chi_max, scheme, rtol)
+    sol = _rtol_solution(params.replace(alpha=seed_alpha), chi_max, scheme, rtol, run[8])
     scheme, mesh = sol.scheme, sol.mesh
 
     def checked(mesh):

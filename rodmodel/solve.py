@@ -141,7 +141,7 @@ def scheme_for(rtol):
 
 
 def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=CHI_START,
-          scheme=None, error_estimate=False, rtol=None, **newton_options):
+          scheme=None, error_estimate=False, rtol=None, progress=None, **newton_options):
     """Steady state of the rod at ``params.chi``.
 
     ``branch="connected"``: the state on the branch through the rest state.
@@ -184,6 +184,13 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
         meshes (checked on a halved mesh when the pair is not yet in its
         asymptotic range; a RuntimeWarning if the target is still missed
         after RTOL_ROUNDS); `nodes` is then ignored.
+    progress : callable, optional
+        ``progress(value)`` after every accepted point of the continuations
+        in chi on the way, and in alpha in the search for the second state
+        (value: chi or alpha), pilots' included; not in the short
+        continuation in G that starts a rod with weight.  Its return value
+        is ignored: an exception raised in it stops the solve and
+        propagates (the CLI's interrupt check does this).
     **newton_options
         Passed to `relax.newton` (xtol, ftol, max_iter, lambda_min).
 
@@ -211,15 +218,15 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
     if rtol is not None:
         check_rtol(rtol)
         return solve_to_rtol(params, branch, chi_start, scheme or scheme_for(rtol), rtol,
-                              newton_options)
+                              newton_options, progress=progress)
     scheme = scheme or DEFAULT_SCHEME
-    sol = _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options)
+    sol = _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options, progress)
     if error_estimate:
-        _estimate(sol, _halved(sol, branch, chi_start, newton_options))
+        _estimate(sol, _halved(sol, branch, chi_start, newton_options, progress))
     return sol
 
 
-def _halved(sol, branch, chi_start, newton_options):
+def _halved(sol, branch, chi_start, newton_options, progress=None):
     """The solution on sol's mesh halved, for its error estimate: Newton
     from sol; but where sol's path to chi turned, or Newton cannot carry
     it, the state continuation reaches there (the halved mesh may follow
@@ -232,7 +239,8 @@ def _halved(sol, branch, chi_start, newton_options):
         fine = None
     if fine is not None and not sol.path_folds:
         return fine
-    path = _solve_on(sol.params, None, branch, mesh, chi_start, sol.scheme, newton_options)
+    path = _solve_on(sol.params, None, branch, mesh, chi_start, sol.scheme, newton_options,
+                     progress)
     if fine is not None and not same_state(fine.state, path.state):
         import warnings
         warnings.warn(f"at chi = {sol.params.chi:g} the {branch} branch on {mesh.nodes} nodes "
@@ -284,7 +292,8 @@ RTOL_ROUNDS = 3
 PILOT_ROUNDS = 4
 
 
-def solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options, climb=False):
+def solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options, climb=False,
+                  progress=None):
     """A pilot pair (N, 2N) estimates the error of the finer (where the
     pilot's path may not follow the branch, it is checked and doubled,
     PILOT_ROUNDS times at most); the mesh is scaled by the factor the
@@ -300,8 +309,8 @@ def solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options, climb
     solve does not climb: its cost is its pilots' continuation, and
     piloting a second scheme costs more than the smaller mesh saves (alpha
     45, l1 0.4, kappa_r 0.1, chi 1e4 at 1e-6: gauss2 on 2326 nodes, 15 s,
-    gauss3 on 602, 18 s; climbing, 29 s)."""
-    run = _RtolRun(params, branch, chi_start, rtol, newton_options)
+    gauss3 on 602, 18 s; climbing, 29 s).  `progress` as for `solve`."""
+    run = _RtolRun(params, branch, chi_start, rtol, newton_options, progress)
     scheme, (a, b) = run.cheapest(scheme, climb)
     return run.refined(scheme, a, b)
 
@@ -317,13 +326,13 @@ CLIMB_GAIN = 2.0
 class _RtolRun:
     """The steps of `solve_to_rtol` for one rod, branch and target."""
 
-    def __init__(self, params, branch, chi_start, rtol, newton_options):
+    def __init__(self, params, branch, chi_start, rtol, newton_options, progress=None):
         self.params, self.branch, self.chi_start = params, branch, chi_start
-        self.rtol, self.newton_options = rtol, newton_options
+        self.rtol, self.newton_options, self.progress = rtol, newton_options, progress
 
     def fresh(self, scheme, mesh, nodes=None):
         return _solve_on(self.params, nodes, self.branch, mesh, self.chi_start, scheme,
-                         self.newton_options)
+                         self.newton_options, self.progress)
 
     def carried(self, prev, mesh):
         try:
@@ -431,7 +440,16 @@ class _RtolRun:
         return b
 
 
-def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
+def _callback(progress):
+    """`progress` as a continuation hook that never asks it to stop (a solve
+    is stopped by an exception from progress, not by a branch cut short)."""
+    if progress is None:
+        return None
+    return lambda value: progress(value) and False
+
+
+def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options, progress=None):
+    hook = _callback(progress)
     if mesh is None:
         mesh = rod_mesh(params, int(nodes))
     elif not np.allclose(mesh.breaks, params.breaks, rtol=0, atol=1e-15):
@@ -448,7 +466,8 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
         # checked), not located: 8 of them on the way to chi = 1e4 at
         # alpha 45, l1 0.4, kappa_r 0.1 on gauss3/60 (10 on 34 nodes)
         br = connected_branch(params, mesh, min(chi_start, chi), chi,
-                              default_options(locate_folds=False), scheme=scheme)
+                              default_options(locate_folds=False), scheme=scheme,
+                              progress=hook)
         if abs(br.last_lam - math.log(chi)) > 1e-12 * max(1.0, abs(math.log(chi))):
             raise ConvergenceError(f"could not reach chi = {chi:g} on the connected branch: "
                                    f"{br.stop_reason}", None, br.value[-1] if br.value else None)
@@ -457,7 +476,7 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options):
         if branch == "second":
             want = "extended" if label_of(guess[-1, 2], params) == "folded" else "folded"
             guess, why = other_state(params, mesh, chi, want, min(chi_start, chi),
-                                     scheme=scheme)
+                                     hook=lambda phase: hook, scheme=scheme)
             if guess is None:
                 raise BranchNotFound(f"no second state at chi = {chi:g}: {why}")
             # below the cusp (or outside the bistable range) the continuation

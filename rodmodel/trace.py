@@ -189,6 +189,10 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
     progress : callable, optional
         ``progress(phase, value)`` after every accepted point, value being
         chi, or alpha in radians in phase ``search alpha``; True stops.
+        Phases: ``connected``, ``search chi``, ``search alpha``,
+        ``second``; ``check``, the halved-mesh trace of `error_estimate`;
+        ``pilot``, the solves with which `rtol` picks the mesh (value chi),
+        where the return value is ignored, as for `solve`.
     mesh : relax.Mesh, optional
         Use this mesh instead of the uniform one of `nodes` points.
     scheme : {"box", "gauss2", "gauss3"}, optional
@@ -238,7 +242,7 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
     out = _trace_on(run, mesh, scheme or DEFAULT_TRACE_SCHEME)
     if error_estimate:
         _estimate_folds(out)
-        _check_path(out)
+        _check_path(out, progress)
     return out
 
 
@@ -254,14 +258,16 @@ def _trace_on(run, mesh, scheme, before=None):
     return out
 
 
-def _rtol_solution(params, chi_max, scheme, rtol):
+def _rtol_solution(params, chi_max, scheme, rtol, progress=None):
     """The solution at chi_max on the connected branch whose scheme and mesh
     serve rtol, as `solve(rtol=...)` picks them, but with no scheme given,
     the one of `scheme_for` or of higher order whose mesh costs less per
-    step (a trace takes hundreds of steps on it; `solve_to_rtol`)."""
+    step (a trace takes hundreds of steps on it; `solve_to_rtol`).
+    `progress(value)` as for `solve`."""
     try:
         return solve_to_rtol(params.replace(chi=chi_max), "connected", CHI_START,
-                             scheme or scheme_for(rtol), rtol, {}, climb=scheme is None)
+                             scheme or scheme_for(rtol), rtol, {}, climb=scheme is None,
+                             progress=progress)
     except ConvergenceError as e:
         raise ConvergenceError(f"rtol = {rtol:g} chooses the mesh at chi_max = {chi_max:g} on "
                                f"the connected branch, which was not reached ({e}); give "
@@ -269,7 +275,9 @@ def _rtol_solution(params, chi_max, scheme, rtol):
 
 
 def _trace_to_rtol(run, scheme, rtol):
-    sol = _rtol_solution(run[0], run[2], scheme, rtol)
+    progress = run[5]
+    sol = _rtol_solution(run[0], run[2], scheme, rtol,
+                         (lambda v: progress("pilot", v)) if progress else None)
     done = []
 
     def checked(mesh):
@@ -282,7 +290,7 @@ def _trace_to_rtol(run, scheme, rtol):
     return run_to_rtol(checked, sol.mesh, rtol, sol.scheme)[0]
 
 
-def _check_path(out):
+def _check_path(out, progress=None):
     """Where the connected branch turned, a note if the mesh with every
     interval halved follows it otherwise: the fold estimates are Newton
     carries of this trace's folds to that mesh, blind to fold pairs the
@@ -296,7 +304,8 @@ def _check_path(out):
         return
     fine = out.mesh.refined(2)
     br = connected_branch(out.params, fine, out.chi_min, out.chi_max, out.options,
-                          scheme=out.scheme)
+                          scheme=out.scheme,
+                          progress=(lambda v: progress("check", v)) if progress else None)
     end = math.log(out.chi_max)
     why = []
     if len(br.folds) != len(conn.folds):

@@ -90,14 +90,19 @@ def test_trace_error_estimate_notes_a_mesh_that_follows_the_branch_otherwise():
 def test_trace_error_estimate_path_check_is_quiet_where_the_mesh_follows():
     # to chi = 2000 the same rod folds 4 times on 40 nodes, and so does the
     # halved mesh, to the same state
-    res = trace(KAPPA_R_ROD, 2000.0, nodes=40, scheme="gauss3", error_estimate=True)
+    phases = set()
+    res = trace(KAPPA_R_ROD, 2000.0, nodes=40, scheme="gauss3", error_estimate=True,
+                progress=lambda phase, v: phases.add(phase))
     assert len(res.branches[0].branch.folds) == 4
+    assert "check" in phases  # the halved-mesh trace reports its points (interruptible)
     assert not [n for n in res.notes if FOLLOWS_OTHERWISE in n]
 
 
 def test_trace_rtol_meets_its_target(reference):
-    res = trace(ROD, 1e4, rtol=1e-8)
+    phases = set()
+    res = trace(ROD, 1e4, rtol=1e-8, progress=lambda phase, v: phases.add(phase))
     assert res.rtol == 1e-8 and res.scheme == "gauss3" and res.notes == []
+    assert {"pilot", "connected", "second"} <= phases  # the pilots report their points too
     assert len(res.branches) == 2 and len(res.branches[1].branch.folds) == 1
     # the mesh the connected end needs (49 nodes), far from the reference's
     assert res.mesh.nodes < 80
@@ -108,7 +113,7 @@ def _forced_pilot(monkeypatch, module, runner, mesh):
     """Make `module` pick `mesh` for rtol; the nodes of every run of its
     `runner` are recorded in the list returned."""
     from rodmodel.solve import scheme_for
-    monkeypatch.setattr(module, "_rtol_solution", lambda params, chi_max, scheme, rtol:
+    monkeypatch.setattr(module, "_rtol_solution", lambda params, chi_max, scheme, rtol, *_:
                         solve(params.replace(chi=chi_max), mesh=mesh,
                               scheme=scheme or scheme_for(rtol)))
     runs = []
@@ -146,8 +151,8 @@ def test_trace_rtol_notes_a_connected_end_off_the_checked_state(monkeypatch):
     import rodmodel.trace as T
     real = T._rtol_solution
 
-    def other(params, chi_max, scheme, rtol):
-        sol = real(params, chi_max, scheme, rtol)
+    def other(params, chi_max, scheme, rtol, progress=None):
+        sol = real(params, chi_max, scheme, rtol, progress)
         return solve(params.replace(chi=chi_max), mesh=sol.mesh, scheme=sol.scheme,
                      branch="second")
     monkeypatch.setattr(T, "_rtol_solution", other)

@@ -295,6 +295,53 @@ def test_interrupted_phase_leaves_no_file(tmp_path):
     assert os.listdir(tmp_path) == ["p.h5"]
 
 
+def test_solve_is_stopped_by_a_signal_during_its_continuation(capsys):
+    # twirl solve writes no file, but its continuation to chi takes seconds
+    # (here 5 s, on 1000 nodes to chi 1e4): a signal that only raised the
+    # flag, checked by nobody, left it running to the end (and exit 0)
+    import threading
+    previous = signal.signal(signal.SIGINT, lambda *a: None)  # a late timer stays harmless
+    timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
+    try:
+        t = time.perf_counter()
+        timer.start()
+        rc = main(["solve", "--chi", "1e4", "--nodes", "1000"])
+        took = time.perf_counter() - t
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGINT, previous)
+    out = capsys.readouterr()
+    assert rc == 130, out
+    assert out.err == "twirl solve: interrupted; no partial output written\n"
+    assert out.out == "" and took < 3.0
+
+
+def test_solve_reports_every_point_of_its_continuations():
+    from rodmodel import RodParameters, solve
+    rod = RodParameters(chi=5000.0, alpha=np.pi / 2, l1=2 / 3, G=0.0)
+    seen = []
+    # a true return does not cut the path short: only an exception stops
+    sol = solve(rod, nodes=24, progress=lambda v: seen.append(v) or True)
+    assert sol.z_end == solve(rod, nodes=24).z_end
+    assert seen[-1] == pytest.approx(5000.0, rel=1e-12) and np.all(np.diff(seen) > 0)
+    # the second state: the chi trace of its reference rod, then alpha
+    seen.clear()
+    solve(rod, nodes=24, branch="second", progress=seen.append)
+    assert pytest.approx(5000.0, rel=1e-12) in seen and seen[-1] == pytest.approx(np.pi / 2, rel=1e-12)
+
+    class Stop(Exception):
+        pass
+
+    def stop_at_third(v):
+        seen.append(v)
+        if len(seen) == 3:
+            raise Stop
+    seen.clear()
+    with pytest.raises(Stop):
+        solve(rod, rtol=1e-6, progress=stop_at_third)  # in the first pilot
+    assert len(seen) == 3
+
+
 def test_library_warnings_are_one_line_on_stderr(monkeypatch, capsys):
     import importlib
     import warnings
