@@ -468,8 +468,8 @@ def _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride
         out.notes.append(f"no second branch: {why}")
         return out
     if same_state(state, conn.last_state):
-        out.notes.append(f"no second branch at chi = {chi_max:g}: the {want} state is the "
-                         f"connected branch's end")
+        out.notes.append(f"no second branch at chi = {chi_max:g}: the continuation in alpha "
+                         f"from a {want} rod arrives at the connected branch's end")
         return out
     second = continuation(_chi_problem(params, mesh, scheme), state, math.log(chi_max),
                           _with_bounds(opts, math.log(chi_min), math.log(chi_max)),
