@@ -154,7 +154,9 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
     (folded if the connected one extends, and the reverse), found by
     continuation in alpha from a rod that is unambiguously so (see
     `rodmodel.trace`).  The result is polished by Newton at fixed chi,
-    whose history is reported.
+    whose history is reported.  On a mesh of more than 2 SEQUENCE_PILOT
+    nodes the path is followed on SEQUENCE_PILOT nodes and the state
+    carried up by Newton (`_sequenced`), unless that path turns.
 
     Parameters
     ----------
@@ -220,7 +222,7 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
         return solve_to_rtol(params, branch, chi_start, scheme or scheme_for(rtol), rtol,
                               newton_options, progress=progress)
     scheme = scheme or DEFAULT_SCHEME
-    sol = _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options, progress)
+    sol = _sequenced(params, nodes, branch, mesh, chi_start, scheme, newton_options, progress)
     if error_estimate:
         _estimate(sol, _halved(sol, branch, chi_start, newton_options, progress))
     return sol
@@ -440,6 +442,60 @@ class _RtolRun:
         return b
 
 
+# a solve on more than twice SEQUENCE_PILOT nodes follows its path to chi
+# on SEQUENCE_PILOT nodes and carries the state up by Newton, onto meshes
+# SEQUENCE_STEP times finer at a time: on 20000 nodes (gauss3, chi 1e3) the
+# continuation itself took 86 s, the pilot and two carries 1.9 s, to the
+# same state (1.8e-15)
+SEQUENCE_PILOT = 200
+SEQUENCE_STEP = 10
+
+
+def _sequenced(params, nodes, branch, mesh, chi_start, scheme, newton_options, progress):
+    """`_solve_on`, the path followed on a pilot mesh where the mesh is
+    fine.  The pilot is trusted where its path to chi does not turn (a
+    mesh that follows a folding path is what only the mesh itself can
+    show) and, for the second state, where it is carried up to a state
+    apart from the connected one; otherwise, or where Newton cannot carry
+    it, the path is followed on the mesh itself."""
+    target = mesh if mesh is not None else rod_mesh(params, int(nodes))
+    if target.nodes <= 2 * SEQUENCE_PILOT:
+        return _solve_on(params, None, branch, target, chi_start, scheme, newton_options,
+                         progress)
+    _check_breaks(target, params)
+    pilot = _solve_on(params, SEQUENCE_PILOT, branch, None, chi_start, scheme, newton_options,
+                      progress)
+    sol = None if pilot.path_folds else _carried_up(pilot, target, newton_options)
+    if sol is not None and branch == "second":
+        conn = _solve_on(params, SEQUENCE_PILOT, "connected", None, chi_start, scheme,
+                         newton_options, progress)
+        conn = _carried_up(conn, target, newton_options)
+        if conn is None or same_state(conn.state, sol.state):
+            sol = None
+    if sol is None:
+        return _solve_on(params, None, branch, target, chi_start, scheme, newton_options,
+                         progress)
+    return sol
+
+
+def _carried_up(sol, target, newton_options):
+    """sol carried by Newton onto `target` through uniform meshes
+    SEQUENCE_STEP times finer at a time, or None where a carry fails."""
+    while sol.mesh.nodes < target.nodes:
+        step = sol.mesh.nodes * SEQUENCE_STEP
+        mesh = target if step >= target.nodes else rod_mesh(sol.params, step)
+        try:
+            sol = refine(sol, mesh, **newton_options)
+        except ConvergenceError:
+            return None
+    return sol
+
+
+def _check_breaks(mesh, params):
+    if not np.allclose(mesh.breaks, params.breaks, rtol=0, atol=1e-15):
+        raise ValueError(f"mesh breaks {mesh.breaks.tolist()} are not the kinks {params.breaks}")
+
+
 def _callback(progress):
     """`progress` as a continuation hook that never asks it to stop (a solve
     is stopped by an exception from progress, not by a branch cut short)."""
@@ -452,8 +508,8 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options, pr
     hook = _callback(progress)
     if mesh is None:
         mesh = rod_mesh(params, int(nodes))
-    elif not np.allclose(mesh.breaks, params.breaks, rtol=0, atol=1e-15):
-        raise ValueError(f"mesh breaks {mesh.breaks.tolist()} are not the kinks {params.breaks}")
+    else:
+        _check_breaks(mesh, params)
     chi = params.chi
     path_folds = 0
     if branch == "connected" and chi <= chi_start:

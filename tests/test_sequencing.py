@@ -1,0 +1,70 @@
+"""A solve on a fine mesh follows its path on a pilot mesh and carries the
+state up by Newton: the same state as the path followed on the mesh
+itself, and the mesh itself wherever the pilot cannot be trusted."""
+import importlib
+import math
+
+import numpy as np
+import pytest
+
+import rodmodel.trace as T
+from rodmodel import RodParameters, solve
+from rodmodel.model import rod_mesh
+
+S = importlib.import_module("rodmodel.solve")  # (rodmodel.solve is also the function)
+
+PAPER_ROD = RodParameters(chi=5000.0, alpha=math.pi / 2, l1=2 / 3, G=0.0)
+# folds 4 times on the way to chi = 2000 on 40 gauss3 nodes (test_accuracy)
+FOLDING_ROD = RodParameters(chi=2000.0, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
+
+
+@pytest.fixture
+def paths(monkeypatch):
+    """The nodes of every mesh a continuation in chi from rest ran on."""
+    seen = []
+    real = T._trace_from_rest
+
+    def recording(params, mesh, *rest):
+        seen.append(mesh.nodes)
+        return real(params, mesh, *rest)
+    monkeypatch.setattr(T, "_trace_from_rest", recording)
+    return seen
+
+
+def _on_the_mesh_itself(params, nodes, branch):
+    return S._solve_on(params, nodes, branch, None, S.CHI_START, "gauss3", {})
+
+
+@pytest.mark.parametrize("branch", ["connected", "second"])
+def test_the_pilot_carried_up_is_the_state_followed_on_the_mesh(paths, branch):
+    sol = solve(PAPER_ROD, nodes=600, branch=branch)
+    assert sol.mesh.nodes == rod_mesh(PAPER_ROD, 600).nodes
+    # every path on the pilot's nodes: connected (and the search's reference rod)
+    assert set(paths) == {rod_mesh(PAPER_ROD, S.SEQUENCE_PILOT).nodes}
+    ref = _on_the_mesh_itself(PAPER_ROD, 600, branch)
+    assert np.max(np.abs(sol.state - ref.state)) < 1e-10
+    assert sol.converged and sol.residual_norm < 1e-9
+
+
+def test_a_pilot_whose_path_turns_is_not_trusted(paths, monkeypatch):
+    # with a 40-node pilot the rod's path folds: it is followed on the mesh
+    # itself, as it was before pilots (the pilot may fold otherwise)
+    monkeypatch.setattr(S, "SEQUENCE_PILOT", 40)
+    sol = solve(FOLDING_ROD, nodes=100)
+    pilot, fine = rod_mesh(FOLDING_ROD, 40).nodes, rod_mesh(FOLDING_ROD, 100).nodes
+    assert paths == [pilot, fine]
+    assert sol.path_folds > 0
+    ref = _on_the_mesh_itself(FOLDING_ROD, 100, "connected")
+    assert np.max(np.abs(sol.state - ref.state)) < 1e-10
+
+
+def test_a_mesh_at_most_twice_the_pilot_is_solved_directly(paths):
+    solve(PAPER_ROD, nodes=2 * S.SEQUENCE_PILOT - 2)
+    assert paths == [rod_mesh(PAPER_ROD, 2 * S.SEQUENCE_PILOT - 2).nodes]
+
+
+def test_a_given_mesh_with_wrong_breaks_is_refused_before_any_pilot(paths):
+    from relax import Mesh
+    with pytest.raises(ValueError, match="are not the kinks"):
+        solve(PAPER_ROD, mesh=Mesh([0.0, 0.5, 1.0], [400, 400]))
+    assert paths == []
