@@ -231,9 +231,9 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
 def _halved(sol, branch, chi_start, newton_options, progress=None):
     """The solution on sol's mesh halved, for its error estimate: Newton
     from sol; but where sol's path to chi turned, or Newton cannot carry
-    it, the state continuation reaches there (the halved mesh may follow
-    the branch to another state, and the estimate must say so; a
-    RuntimeWarning where the two differ)."""
+    it, the state the path reaches there (`_sequenced`: the halved mesh
+    may follow the branch to another state, and the estimate must say so;
+    a RuntimeWarning where the two differ)."""
     mesh = sol.mesh.refined(2)
     try:
         fine = refine(sol, mesh, **newton_options)
@@ -241,8 +241,8 @@ def _halved(sol, branch, chi_start, newton_options, progress=None):
         fine = None
     if fine is not None and not sol.path_folds:
         return fine
-    path = _solve_on(sol.params, None, branch, mesh, chi_start, sol.scheme, newton_options,
-                     progress)
+    path = _sequenced(sol.params, None, branch, mesh, chi_start, sol.scheme, newton_options,
+                      progress)
     if fine is not None and not same_state(fine.state, path.state):
         import warnings
         warnings.warn(f"at chi = {sol.params.chi:g} the {branch} branch on {mesh.nodes} nodes "
@@ -446,36 +446,49 @@ class _RtolRun:
 # on SEQUENCE_PILOT nodes and carries the state up by Newton, onto meshes
 # SEQUENCE_STEP times finer at a time: on 20000 nodes (gauss3, chi 1e3) the
 # continuation itself took 86 s, the pilot and two carries 1.9 s, to the
-# same state (1.8e-15)
+# same state (1.8e-15).  A pilot whose path turns is checked on its doubled
+# mesh where the mesh asked for is finer than DOUBLE_CHECK_ABOVE pilots
 SEQUENCE_PILOT = 200
 SEQUENCE_STEP = 10
+DOUBLE_CHECK_ABOVE = 8
 
 
 def _sequenced(params, nodes, branch, mesh, chi_start, scheme, newton_options, progress):
     """`_solve_on`, the path followed on a pilot mesh where the mesh is
-    fine.  The pilot is trusted where its path to chi does not turn (a
-    mesh that follows a folding path is what only the mesh itself can
-    show) and, for the second state, where it is carried up to a state
-    apart from the connected one; otherwise, or where Newton cannot carry
-    it, the path is followed on the mesh itself."""
+    fine.  The pilot is trusted where its path to chi does not turn, or
+    where it turns and the pilot's doubled mesh, by continuation as well,
+    arrives at the same state (as `solve_to_rtol` trusts its pilots: a
+    coarse mesh can add or miss fold pairs and end elsewhere); for the
+    second state, where it is carried up to a state apart from the
+    connected one.  Otherwise, or where Newton cannot carry it, the path is
+    followed on the mesh itself."""
     target = mesh if mesh is not None else rod_mesh(params, int(nodes))
+
+    def on(nodes, mesh, which=branch):
+        return _solve_on(params, nodes, which, mesh, chi_start, scheme, newton_options, progress)
     if target.nodes <= 2 * SEQUENCE_PILOT:
-        return _solve_on(params, None, branch, target, chi_start, scheme, newton_options,
-                         progress)
+        return on(None, target)
     _check_breaks(target, params)
-    pilot = _solve_on(params, SEQUENCE_PILOT, branch, None, chi_start, scheme, newton_options,
-                      progress)
-    sol = None if pilot.path_folds else _carried_up(pilot, target, newton_options)
+    pilot = on(SEQUENCE_PILOT, None)
+    if pilot.path_folds:
+        pilot = (_doubling_agrees(pilot, on, newton_options)
+                 if target.nodes > DOUBLE_CHECK_ABOVE * SEQUENCE_PILOT else None)
+    sol = None if pilot is None else _carried_up(pilot, target, newton_options)
+    if sol is not None:
+        sol.path_folds = pilot.path_folds
     if sol is not None and branch == "second":
-        conn = _solve_on(params, SEQUENCE_PILOT, "connected", None, chi_start, scheme,
-                         newton_options, progress)
-        conn = _carried_up(conn, target, newton_options)
+        conn = _carried_up(on(SEQUENCE_PILOT, None, "connected"), target, newton_options)
         if conn is None or same_state(conn.state, sol.state):
             sol = None
-    if sol is None:
-        return _solve_on(params, None, branch, target, chi_start, scheme, newton_options,
-                         progress)
-    return sol
+    return sol if sol is not None else on(None, target)
+
+
+def _doubling_agrees(pilot, on, newton_options):
+    """The pilot's doubled mesh by continuation (`on(None, mesh)`) where the
+    pilot carried there is the same state, else None."""
+    twice = on(None, pilot.mesh.refined(2))
+    carried = _carried_up(pilot, twice.mesh, newton_options)
+    return twice if carried is not None and same_state(carried.state, twice.state) else None
 
 
 def _carried_up(sol, target, newton_options):

@@ -46,9 +46,28 @@ def test_the_pilot_carried_up_is_the_state_followed_on_the_mesh(paths, branch):
     assert sol.converged and sol.residual_norm < 1e-9
 
 
-def test_a_pilot_whose_path_turns_is_not_trusted(paths, monkeypatch):
-    # with a 40-node pilot the rod's path folds: it is followed on the mesh
-    # itself, as it was before pilots (the pilot may fold otherwise)
+def test_a_turning_path_is_trusted_where_the_doubled_pilot_agrees(paths, monkeypatch):
+    # 22 and 42 nodes both fold 4 times, to the same state
+    monkeypatch.setattr(S, "SEQUENCE_PILOT", 20)
+    sol = solve(FOLDING_ROD, nodes=200)
+    assert paths == [rod_mesh(FOLDING_ROD, 20).nodes, rod_mesh(FOLDING_ROD, 20).refined(2).nodes]
+    assert sol.path_folds == 4 and sol.mesh.nodes == rod_mesh(FOLDING_ROD, 200).nodes
+    ref = _on_the_mesh_itself(FOLDING_ROD, 200, "connected")
+    assert ref.path_folds == 4 and np.max(np.abs(sol.state - ref.state)) < 1e-10
+
+
+def test_a_turning_path_whose_doubled_pilot_ends_elsewhere_is_followed_on_the_mesh(
+        paths, monkeypatch):
+    monkeypatch.setattr(S, "SEQUENCE_PILOT", 20)
+    monkeypatch.setattr(S, "same_state", lambda *states: False)
+    solve(FOLDING_ROD, nodes=170)
+    assert paths == [rod_mesh(FOLDING_ROD, 20).nodes, rod_mesh(FOLDING_ROD, 20).refined(2).nodes,
+                     rod_mesh(FOLDING_ROD, 170).nodes]
+
+
+def test_a_turning_path_on_a_mesh_of_few_pilots_is_followed_on_the_mesh(paths, monkeypatch):
+    # with a 40-node pilot the rod's path folds, and 100 nodes are not
+    # DOUBLE_CHECK_ABOVE pilots: the doubled pilot would cost about as much
     monkeypatch.setattr(S, "SEQUENCE_PILOT", 40)
     sol = solve(FOLDING_ROD, nodes=100)
     pilot, fine = rod_mesh(FOLDING_ROD, 40).nodes, rod_mesh(FOLDING_ROD, 100).nodes
