@@ -156,7 +156,8 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
     `rodmodel.trace`).  The result is polished by Newton at fixed chi,
     whose history is reported.  On a mesh of more than 2 SEQUENCE_PILOT
     nodes the path is followed on SEQUENCE_PILOT nodes and the state
-    carried up by Newton (`_sequenced`), unless that path turns.
+    carried up by Newton, unless that path turns and is not confirmed on
+    the pilot's doubled mesh (`_sequenced`).
 
     Parameters
     ----------
