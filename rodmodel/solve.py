@@ -467,7 +467,8 @@ def _sequenced(params, nodes, branch, mesh, chi_start, scheme, newton_options, p
 
     def on(nodes, mesh, which=branch):
         return _solve_on(params, nodes, which, mesh, chi_start, scheme, newton_options, progress)
-    if target.nodes <= 2 * SEQUENCE_PILOT:
+    from_rest = branch == "connected" and params.chi <= chi_start and not params.G
+    if target.nodes <= 2 * SEQUENCE_PILOT or from_rest:  # (no path to follow)
         return on(None, target)
     _check_breaks(target, params)
     pilot = on(SEQUENCE_PILOT, None)

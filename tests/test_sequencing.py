@@ -82,6 +82,13 @@ def test_a_mesh_at_most_twice_the_pilot_is_solved_directly(paths):
     assert paths == [rod_mesh(PAPER_ROD, 2 * S.SEQUENCE_PILOT - 2).nodes]
 
 
+def test_a_state_newton_reaches_from_rest_is_solved_directly(paths, monkeypatch):
+    pilots = []
+    monkeypatch.setattr(S, "_carried_up", lambda *a: pilots.append(a))
+    sol = solve(PAPER_ROD.replace(chi=S.CHI_START), nodes=1000)
+    assert pilots == [] and sol.mesh.nodes == rod_mesh(PAPER_ROD, 1000).nodes
+
+
 def test_a_given_mesh_with_wrong_breaks_is_refused_before_any_pilot(paths):
     from relax import Mesh
     with pytest.raises(ValueError, match="are not the kinks"):
