@@ -461,8 +461,8 @@ def _sequenced(params, nodes, branch, mesh, chi_start, scheme, newton_options, p
     arrives at the same state (as `solve_to_rtol` trusts its pilots: a
     coarse mesh can add or miss fold pairs and end elsewhere); for the
     second state, where it is carried up to a state apart from the
-    connected one.  Otherwise, or where Newton cannot carry it, the path is
-    followed on the mesh itself."""
+    connected one.  Otherwise, or where the pilot does not converge or
+    Newton cannot carry it, the path is followed on the mesh itself."""
     target = mesh if mesh is not None else rod_mesh(params, int(nodes))
 
     def on(nodes, mesh, which=branch):
@@ -471,7 +471,10 @@ def _sequenced(params, nodes, branch, mesh, chi_start, scheme, newton_options, p
     if target.nodes <= 2 * SEQUENCE_PILOT or from_rest:  # (no path to follow)
         return on(None, target)
     _check_breaks(target, params)
-    pilot = on(SEQUENCE_PILOT, None)
+    try:
+        pilot = on(SEQUENCE_PILOT, None)
+    except ConvergenceError:  # (a step budget, say): the mesh itself may do better
+        return on(None, target)
     if pilot.path_folds:
         pilot = (_doubling_agrees(pilot, on, newton_options)
                  if target.nodes > DOUBLE_CHECK_ABOVE * SEQUENCE_PILOT else None)

@@ -82,6 +82,18 @@ def test_a_mesh_at_most_twice_the_pilot_is_solved_directly(paths):
     assert paths == [rod_mesh(PAPER_ROD, 2 * S.SEQUENCE_PILOT - 2).nodes]
 
 
+def test_a_pilot_that_does_not_converge_leaves_the_mesh_itself_to_try(paths, monkeypatch):
+    real = S._solve_on
+
+    def failing_pilot(params, nodes, *rest):
+        if nodes == S.SEQUENCE_PILOT:
+            raise S.ConvergenceError("step budget used", None, 1.0)
+        return real(params, nodes, *rest)
+    monkeypatch.setattr(S, "_solve_on", failing_pilot)
+    sol = solve(PAPER_ROD, nodes=600)
+    assert paths == [rod_mesh(PAPER_ROD, 600).nodes] and sol.converged
+
+
 def test_a_state_newton_reaches_from_rest_is_solved_directly(paths, monkeypatch):
     pilots = []
     monkeypatch.setattr(S, "_carried_up", lambda *a: pilots.append(a))
