@@ -85,7 +85,8 @@ def _residual_converged(R, Y, ftol, res):
 
 
 @small_pages
-def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, memory="auto"):
+def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, memory="auto",
+           callback=None):
     """Solve ``system.residual(Y, p) = 0`` by damped Newton.
 
     Parameters
@@ -117,6 +118,10 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
         two, |dY_k| |dY_k| / |dY_k-1|, is below xtol.  ``auto``: ``stream``
         when the factors would take more than STREAM_ABOVE_BYTES and the
         system can stream.
+    callback : callable, optional
+        Called with no arguments before every factorization (each can take
+        seconds on a fine mesh); an exception raised in it propagates, so a
+        caller can stop a long solve between them.
 
     Returns
     -------
@@ -128,7 +133,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
         memory = "stream" if (hasattr(system, "stream") and
                               factor_bytes(system) > STREAM_ABOVE_BYTES) else "factor"
     if memory == "stream":
-        return _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min)
+        return _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min, callback)
     Y = np.array(Y0, dtype=float)
     shape = Y.shape
     p = np.ascontiguousarray(p, dtype=float)
@@ -151,6 +156,8 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
     if not np.all(np.isfinite(R)):
         return done(NOT_FINITE)
     for _ in range(max_iter):
+        if callback is not None:
+            callback()
         try:
             lu = StaircaseLU(*blocks, workspace=ws, overwrite=True)
         except SingularMatrixError:
@@ -215,7 +222,7 @@ def _rms(R):
     return float(np.sqrt(np.mean(R * R)))
 
 
-def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min):
+def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min, callback=None):
     from .problem import ChunkError
     from .stream import stream_solve
     Y = np.array(Y0, dtype=float)
@@ -237,6 +244,8 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min):
         except ChunkError:
             return None, NOT_FINITE
 
+    if callback is not None:
+        callback()
     out, why = step(Y)
     if out is None:
         return done(why)
@@ -297,6 +306,8 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min):
         # the last residual and correction go before the next are made:
         # at 1e5 nodes each is 12 MB, and this path exists to save memory
         R = dY = None
+        if callback is not None:
+            callback()
         out, why = step(Y)
         if out is None:
             return done(why)

@@ -190,8 +190,9 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
     progress : callable, optional
         ``progress(value)`` after every accepted point of the continuations
         in chi on the way, and in alpha in the search for the second state
-        (value: chi or alpha), pilots' included; not in the short
-        continuation in G that starts a rod with weight.  Its return value
+        (value: chi or alpha), pilots' included, and before every
+        factorization of the Newton carries up from a pilot (value chi);
+        not in the short continuation in G that starts a rod with weight.  Its return value
         is ignored: an exception raised in it stops the solve and
         propagates (the CLI's interrupt check does this).
     **newton_options
@@ -475,14 +476,18 @@ def _sequenced(params, nodes, branch, mesh, chi_start, scheme, newton_options, p
         pilot = on(SEQUENCE_PILOT, None)
     except ConvergenceError:  # (a step budget, say): the mesh itself may do better
         return on(None, target)
+    # the carries' Newton reports before every factorization (seconds each
+    # on 1e5 nodes), so the progress hook can stop them too
+    carry_options = newton_options if progress is None else \
+        dict(newton_options, callback=lambda: progress(params.chi))
     if pilot.path_folds:
-        pilot = (_doubling_agrees(pilot, on, newton_options)
+        pilot = (_doubling_agrees(pilot, on, carry_options)
                  if target.nodes > DOUBLE_CHECK_ABOVE * SEQUENCE_PILOT else None)
-    sol = None if pilot is None else _carried_up(pilot, target, newton_options)
+    sol = None if pilot is None else _carried_up(pilot, target, carry_options)
     if sol is not None:
         sol.path_folds = pilot.path_folds
     if sol is not None and branch == "second":
-        conn = _carried_up(on(SEQUENCE_PILOT, None, "connected"), target, newton_options)
+        conn = _carried_up(on(SEQUENCE_PILOT, None, "connected"), target, carry_options)
         if conn is None or same_state(conn.state, sol.state):
             sol = None
     return sol if sol is not None else on(None, target)

@@ -44,3 +44,29 @@ def test_newton_from_rest_at_high_chi_ends_either_way():
         assert np.max(np.abs(np.linalg.norm(res.y[:, 3:6], axis=1) - 1)) < 1e-10
     else:
         assert res.message.startswith("not converged")
+
+
+@pytest.mark.parametrize("memory", ["factor", "stream"])
+def test_callback_comes_before_every_factorization_and_can_stop(paper_rod, memory):
+    p = paper_rod.replace(chi=50.0)
+    mesh = rod_mesh(p, 60)
+    system, Y0 = rod_system(p, mesh), rest_state(p, mesh)
+    calls = []
+    res = newton(system, Y0, p.as_array(), memory=memory, callback=lambda: calls.append(1))
+    assert res.converged and res.iterations >= 3
+    # the factored path ends on a simplified correction, the streamed one
+    # on a correction estimate: neither factors again after the last
+    assert len(calls) == res.iterations
+
+    class Stop(Exception):
+        pass
+
+    def stop_second():
+        calls.append(1)
+        if len(calls) == 2:
+            raise Stop
+    calls.clear()
+    with pytest.raises(Stop):
+        newton(system, Y0, p.as_array(), memory=memory, callback=stop_second)
+    same = newton(system, Y0, p.as_array(), memory=memory)  # the callback changes nothing
+    assert np.array_equal(same.y, res.y) and same.iterations == res.iterations

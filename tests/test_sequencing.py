@@ -46,6 +46,17 @@ def test_the_pilot_carried_up_is_the_state_followed_on_the_mesh(paths, branch):
     assert sol.converged and sol.residual_norm < 1e-9
 
 
+def test_the_carries_report_before_every_factorization():
+    # (so that an interrupt need not wait for a Newton on the fine mesh:
+    # seconds per factorization on 1e5 nodes)
+    direct, sequenced = [], []
+    solve(PAPER_ROD, nodes=S.SEQUENCE_PILOT, progress=direct.append)  # the pilot's path alone
+    sol = solve(PAPER_ROD, nodes=600, progress=sequenced.append)
+    assert sequenced[:len(direct)] == direct
+    carries = sequenced[len(direct):]
+    assert len(carries) >= sol.newton_iterations >= 1 and set(carries) == {PAPER_ROD.chi}
+
+
 def test_a_turning_path_is_trusted_where_the_doubled_pilot_agrees(paths, monkeypatch):
     # 22 and 42 nodes both fold 4 times, to the same state
     monkeypatch.setattr(S, "SEQUENCE_PILOT", 20)
