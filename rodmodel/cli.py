@@ -101,7 +101,8 @@ def _cmd_solve(args):
     params = _parameters(args)
     _check_rtol_flag(args)
     try:
-        # the continuations on the way check for a signal at every point
+        # the continuations on the way check for a signal at every point, and
+        # the Newton carries of a fine mesh before every factorization
         sol = solve(params, nodes=args.nodes, branch=args.branch, scheme=args.scheme,
                     rtol=args.rtol, error_estimate=args.error_estimate,
                     progress=lambda value: _Signals.check())

@@ -246,13 +246,19 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
     return out
 
 
+def _phase_hook(progress):
+    """For ``progress(phase, value)`` (or None), the one-argument hook of
+    a phase as a function of the phase (None without progress)."""
+    return (lambda phase: (lambda v: progress(phase, v))) if progress else (lambda phase: None)
+
+
 def _trace_on(run, mesh, scheme, before=None):
     """The trace on `mesh`; `before`, a trace of the same rod on a coarser
     mesh, lends its second branch's start (see `_second_start`)."""
     params, chi_min, chi_max, opts, profile_stride, progress = run
     observe = _observer(params, mesh)
     out = TraceResult(params, mesh, chi_min, chi_max, opts, scheme=scheme)
-    hook = (lambda phase: (lambda v: progress(phase, v))) if progress else (lambda phase: None)
+    hook = _phase_hook(progress)
     _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride, hook, scheme,
               before)
     return out
@@ -275,9 +281,7 @@ def _rtol_solution(params, chi_max, scheme, rtol, progress=None):
 
 
 def _trace_to_rtol(run, scheme, rtol):
-    progress = run[5]
-    sol = _rtol_solution(run[0], run[2], scheme, rtol,
-                         (lambda v: progress("pilot", v)) if progress else None)
+    sol = _rtol_solution(run[0], run[2], scheme, rtol, _phase_hook(run[5])("pilot"))
     done = []
 
     def checked(mesh):
@@ -304,8 +308,7 @@ def _check_path(out, progress=None):
         return
     fine = out.mesh.refined(2)
     br = connected_branch(out.params, fine, out.chi_min, out.chi_max, out.options,
-                          scheme=out.scheme,
-                          progress=(lambda v: progress("check", v)) if progress else None)
+                          scheme=out.scheme, progress=_phase_hook(progress)("check"))
     end = math.log(out.chi_max)
     why = []
     if len(br.folds) != len(conn.folds):
