@@ -12,12 +12,13 @@ it runs; at the end a table of exit codes and wall times, and the total.
 Budget: 10 minutes in all on the 2-core shared machine.  In full mode
 they take about 27 minutes (linear_solve 130, terms 14, trace 75, phase
 185, work_precision 150, trace_accuracy 112, scaling 257, rtol 368,
-grading 9 s; load about 1), so by default every script runs with --quick
-except bench_terms and bench_grading, whose full runs cost about as much as
-their quick ones (MODES below): 384 s measured for all nine (2026-12-12
-at e663a80, load about 1.1; linear_solve 13, terms 9, trace 29, phase 116,
-work_precision 47, trace_accuracy 51, scaling 76, rtol 36, grading 6 s).  --full runs them
-all in full mode.  Results go to benchmarks/results/ as usual (quick
+grading 9 s; load about 1) and fine_solve several more, so by default
+every script runs with --quick except bench_terms and bench_grading, whose
+full runs cost about as much as their quick ones (MODES below): 420 s
+measured for the first nine (2026-12-13 at 49627ad, load 0.9-1.3;
+linear_solve 9, terms 11, trace 30, phase 119, work_precision 56,
+trace_accuracy 55, scaling 91, rtol 41, grading 7 s), and fine_solve 28 s.
+--full runs them all in full mode.  Results go to benchmarks/results/ as usual (quick
 results overwrite full ones).
 """
 import argparse
@@ -31,7 +32,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 SCRIPTS = ["bench_linear_solve", "bench_terms", "bench_trace", "bench_phase",
            "bench_work_precision", "bench_trace_accuracy", "bench_scaling", "bench_rtol",
-           "bench_grading"]
+           "bench_grading", "bench_fine_solve"]
 # the flags each script gets by default: full ([]) where that fits the budget
 MODES = {name: ["--quick"] for name in SCRIPTS}
 MODES["bench_terms"] = []
