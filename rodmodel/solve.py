@@ -466,16 +466,18 @@ def _sequenced(params, nodes, branch, mesh, chi_start, scheme, newton_options, p
     Newton cannot carry it, the path is followed on the mesh itself."""
     target = mesh if mesh is not None else rod_mesh(params, int(nodes))
 
-    def on(nodes, mesh, which=branch):
-        return _solve_on(params, nodes, which, mesh, chi_start, scheme, newton_options, progress)
+    def on(nodes, mesh):
+        return _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options, progress)
     from_rest = branch == "connected" and params.chi <= chi_start and not params.G
     if target.nodes <= 2 * SEQUENCE_PILOT or from_rest:  # (no path to follow)
         return on(None, target)
     _check_breaks(target, params)
     try:
-        pilot = on(SEQUENCE_PILOT, None)
+        pilot, conn_end = _solve_with_connected(params, SEQUENCE_PILOT, branch, None, chi_start,
+                                                scheme, newton_options, progress)
     except ConvergenceError:  # (a step budget, say): the mesh itself may do better
         return on(None, target)
+    pilot_mesh = pilot.mesh
     # the carries' Newton reports before every factorization (seconds each
     # on 1e5 nodes), so the progress hook can stop them too
     carry_options = newton_options if progress is None else \
@@ -487,7 +489,13 @@ def _sequenced(params, nodes, branch, mesh, chi_start, scheme, newton_options, p
     if sol is not None:
         sol.path_folds = pilot.path_folds
     if sol is not None and branch == "second":
-        conn = _carried_up(on(SEQUENCE_PILOT, None, "connected"), target, carry_options)
+        # the connected end the pilot's search was told apart from, carried
+        # up alike (its path is not followed twice)
+        try:
+            conn = _carried_up(_polished(params, pilot_mesh, conn_end, scheme, newton_options),
+                               target, carry_options)
+        except ConvergenceError:
+            conn = None
         if conn is None or same_state(conn.state, sol.state):
             sol = None
     return sol if sol is not None else on(None, target)
@@ -528,7 +536,17 @@ def _callback(progress):
 
 
 def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options, progress=None):
+    return _solve_with_connected(params, nodes, branch, mesh, chi_start, scheme, newton_options,
+                                 progress)[0]
+
+
+def _solve_with_connected(params, nodes, branch, mesh, chi_start, scheme, newton_options,
+                          progress=None):
+    """`_solve_on`'s solution and, for branch "second", the connected end
+    at chi on the same mesh, which the second state was told apart from
+    (else None)."""
     hook = _callback(progress)
+    conn_end = None
     if mesh is None:
         mesh = rod_mesh(params, int(nodes))
     else:
@@ -553,6 +571,7 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options, pr
         guess = br.last_state
         path_folds = len(br.folds)
         if branch == "second":
+            conn_end = br.last_state
             want = "extended" if label_of(guess[-1, 2], params) == "folded" else "folded"
             guess, why = other_state(params, mesh, chi, want, min(chi_start, chi),
                                      hook=lambda phase: hook, scheme=scheme)
@@ -563,12 +582,18 @@ def _solve_on(params, nodes, branch, mesh, chi_start, scheme, newton_options, pr
             if same_state(guess, br.last_state):
                 raise BranchNotFound(f"no second state at chi = {chi:g}: the {want} state "
                                      f"found by continuation in alpha is the connected one")
+    sol = _polished(params, mesh, guess, scheme, newton_options)
+    sol.path_folds = path_folds
+    return sol, conn_end
+
+
+def _polished(params, mesh, guess, scheme, newton_options):
+    """Newton at params.chi from `guess`, as a RodSolution."""
     result = solve_at(params, mesh, guess, scheme, **newton_options)
     if not result.converged:
-        raise ConvergenceError(f"Newton at chi = {chi:g}: {result.message}", result, chi)
-    sol = _solution(params, mesh, result, scheme)
-    sol.path_folds = path_folds
-    return sol
+        raise ConvergenceError(f"Newton at chi = {params.chi:g}: {result.message}", result,
+                               params.chi)
+    return _solution(params, mesh, result, scheme)
 
 
 def _rest_under_gravity(params, mesh, scheme, newton_options):

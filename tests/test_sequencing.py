@@ -94,13 +94,13 @@ def test_a_mesh_at_most_twice_the_pilot_is_solved_directly(paths):
 
 
 def test_a_pilot_that_does_not_converge_leaves_the_mesh_itself_to_try(paths, monkeypatch):
-    real = S._solve_on
+    real = S._solve_with_connected
 
     def failing_pilot(params, nodes, *rest):
         if nodes == S.SEQUENCE_PILOT:
             raise S.ConvergenceError("step budget used", None, 1.0)
         return real(params, nodes, *rest)
-    monkeypatch.setattr(S, "_solve_on", failing_pilot)
+    monkeypatch.setattr(S, "_solve_with_connected", failing_pilot)
     sol = solve(PAPER_ROD, nodes=600)
     assert paths == [rod_mesh(PAPER_ROD, 600).nodes] and sol.converged
 
