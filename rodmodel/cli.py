@@ -296,7 +296,7 @@ def run_phase(params, args, out, plot=None):
     for c in result.fold_curves:
         print(f"{c.name}: {len(c.chi)} points, alpha {math.degrees(c.first.min()):.4g} .. "
               f"{math.degrees(c.first.max()):.4g} deg, chi {c.chi.min():.4g} .. "
-              f"{c.chi.max():.4g}; {'; '.join(c.stop_reasons)}")
+              f"{c.chi.max():.4g}; {_ends(c.stop_reasons)}")
     for i, cu in enumerate(result.cusps):
         print(f"cusp: alpha = {math.degrees(cu.point[0]):.8g} deg, chi = {cu.point[1]:.8g}, "
               f"z_end = {cu.values['z_end']:.6f}")
@@ -374,6 +374,15 @@ def _cmd_phase(args):
     return 0
 
 
+def _ends(reasons):
+    """Why a fold curve, followed both ways from its seed, stopped at each end."""
+    if len(reasons) != 2:
+        return "; ".join(reasons)
+    if reasons[0] == reasons[1]:
+        return f"both ends: {reasons[0]}"
+    return f"one end: {reasons[0]}; the other: {reasons[1]}"
+
+
 def _slope(chi, tw, lo, hi):
     m = (chi >= lo) & (chi <= hi)
     if m.sum() < 2:
@@ -391,7 +400,7 @@ def _cmd_paper(args):
     _check_output(os.path.join(args.output, "fig3.h5"), "-o")
     from .plots import _pyplot
     _pyplot()
-    from .trace import DEFAULT_TRACE_SCHEME
+    from .trace import DEFAULT_TRACE_NODES, DEFAULT_TRACE_SCHEME
     args.scheme = args.scheme or DEFAULT_TRACE_SCHEME
     params = RodParameters(chi=0.0, alpha=math.radians(87.0), l1=2 / 3, G=6.79, Gamma=1.0,
                            rho=0.5)
@@ -401,7 +410,7 @@ def _cmd_paper(args):
     h5 = os.path.join(args.output, "fig3.h5")
     png = os.path.join(args.output, "fig3.png")
     print("Fig. 3: alpha = 87 deg, l1 = 2/3, G = 6.79, Gamma = 1, rho = 1/2, "
-          f"chi = 1e-2 .. 1e4, N = {args.nodes}, scheme {args.scheme}")
+          f"chi = 1e-2 .. 1e4, N = {args.nodes or DEFAULT_TRACE_NODES}, scheme {args.scheme}")
     result = run_trace(params, args, h5, png)
     conn = result.branches[0].branch
     chi, tw = conn.array("value"), conn.array("twist_held")
@@ -544,8 +553,10 @@ def _child_run(send, f, args):
 
 def _add_trace_arguments(p):
     from .trace import DEFAULT_TRACE_NODES, DEFAULT_TRACE_SCHEME
-    p.add_argument("--nodes", type=_positive_int, default=DEFAULT_TRACE_NODES,
-                   help=f"mesh points in all (default {DEFAULT_TRACE_NODES})")
+    p.add_argument("--nodes", type=_positive_int, default=None,
+                   help=f"mesh points in all (default {DEFAULT_TRACE_NODES}, and a check of "
+                   "the branch ends on the halved mesh that says when it does not resolve "
+                   "the rod)")
     p.add_argument("--scheme", choices=SCHEME_CHOICES, default=None,
                    help=f"discretization (default {DEFAULT_TRACE_SCHEME}: about 1e-8 relative "
                    "error up to chi = 1e4 with the default nodes; or the choice of --rtol)")
@@ -568,8 +579,9 @@ def build_parser():
     sub.required = True
     p = sub.add_parser("solve", help="one steady state and its observables")
     _add_rod_arguments(p)
-    p.add_argument("--nodes", type=_positive_int, default=DEFAULT_NODES,
-                   help=f"mesh points in all, spacing about 1/N (default {DEFAULT_NODES})")
+    p.add_argument("--nodes", type=_positive_int, default=None,
+                   help=f"mesh points in all, spacing about 1/N (default {DEFAULT_NODES}, and "
+                   "a check on the halved mesh that warns when it does not resolve the rod)")
     p.add_argument("--branch", choices=("connected", "second"), default="connected",
                    help="the branch through rest, or the other stable state (default connected)")
     p.add_argument("--scheme", choices=SCHEME_CHOICES, default=None,
@@ -674,6 +686,12 @@ def main(argv=None):
             sys.stderr.write("twirl: numba cache unreadable; compiling without it\n")
             jit.without_cache()
             return args.func(args)
+    except BrokenPipeError:
+        # the reader of stdout went away (`twirl solve | head -3`): no
+        # traceback, and stdout on /dev/null so that the flush at exit is
+        # quiet too; 141 is what a shell reports for a SIGPIPE death
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except ValueError as e:
         # one line, whatever the library's message held
         sys.stderr.write(f"twirl {args.command}: error: {' '.join(str(e).split())[:400]}\n")

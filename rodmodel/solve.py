@@ -15,6 +15,13 @@ from .parameters import RodParameters
 # box's time (README)
 DEFAULT_NODES = 40
 DEFAULT_SCHEME = "gauss3"
+# The default mesh checks itself by a Newton carry of its result to the
+# halved mesh (a few 10 ms): a relative estimate of z_end or twist_held
+# above this, 100x the 1e-8 the default is meant for, is a rod it does not
+# resolve (rotational drag kappa_r 0.1, alpha 45, l1 0.4: 6e-6 at chi 1e3,
+# at 1e4 Newton cannot even carry it; without rotational drag 1e-8 at 1e4
+# and 2e-7 at 1e5)
+DEFAULT_CHECK_RTOL = 1e-6
 CHI_START = 1e-2  # below this Newton starts from the rest state itself
 
 
@@ -140,7 +147,7 @@ def scheme_for(rtol):
     return "box" if rtol >= 1e-4 else ("gauss2" if rtol >= 1e-6 else "gauss3")
 
 
-def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=CHI_START,
+def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START,
           scheme=None, error_estimate=False, rtol=None, progress=None, **newton_options):
     """Steady state of the rod at ``params.chi``.
 
@@ -162,8 +169,13 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
     Parameters
     ----------
     params : RodParameters
-    nodes : int
+    nodes : int, optional
         Mesh points in all (spacing about 1/nodes), 8 <= nodes <= 1e7.
+        Without `nodes`, `mesh`, `rtol` and `error_estimate`, DEFAULT_NODES,
+        and the solve checks itself: a RuntimeWarning when the result
+        carried to the halved mesh by Newton moves z_end or twist_held by
+        more than DEFAULT_CHECK_RTOL (relative, as estimated error), or
+        cannot be carried there: a rod this mesh does not resolve.
     branch : {"connected", "second"}
     mesh : relax.Mesh, optional
         Use this mesh (its breaks must be the kink positions) instead of the
@@ -213,6 +225,8 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
     """
     if not isinstance(params, RodParameters):
         raise ValueError("params must be a RodParameters")
+    default = nodes is None and mesh is None
+    nodes = DEFAULT_NODES if nodes is None else nodes
     if isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer)) or not 8 <= nodes <= 10**7:
         raise ValueError(f"nodes = {nodes!r} is out of range: allowed an integer 8 <= nodes <= 1e7")
     if branch not in BRANCHES:
@@ -227,7 +241,29 @@ def solve(params, nodes=DEFAULT_NODES, branch="connected", mesh=None, chi_start=
     sol = _sequenced(params, nodes, branch, mesh, chi_start, scheme, newton_options, progress)
     if error_estimate:
         _estimate(sol, _halved(sol, branch, chi_start, newton_options, progress))
+    elif default:
+        _check_default(sol, newton_options)
     return sol
+
+
+def _check_default(sol, newton_options):
+    """The default mesh's check of itself (see `solve`)."""
+    fine = sol.mesh.refined(2)
+    try:
+        err = halved_mesh_estimate({k: getattr(sol, k) for k in TARGETED},
+                                   refine(sol, fine, **newton_options).values, sol.scheme)[0]
+    except ConvergenceError:
+        why = f"Newton cannot carry the result to the halved mesh ({fine.nodes} nodes)"
+    else:
+        worst = max(TARGETED, key=lambda k: relative(err[k], getattr(sol, k)))
+        rel = relative(err[worst], getattr(sol, worst))
+        if rel <= DEFAULT_CHECK_RTOL:
+            return
+        why = f"estimated relative error {rel:.1e} of {worst}"
+    import warnings
+    warnings.warn(f"the default mesh ({sol.mesh.nodes} nodes, {sol.scheme}), meant for about "
+                  f"1e-8, does not resolve this rod at chi = {sol.params.chi:g}: {why} (ask for "
+                  f"rtol = 1e-8, or more nodes)", RuntimeWarning, stacklevel=3)
 
 
 def _halved(sol, branch, chi_start, newton_options, progress=None):

@@ -25,8 +25,9 @@ from continuation import ContinuationOptions, ContinuationProblem, continuation
 from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
-from .solve import (CHI_START, ConvergenceError, check_rtol, halved_mesh_estimate, relative,
-                    same_state, scaled_for, scheme_for, solve, solve_at, solve_to_rtol)
+from .solve import (CHI_START, DEFAULT_CHECK_RTOL, ConvergenceError, check_rtol,
+                    halved_mesh_estimate, relative, same_state, scaled_for, scheme_for, solve,
+                    solve_at, solve_to_rtol)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -169,7 +170,7 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None, sch
     return alpha_br.last_state, None
 
 
-def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None,
+def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
           profile_stride=0, progress=None, mesh=None, scheme=None, error_estimate=False,
           rtol=None):
     """Trace the branch connected to rest and, if there is one, the second branch.
@@ -180,8 +181,13 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
         The rod (its chi is ignored); one kink.
     chi_max, chi_min : float
         Range of chi, 0 < chi_min < chi_max.
-    nodes : int
-        Mesh points (spacing about 1/nodes).
+    nodes : int, optional
+        Mesh points (spacing about 1/nodes).  Without `nodes`, `mesh` and
+        `rtol`, DEFAULT_TRACE_NODES, and the trace checks itself: z_end
+        and twist_held at every branch's stable end at chi_max are
+        estimated as with `rtol` (`end_error_estimate`), and a note says
+        when a relative estimate is above DEFAULT_CHECK_RTOL or an end
+        could not be estimated: a rod this mesh does not resolve.
     options : ContinuationOptions, optional
         Defaults: `default_options()`.
     profile_stride : int
@@ -197,7 +203,8 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
         Use this mesh instead of the uniform one of `nodes` points.
     scheme : {"box", "gauss2", "gauss3"}, optional
         Discretization (orders 2, 4, 6); the defaults (gauss3 on 40 nodes)
-        give observables and folds to about 1e-8 relative up to chi = 1e4.
+        give observables and folds to about 1e-8 relative up to chi = 1e4
+        for rods without rotational drag (with it, not always: see `nodes`).
         With `rtol`, the default is `scheme_for(rtol)`, or the scheme of
         higher order where its mesh costs less per step (see `_rtol_solution`).
     error_estimate : bool
@@ -238,12 +245,30 @@ def trace(params, chi_max, chi_min=1e-2, nodes=DEFAULT_TRACE_NODES, options=None
         if mesh is not None:
             raise ValueError("mesh and rtol exclude each other: rtol chooses the mesh")
         return _trace_to_rtol(run, scheme, rtol)
-    mesh = mesh if mesh is not None else rod_mesh(params, nodes)
+    default = nodes is None and mesh is None
+    mesh = mesh if mesh is not None else rod_mesh(params, DEFAULT_TRACE_NODES if nodes is None else nodes)
     out = _trace_on(run, mesh, scheme or DEFAULT_TRACE_SCHEME)
     if error_estimate:
         _estimate_folds(out)
         _check_path(out, progress)
+    if default:
+        _check_default(out)
     return out
+
+
+def _check_default(out):
+    """The default mesh's check of itself (see `trace`)."""
+    _estimate_ends(out)
+    worst, where = _worst_relative(out)
+    unestimated = [rb.name for rb in out.branches
+                   if rb.end_error_estimate is None and _stable_end(rb, out.chi_max) is not None]
+    if worst <= DEFAULT_CHECK_RTOL and not unestimated:
+        return
+    why = (f"estimated relative error {worst:.1e} ({where})" if worst > DEFAULT_CHECK_RTOL
+           else f"Newton cannot carry the end of {unestimated[0]} to the halved mesh")
+    out.notes.append(f"the default mesh ({out.mesh.nodes} nodes, {out.scheme}), meant for about "
+                     f"1e-8, does not resolve this rod: {why}; its branches and folds may be "
+                     f"wrong too (ask for rtol = 1e-8, or more nodes)")
 
 
 def _phase_hook(progress):

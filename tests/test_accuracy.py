@@ -8,6 +8,7 @@ from conftest import finer_gauss3
 from rodmodel import RodParameters, solve
 from rodmodel.model import observables, rod_mesh
 from rodmodel.phase import phase
+from rodmodel.solve import DEFAULT_CHECK_RTOL
 from rodmodel.trace import _stable_end, trace
 
 ROD = RodParameters(chi=1.0, alpha=math.pi / 2, l1=2 / 3, G=0.0)
@@ -85,6 +86,60 @@ def test_trace_error_estimate_notes_a_mesh_that_follows_the_branch_otherwise():
     res = trace(KAPPA_R_ROD, 1e4, nodes=34, scheme="gauss3", error_estimate=True)
     (note,) = [n for n in res.notes if FOLLOWS_OTHERWISE in n]
     assert "folds 8 times (not 10)" in note and "z_end 0.256242 (not 0.230391)" in note
+
+
+UNRESOLVED = "does not resolve this rod"
+
+
+def test_default_trace_checks_its_ends_and_the_estimates_hold(reference):
+    # no nodes, mesh or rtol: the default mesh estimates every branch's
+    # stable end on the halved mesh (true errors against 160 nodes)
+    res = trace(ROD, 1e4)
+    assert not [n for n in res.notes if UNRESOLVED in n]
+    at = ROD.replace(chi=1e4)
+    assert [rb.name for rb in res.branches] == ["connected", "second"]
+    for rb, rr in zip(res.branches, reference.branches):
+        ref = observables(at, reference.mesh, _stable_end(rr, 1e4))
+        for k, est in rb.end_error_estimate.items():
+            true = abs(rb.end_values[k] - ref[k])
+            assert est < DEFAULT_CHECK_RTOL * abs(ref[k]), (rb.name, k, est)
+            assert 0.8 < est / true < 1.25, (rb.name, k, est, true)
+    # a mesh the caller chose is not checked: nothing computed unasked
+    assert trace(ROD, 100.0, nodes=40).branches[0].end_error_estimate is None
+
+
+@pytest.fixture(scope="module")
+def kappa_r_1000():
+    # gauss3 on 160 nodes: twist_held within 3e-8 of 320 nodes
+    return solve(KAPPA_R_ROD.replace(chi=1e3), nodes=160)
+
+
+def test_default_trace_says_when_its_mesh_does_not_resolve_the_rod(kappa_r_1000):
+    # rotational drag: the default 42 nodes miss twist_held at chi = 1e3 by
+    # 6e-6 relative (at 1e4 by far more, and they miss the second branch
+    # that 80 nodes and more find)
+    res = trace(KAPPA_R_ROD, 1e3)
+    (note,) = [n for n in res.notes if UNRESOLVED in n]
+    assert "twist_held at the end of connected" in note
+    rb = res.branches[0]
+    for k, est in rb.end_error_estimate.items():
+        true = abs(rb.end_values[k] - getattr(kappa_r_1000, k))
+        assert 0.8 < est / true < 1.25, (k, est, true)
+    true_rel = abs(rb.end_values["twist_held"] / kappa_r_1000.twist_held - 1.0)
+    assert true_rel > DEFAULT_CHECK_RTOL  # the note is no false alarm
+
+
+def test_default_solve_warns_where_its_mesh_does_not_resolve_the_rod(kappa_r_1000, paper_rod):
+    import warnings
+    with pytest.warns(RuntimeWarning, match=f"{UNRESOLVED} at chi = 1000: estimated relative "
+                      "error 5.9e-06 of twist_held"):
+        sol = solve(KAPPA_R_ROD.replace(chi=1e3))
+    assert abs(sol.twist_held / kappa_r_1000.twist_held - 1.0) > DEFAULT_CHECK_RTOL
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        again = solve(KAPPA_R_ROD.replace(chi=1e3), nodes=40)  # the caller's mesh: no check
+        solve(paper_rod)  # resolved: silent
+    assert np.array_equal(again.state, sol.state)
 
 
 def test_trace_error_estimate_path_check_is_quiet_where_the_mesh_follows():

@@ -378,3 +378,35 @@ def test_a_child_that_does_not_stop_is_killed_after_the_grace_period(monkeypatch
             raise KeyboardInterrupt
     assert time.time() - t < 10
     assert not job[0].is_alive() and job[0].exitcode == -signal.SIGKILL
+
+
+def test_a_reader_that_goes_away_gets_no_traceback():
+    # `twirl solve | head -3`: the pipe closes before the summary is written
+    proc = subprocess.Popen([sys.executable, "-m", "rodmodel.cli", "solve", "--chi", "10"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141
+    assert err == ""
+
+
+def test_default_mesh_warning_is_one_line_and_the_result_stands(capsys):
+    # rotational drag at chi = 1e3: the default 42 nodes miss twist_held by
+    # 6e-6 relative; the result is printed, the warning says so in one line
+    argv = ["solve", "--chi", "1e3", "--alpha", "45", "--l1", "0.4", "--kappa-r", "0.1"]
+    assert main(argv) == 0
+    out, err = capsys.readouterr()
+    assert err.splitlines() == [err.strip()] and "does not resolve this rod" in err
+    assert "z_end" in out
+    assert main(argv + ["--nodes", "40"]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_fold_curve_summary_names_each_end():
+    from rodmodel.cli import _ends
+    top = "reached the upper bound chi = 10000"
+    assert _ends([top, top]) == f"both ends: {top}"
+    assert _ends([top, "step budget (9 steps) used"]) == \
+        f"one end: {top}; the other: step budget (9 steps) used"
+    assert _ends(["closed curve: back at the start after 40 points"]) == \
+        "closed curve: back at the start after 40 points"
