@@ -375,7 +375,12 @@ def _cmd_phase(args):
 
 
 def _ends(reasons):
-    """Why a fold curve, followed both ways from its seed, stopped at each end."""
+    """Why a fold curve, followed both ways from its seed, stopped at each
+    end (a bound in alpha, radians to the library, in degrees)."""
+    import re
+    reasons = [re.sub(r"bound alpha = ([-+.e0-9]+)",
+                      lambda m: f"bound alpha = {math.degrees(float(m.group(1))):.6g} deg", r)
+               for r in reasons]
     if len(reasons) != 2:
         return "; ".join(reasons)
     if reasons[0] == reasons[1]:
@@ -631,8 +636,10 @@ def build_parser():
     p.add_argument("--seed-alpha", type=_real, default=None,
                    help="degrees: the angle of the trace in chi whose folds start the fold "
                    "curves (default 90, or the middle of the range when 90 is outside)")
-    p.add_argument("--nodes", type=_positive_int, default=DEFAULT_PHASE_NODES,
-                   help=f"mesh points (default {DEFAULT_PHASE_NODES})")
+    p.add_argument("--nodes", type=_positive_int, default=None,
+                   help=f"mesh points (default {DEFAULT_PHASE_NODES}, and a check of the seed "
+                   "folds and the bistable range at chi_max on the halved mesh that says when "
+                   "it does not resolve the rod)")
     p.add_argument("--scheme", choices=SCHEME_CHOICES, default=None,
                    help=f"discretization (default {DEFAULT_PHASE_SCHEME}, or the choice of "
                    "--rtol)")

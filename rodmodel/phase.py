@@ -23,7 +23,7 @@ from continuation.palc import _fix, correct
 
 from .model import observables, rod_mesh, rod_system
 from .parameters import CHI, KINK0
-from .solve import check_rtol, relative
+from .solve import DEFAULT_CHECK_RTOL, check_rtol, relative
 from .trace import (_rtol_solution, _trace_from_rest, default_options, label_of, run_to_rtol,
                     trace)
 
@@ -217,7 +217,7 @@ class PhaseResult:
 
 
 def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_max=1e4,
-          nodes=DEFAULT_PHASE_NODES, sweeps=None, jobs=1, seed_alpha=math.pi / 2,
+          nodes=None, sweeps=None, jobs=1, seed_alpha=math.pi / 2,
           chi_floor=10.0, mesh=None, progress=None, error_estimate=False, scheme=None,
           rtol=None):
     """Fold curves, cusp and alpha sweeps of the rod `params` (its alpha and
@@ -232,6 +232,13 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     (the curve's `ends`, one `Estimate` of alpha and z_end each), and every
     fold of every sweep (the sweep's ``fold_estimates``, one `Estimate` of
     alpha and z_end per fold, None for one not located or not found).
+
+    Without `nodes`, `mesh`, `rtol` and `error_estimate`, the mesh is
+    DEFAULT_PHASE_NODES and checks itself: every fold curve's seed fold
+    and its ends at chi_max (the bistable range) are estimated as with
+    `error_estimate`, and a note says when a relative estimate is above
+    DEFAULT_CHECK_RTOL or one could not be made (a rod this mesh does not
+    resolve).
 
     With `rtol` (instead of `nodes` or `mesh`) the scheme (unless given)
     and the mesh are chosen as for `trace(rtol=...)`, at chi_max and
@@ -277,10 +284,14 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
         if mesh is not None:
             raise ValueError("mesh and rtol exclude each other: rtol chooses the mesh")
         return _phase_to_rtol(run, scheme, rtol)
-    out = _phase_on(run, mesh if mesh is not None else rod_mesh(params, nodes),
-                    scheme or DEFAULT_PHASE_SCHEME)
+    default = nodes is None and mesh is None
+    mesh = mesh if mesh is not None else rod_mesh(
+        params, DEFAULT_PHASE_NODES if nodes is None else nodes)
+    out = _phase_on(run, mesh, scheme or DEFAULT_PHASE_SCHEME)
     if error_estimate:
         _estimate(out)
+    elif default:
+        _check_default(out)
     return out
 
 
@@ -327,7 +338,7 @@ def _worst_relative(out):
 def _estimate(out):
     """Error estimates of the cusp, the seed folds, the ends at chi_max and
     the sweeps' folds of `out`, from the halved mesh."""
-    from .accuracy import chi_fold_estimate, crossing_estimates, cusp_estimate, fold_estimate
+    from .accuracy import chi_fold_estimate, cusp_estimate
     from .solve import ConvergenceError
     out.cusp_estimates = []
     for cv in out.fold_curves:
@@ -337,15 +348,7 @@ def _estimate(out):
             except ConvergenceError as e:
                 out.cusp_estimates.append(None)
                 out.notes.append(f"no error estimate for the cusp: {e}")
-        try:
-            cv.seed_estimate = fold_estimate(out.params.replace(alpha=out.seed_alpha), out.mesh,
-                                             cv.seed, out.scheme).error
-        except ConvergenceError as e:
-            out.notes.append(f"no error estimate for the seed fold of {cv.name}: {e}")
-        try:
-            cv.ends = crossing_estimates(out.params, cv, out.chi_max, out.scheme)
-        except ConvergenceError as e:
-            out.notes.append(f"no error estimate for the ends of {cv.name} at chi_max: {e}")
+    _estimate_curves(out)
     for sw in out.sweeps:
         sw["fold_estimates"] = []
         for (alpha, z_end, *_), f in zip(sw["folds"], sw["fold_states"]):
@@ -356,6 +359,40 @@ def _estimate(out):
                 est = None
                 out.notes.append(f"no error estimate: {e}")
             sw["fold_estimates"].append(est)
+
+
+def _estimate_curves(out):
+    """Error estimates of every fold curve's seed fold and of its ends at
+    chi_max, from the halved mesh; False where one could not be made."""
+    from .accuracy import crossing_estimates, fold_estimate
+    from .solve import ConvergenceError
+    made = True
+    for cv in out.fold_curves:
+        try:
+            cv.seed_estimate = fold_estimate(out.params.replace(alpha=out.seed_alpha), out.mesh,
+                                             cv.seed, out.scheme).error
+        except ConvergenceError as e:
+            made = False
+            out.notes.append(f"no error estimate for the seed fold of {cv.name}: {e}")
+        try:
+            cv.ends = crossing_estimates(out.params, cv, out.chi_max, out.scheme)
+        except ConvergenceError as e:
+            made = False
+            out.notes.append(f"no error estimate for the ends of {cv.name} at chi_max: {e}")
+    return made
+
+
+def _check_default(out):
+    """The default mesh's check of itself (see `phase`)."""
+    made = _estimate_curves(out)
+    worst, where = _worst_relative(out)
+    if worst <= DEFAULT_CHECK_RTOL and made:
+        return
+    why = (f"estimated relative error {worst:.1e} ({where})" if worst > DEFAULT_CHECK_RTOL
+           else "an estimate on the halved mesh could not be made")
+    out.notes.append(f"the default mesh ({out.mesh.nodes} nodes, {out.scheme}), meant for about "
+                     f"1e-8, does not resolve this rod: {why}; the diagram may be wrong too "
+                     f"(ask for rtol = 1e-8, or more nodes)")
 
 
 def _phase_on(run, mesh, scheme):

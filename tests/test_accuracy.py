@@ -142,6 +142,25 @@ def test_default_solve_warns_where_its_mesh_does_not_resolve_the_rod(kappa_r_100
     assert np.array_equal(again.state, sol.state)
 
 
+def test_default_phase_checks_its_seed_fold_and_range(reference_fold, monkeypatch):
+    import rodmodel.phase as P
+    res = phase(ROD, chi_max=2000.0, sweeps=[])  # the default mesh checks itself: quiet here
+    (cv,) = res.fold_curves
+    assert not [n for n in res.notes if UNRESOLVED in n]
+    assert cv.seed_estimate and len(cv.ends) == 2
+    assert abs(cv.seed.value / reference_fold.value - 1) < 1e-8
+    # a default too coarse for the rod: gauss3 on 14 nodes, chi of the seed
+    # fold off by 9e-6 relative
+    monkeypatch.setattr(P, "DEFAULT_PHASE_NODES", 12)
+    coarse = phase(ROD, chi_max=2000.0, sweeps=[])
+    (note,) = [n for n in coarse.notes if UNRESOLVED in n]
+    assert "(14 nodes, gauss3)" in note and "chi of the seed fold" in note
+    seed = coarse.fold_curves[0]
+    true = abs(seed.seed.value - reference_fold.value)
+    assert true > DEFAULT_CHECK_RTOL * reference_fold.value  # no false alarm
+    assert 0.5 < seed.seed_estimate["chi"] / true < 2.0, (seed.seed_estimate, true)
+
+
 def test_trace_error_estimate_path_check_is_quiet_where_the_mesh_follows():
     # to chi = 2000 the same rod folds 4 times on 40 nodes, and so does the
     # halved mesh, to the same state

@@ -410,3 +410,5 @@ def test_fold_curve_summary_names_each_end():
         f"one end: {top}; the other: step budget (9 steps) used"
     assert _ends(["closed curve: back at the start after 40 points"]) == \
         "closed curve: back at the start after 40 points"
+    low = "reached the lower bound alpha = 0.523599"  # radians, from the library
+    assert _ends([low, low]) == "both ends: reached the lower bound alpha = 30 deg"
