@@ -23,7 +23,7 @@ from continuation.palc import _fix, correct
 
 from .model import observables, rod_mesh, rod_system
 from .parameters import CHI, KINK0
-from .solve import DEFAULT_CHECK_RTOL, check_rtol, relative
+from .solve import DEFAULT_CHECK_RTOL, check_rtol, relative, unresolved
 from .trace import (_rtol_solution, _trace_from_rest, default_options, label_of, run_to_rtol,
                     trace)
 
@@ -390,9 +390,8 @@ def _check_default(out):
         return
     why = (f"estimated relative error {worst:.1e} ({where})" if worst > DEFAULT_CHECK_RTOL
            else "an estimate on the halved mesh could not be made")
-    out.notes.append(f"the default mesh ({out.mesh.nodes} nodes, {out.scheme}), meant for about "
-                     f"1e-8, does not resolve this rod: {why}; the diagram may be wrong too "
-                     f"(ask for rtol = 1e-8, or more nodes)")
+    out.notes.append(unresolved(out.mesh, out.scheme, why) + "; the diagram may be wrong "
+                     "too (ask for rtol = 1e-8, or more nodes)")
 
 
 def _phase_on(run, mesh, scheme):

@@ -246,6 +246,12 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
     return sol
 
 
+def unresolved(mesh, scheme, why, where=""):
+    """What a default mesh's check of itself says when it fails."""
+    return (f"the default mesh ({mesh.nodes} nodes, {scheme}), meant for about 1e-8, does not "
+            f"resolve this rod{where}: {why}")
+
+
 def _check_default(sol, newton_options):
     """The default mesh's check of itself (see `solve`)."""
     fine = sol.mesh.refined(2)
@@ -261,9 +267,8 @@ def _check_default(sol, newton_options):
             return
         why = f"estimated relative error {rel:.1e} of {worst}"
     import warnings
-    warnings.warn(f"the default mesh ({sol.mesh.nodes} nodes, {sol.scheme}), meant for about "
-                  f"1e-8, does not resolve this rod at chi = {sol.params.chi:g}: {why} (ask for "
-                  f"rtol = 1e-8, or more nodes)", RuntimeWarning, stacklevel=3)
+    warnings.warn(unresolved(sol.mesh, sol.scheme, why, f" at chi = {sol.params.chi:g}")
+                  + " (ask for rtol = 1e-8, or more nodes)", RuntimeWarning, stacklevel=3)
 
 
 def _halved(sol, branch, chi_start, newton_options, progress=None):

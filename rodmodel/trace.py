@@ -27,7 +27,7 @@ from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
 from .solve import (CHI_START, DEFAULT_CHECK_RTOL, ConvergenceError, check_rtol,
                     halved_mesh_estimate, relative, same_state, scaled_for, scheme_for, solve,
-                    solve_at, solve_to_rtol)
+                    solve_at, solve_to_rtol, unresolved)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -246,7 +246,8 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
             raise ValueError("mesh and rtol exclude each other: rtol chooses the mesh")
         return _trace_to_rtol(run, scheme, rtol)
     default = nodes is None and mesh is None
-    mesh = mesh if mesh is not None else rod_mesh(params, DEFAULT_TRACE_NODES if nodes is None else nodes)
+    mesh = mesh if mesh is not None else rod_mesh(
+        params, DEFAULT_TRACE_NODES if nodes is None else nodes)
     out = _trace_on(run, mesh, scheme or DEFAULT_TRACE_SCHEME)
     if error_estimate:
         _estimate_folds(out)
@@ -266,9 +267,8 @@ def _check_default(out):
         return
     why = (f"estimated relative error {worst:.1e} ({where})" if worst > DEFAULT_CHECK_RTOL
            else f"Newton cannot carry the end of {unestimated[0]} to the halved mesh")
-    out.notes.append(f"the default mesh ({out.mesh.nodes} nodes, {out.scheme}), meant for about "
-                     f"1e-8, does not resolve this rod: {why}; its branches and folds may be "
-                     f"wrong too (ask for rtol = 1e-8, or more nodes)")
+    out.notes.append(unresolved(out.mesh, out.scheme, why) + "; its branches and folds may "
+                     "be wrong too (ask for rtol = 1e-8, or more nodes)")
 
 
 def _phase_hook(progress):
