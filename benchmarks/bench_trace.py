@@ -7,7 +7,11 @@ Measured:
   at a fresh empty folder, so every kernel compiles (median of 3);
 - the same trace in this process with the kernels loaded (median of 5),
   its continuation steps, and the share of that time spent in the bordered
-  staircase factorization and solve (timed by wrapping StaircaseLU).
+  staircase factorization and solve (timed by wrapping StaircaseLU);
+- what the default mesh's check of itself costs, in this process: the
+  default trace and solve (gauss3, 40 nodes, checked on the halved mesh)
+  against the same with ``nodes=40`` given (not checked), interleaved,
+  medians of 5 (2 with --quick).
 
 Usage: python benchmarks/bench_trace.py [--quick]
 Writes benchmarks/results/trace.json.
@@ -76,6 +80,28 @@ def in_process(repeats):
     return statistics.median(times), statistics.median(shares), points, iters, result
 
 
+def check_cost(repeats):
+    """Medians of the default trace and solve (checked) and of the same
+    with nodes given (unchecked), interleaved."""
+    from rodmodel import RodParameters, solve
+    from rodmodel.trace import trace
+    params = RodParameters(chi=0.0, alpha=math.radians(87), l1=0.6667, G=6.79)
+    at = params.replace(chi=1e3)
+    runs = {"trace checked": lambda: trace(params, 1e4),
+            "trace unchecked": lambda: trace(params, 1e4, nodes=40),
+            "solve checked": lambda: solve(at),
+            "solve unchecked": lambda: solve(at, nodes=40)}
+    times = {k: [] for k in runs}
+    for f in runs.values():
+        f()
+    for _ in range(repeats):
+        for k, f in runs.items():
+            t = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t)
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
 def main():
     quick = "--quick" in sys.argv
     run_cli()  # fill the cache
@@ -87,6 +113,7 @@ def main():
     t_in, share, points, iters, result = in_process(2 if quick else 5)
     run_cli(cmd=CMD_DEFAULT)
     default = [run_cli(cmd=CMD_DEFAULT) for _ in range(2 if quick else 5)]
+    check = check_cost(2 if quick else 5)
     folds = [(b.name, f.value, f.values["z_end"]) for b in result.branches for f in b.branch.folds]
     rec = dict(command="twirl " + " ".join(CMD), warm_cli_s=statistics.median(warm),
                warm_cli_all=warm, cold_cli_s=statistics.median(cold), cold_cli_all=cold,
@@ -94,7 +121,8 @@ def main():
                ms_per_stored_point=1e3 * t_in / points, linear_solve_share=share,
                folds=folds, machine=dict(cpus=os.cpu_count(), python=sys.version.split()[0]),
                default_command="twirl " + " ".join(CMD_DEFAULT),
-               default_warm_cli_s=statistics.median(default), load=os.getloadavg(),
+               default_warm_cli_s=statistics.median(default), default_check_s=check,
+               load=os.getloadavg(),
                date=time.strftime("%Y-%m-%d %H:%M"))
     print(f"twirl trace (paper's rod, N = 400): warm {rec['warm_cli_s']:.2f} s "
           f"(median of {len(warm)}), cold {rec['cold_cli_s']:.1f} s (median of {len(cold)})")
@@ -104,6 +132,10 @@ def main():
     print(f"folds: {folds}")
     print(f"default settings (gauss3, 40 nodes): warm {rec['default_warm_cli_s']:.2f} s "
           f"(median of {len(default)}); load average {rec['load'][0]:.2f}")
+    for what in ("trace", "solve"):
+        c, u = check[f"{what} checked"], check[f"{what} unchecked"]
+        print(f"the default {what}'s check of itself (in process): {c:.3f} s against "
+              f"{u:.3f} s with nodes=40 given, {c / u:.3f}x")
     os.makedirs(os.path.join(HERE, "results"), exist_ok=True)
     with open(os.path.join(HERE, "results", "trace.json"), "w") as f:
         json.dump(rec, f, indent=1)

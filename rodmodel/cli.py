@@ -100,14 +100,24 @@ def _cmd_solve(args):
     from .solve import BranchNotFound, ConvergenceError, solve
     params = _parameters(args)
     _check_rtol_flag(args)
-    try:
-        # the continuations on the way check for a signal at every point, and
-        # the Newton carries of a fine mesh before every factorization
-        sol = solve(params, nodes=args.nodes, branch=args.branch, scheme=args.scheme,
-                    rtol=args.rtol, error_estimate=args.error_estimate,
-                    progress=lambda value: _Signals.check())
-    except (ConvergenceError, BranchNotFound) as e:
-        sys.stderr.write(f"twirl solve: {e}\n")
+    import warnings
+    # the library's warnings (a target missed, a mesh that does not resolve
+    # the rod) go to stderr as always, and into the JSON record, whose
+    # reader may never look at stderr
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            # the continuations on the way check for a signal at every point,
+            # and the Newton carries of a fine mesh before every factorization
+            sol = solve(params, nodes=args.nodes, branch=args.branch, scheme=args.scheme,
+                        rtol=args.rtol, error_estimate=args.error_estimate,
+                        progress=lambda value: _Signals.check())
+        except (ConvergenceError, BranchNotFound) as e:
+            sol, failed = None, e
+    for w in caught:
+        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    if sol is None:
+        sys.stderr.write(f"twirl solve: {failed}\n")
         return 1
     _Signals.check()
     record = dict(parameters=_parameter_record(params), branch=args.branch)
@@ -118,6 +128,7 @@ def _cmd_solve(args):
         record["error_estimate"] = sol.error_estimate
     if sol.richardson is not None:
         record["richardson"] = sol.richardson
+    record["warnings"] = [" ".join(str(w.message).split()) for w in caught]
     if args.json:
         print(json.dumps(record))
     else:

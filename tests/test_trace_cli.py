@@ -1,4 +1,5 @@
 """twirl trace / plot / paper: the HDF5 layout, atomic output, signals, bad input."""
+import json
 import os
 import signal
 import subprocess
@@ -346,6 +347,9 @@ def test_library_warnings_are_one_line_on_stderr(monkeypatch, capsys):
     import importlib
     import warnings
     S = importlib.import_module("rodmodel.solve")
+    # the parser imports rodmodel.trace, whose own `solve` would be the fake
+    # for the rest of the session if that import came under the patch
+    importlib.import_module("rodmodel.trace")
 
     def warn_then_fail(*a, **k):
         warnings.warn("the target\n  was missed", RuntimeWarning)
@@ -394,12 +398,18 @@ def test_default_mesh_warning_is_one_line_and_the_result_stands(capsys):
     # rotational drag at chi = 1e3: the default 42 nodes miss twist_held by
     # 6e-6 relative; the result is printed, the warning says so in one line
     argv = ["solve", "--chi", "1e3", "--alpha", "45", "--l1", "0.4", "--kappa-r", "0.1"]
-    assert main(argv) == 0
+    rc = main(argv)
     out, err = capsys.readouterr()
+    assert rc == 0, err
     assert err.splitlines() == [err.strip()] and "does not resolve this rod" in err
     assert "z_end" in out
-    assert main(argv + ["--nodes", "40"]) == 0
-    assert capsys.readouterr().err == ""
+    assert main(argv + ["--json"]) == 0  # and in the record, for a reader of stdout only
+    out, err = capsys.readouterr()
+    (w,) = json.loads(out)["warnings"]
+    assert "does not resolve this rod" in w and err == f"twirl solve: warning: {w}\n"
+    assert main(argv + ["--nodes", "40", "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert err == "" and json.loads(out)["warnings"] == []
 
 
 def test_fold_curve_summary_names_each_end():
