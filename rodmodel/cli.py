@@ -582,7 +582,7 @@ def _add_trace_arguments(p):
 def _add_error_estimate(p):
     p.add_argument("--error-estimate", action="store_true",
                    help="estimate the error of every fold (and cusp) by locating it again on "
-                   "the mesh with every interval halved")
+                   "the mesh with every interval halved, and of the states at chi_max")
 
 
 def build_parser():

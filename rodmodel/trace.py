@@ -60,9 +60,10 @@ class RodBranch:
     branch : continuation.Branch
         Points (chi in `value`), observables, folds, stop reason.
     end_error_estimate : dict, optional
-        With `trace(rtol=...)`: estimated absolute errors of z_end and
-        twist_held at the branch's stable end at chi_max (from the halved
-        mesh), and `end_values` their values there.
+        With `rtol`, `error_estimate` or the default mesh (see `trace`):
+        estimated absolute errors of z_end and twist_held at the branch's
+        stable end at chi_max (from the halved mesh), and `end_values`
+        their values there.
     """
     name: str
     label: str
@@ -211,6 +212,8 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
         Locate every fold again on the mesh with every interval halved and
         set its `error_estimate` (absolute errors of chi and z_end, see
         `rodmodel.accuracy`); a fold not found there gets a note instead.
+        z_end and twist_held at every branch's stable end at chi_max are
+        estimated there too (`end_error_estimate`).
         Where the connected branch folds, it is also traced on that mesh,
         and a note says so if it folds another number of times or ends on
         another state there (the estimates cannot see that; `_check_path`).
@@ -249,6 +252,8 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
     mesh = mesh if mesh is not None else rod_mesh(
         params, DEFAULT_TRACE_NODES if nodes is None else nodes)
     out = _trace_on(run, mesh, scheme or DEFAULT_TRACE_SCHEME)
+    if error_estimate or default:
+        _estimate_ends(out)
     if error_estimate:
         _estimate_folds(out)
         _check_path(out, progress)
@@ -258,8 +263,8 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
 
 
 def _check_default(out):
-    """The default mesh's check of itself (see `trace`)."""
-    _estimate_ends(out)
+    """The default mesh's check of itself (see `trace`), from the estimates
+    made."""
     worst, where = _worst_relative(out)
     unestimated = [rb.name for rb in out.branches
                    if rb.end_error_estimate is None and _stable_end(rb, out.chi_max) is not None]

@@ -104,8 +104,11 @@ def test_default_trace_checks_its_ends_and_the_estimates_hold(reference):
             true = abs(rb.end_values[k] - ref[k])
             assert est < DEFAULT_CHECK_RTOL * abs(ref[k]), (rb.name, k, est)
             assert 0.8 < est / true < 1.25, (rb.name, k, est, true)
-    # a mesh the caller chose is not checked: nothing computed unasked
+    # a mesh the caller chose is not checked: nothing computed unasked; but
+    # asked, its ends are estimated as the folds are
     assert trace(ROD, 100.0, nodes=40).branches[0].end_error_estimate is None
+    asked = trace(ROD, 100.0, nodes=40, error_estimate=True).branches[0]
+    assert set(asked.end_error_estimate) == {"z_end", "twist_held"}
 
 
 @pytest.fixture(scope="module")
