@@ -175,7 +175,9 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
         and the solve checks itself: a RuntimeWarning when the result
         carried to the halved mesh by Newton moves z_end or twist_held by
         more than DEFAULT_CHECK_RTOL (relative, as estimated error), or
-        cannot be carried there: a rod this mesh does not resolve.
+        cannot be carried there: a rod this mesh does not resolve.  Where
+        the path to chi did not turn (`path_folds` 0), that carry is the
+        one `error_estimate` makes, and the result keeps its estimates.
     branch : {"connected", "second"}
     mesh : relax.Mesh, optional
         Use this mesh (its breaks must be the kink positions) instead of the
@@ -253,14 +255,19 @@ def unresolved(mesh, scheme, why, where=""):
 
 
 def _check_default(sol, newton_options):
-    """The default mesh's check of itself (see `solve`)."""
+    """The default mesh's check of itself (see `solve`).  Where the path to
+    chi did not turn, the carry is what `error_estimate` would make (see
+    `_halved`), so the solution keeps it as its `error_estimate`."""
     fine = sol.mesh.refined(2)
     try:
-        err = halved_mesh_estimate({k: getattr(sol, k) for k in TARGETED},
-                                   refine(sol, fine, **newton_options).values, sol.scheme)[0]
+        carried = refine(sol, fine, **newton_options)
     except ConvergenceError:
         why = f"Newton cannot carry the result to the halved mesh ({fine.nodes} nodes)"
     else:
+        err = halved_mesh_estimate({k: getattr(sol, k) for k in TARGETED}, carried.values,
+                                   sol.scheme)[0]
+        if not sol.path_folds:
+            _estimate(sol, carried)
         worst = max(TARGETED, key=lambda k: relative(err[k], getattr(sol, k)))
         rel = relative(err[worst], getattr(sol, worst))
         if rel <= DEFAULT_CHECK_RTOL:

@@ -141,8 +141,13 @@ def test_default_solve_warns_where_its_mesh_does_not_resolve_the_rod(kappa_r_100
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         again = solve(KAPPA_R_ROD.replace(chi=1e3), nodes=40)  # the caller's mesh: no check
-        solve(paper_rod)  # resolved: silent
+        resolved = solve(paper_rod)  # resolved: silent
     assert np.array_equal(again.state, sol.state)
+    # a path that did not turn keeps the check's carry as its estimate: the
+    # one error_estimate makes; one that turned (twice, here) does not
+    assert sol.path_folds == 2 and sol.error_estimate is None and again.error_estimate is None
+    asked = solve(paper_rod, nodes=40, error_estimate=True)
+    assert resolved.path_folds == 0 and resolved.error_estimate == asked.error_estimate
 
 
 def test_default_phase_checks_its_seed_fold_and_range(reference_fold, monkeypatch):
