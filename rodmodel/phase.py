@@ -23,7 +23,7 @@ from continuation.palc import _fix, correct
 
 from .model import observables, rod_mesh, rod_system
 from .parameters import CHI, KINK0
-from .solve import DEFAULT_CHECK_RTOL, check_rtol, relative, unresolved
+from .solve import DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, check_rtol, relative, unresolved
 from .trace import (_rtol_solution, _trace_from_rest, default_options, label_of, run_to_rtol,
                     trace)
 
@@ -311,20 +311,20 @@ def _phase_to_rtol(run, scheme, rtol):
     return out
 
 
-def _worst_relative(out):
+def _worst_relative(out, floor=0.0):
     """The largest estimated relative error of a diagram and where it is
-    (None where nothing was estimated)."""
+    (None where nothing was estimated; relative to max(|value|, floor))."""
     def of(est, keys, where):
-        return [(relative(est.error[k], est.coarse[k]), f"{k} {where}") for k in keys]
+        return [(relative(est.error[k], est.coarse[k], floor), f"{k} {where}") for k in keys]
     seen = []
     for c, est in zip(out.cusps, out.cusp_estimates):
         if est is not None:
             seen += of(est, ("alpha", "chi", "z_end"), "of the cusp")
     for cv in out.fold_curves:
         if cv.seed_estimate:
-            seen += [(relative(cv.seed_estimate["chi"], cv.seed.value),
+            seen += [(relative(cv.seed_estimate["chi"], cv.seed.value, floor),
                       f"chi of the seed fold of {cv.name}"),
-                     (relative(cv.seed_estimate["z_end"], cv.seed.values["z_end"]),
+                     (relative(cv.seed_estimate["z_end"], cv.seed.values["z_end"], floor),
                       f"z_end at the seed fold of {cv.name}")]
         for e in cv.ends:
             seen += of(e, ("alpha", "z_end"), f"where {cv.name} meets chi_max")
@@ -385,7 +385,7 @@ def _estimate_curves(out):
 def _check_default(out):
     """The default mesh's check of itself (see `phase`)."""
     made = _estimate_curves(out)
-    worst, where = _worst_relative(out)
+    worst, where = _worst_relative(out, DEFAULT_CHECK_FLOOR)
     if worst <= DEFAULT_CHECK_RTOL and made:
         return
     why = (f"estimated relative error {worst:.1e} ({where})" if worst > DEFAULT_CHECK_RTOL

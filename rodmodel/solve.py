@@ -22,6 +22,11 @@ DEFAULT_SCHEME = "gauss3"
 # at 1e4 Newton cannot even carry it; without rotational drag 1e-8 at 1e4
 # and 2e-7 at 1e5)
 DEFAULT_CHECK_RTOL = 1e-6
+# ... relative to max(|q|, 1): an observable that is zero by symmetry (the
+# twist of a rod folded flat at 180 deg, -5e-32 with an estimate of 2e-32)
+# or passes through zero (z_end of a folded rod with l1 near 1/2) has no
+# relative error to speak of, and the rod's length and moments are O(1)
+DEFAULT_CHECK_FLOOR = 1.0
 CHI_START = 1e-2  # below this Newton starts from the rest state itself
 
 
@@ -112,9 +117,10 @@ PILOT_NODES = {"box": 100, "gauss2": 24, "gauss3": 16}
 TARGETED = ("z_end", "twist_held")
 
 
-def relative(err, value):
-    """err relative to |value| (a zero value makes any error infinite but 0)."""
-    return err / max(abs(value), 1e-300)
+def relative(err, value, floor=0.0):
+    """err relative to |value|, or to `floor` where |value| is smaller (a
+    zero value and no floor make any error infinite but 0)."""
+    return err / max(abs(value), floor, 1e-300)
 
 
 # two states of one mesh closer than this (max-norm, relative to the first's
@@ -268,8 +274,8 @@ def _check_default(sol, newton_options):
                                    sol.scheme)[0]
         if not sol.path_folds:
             _estimate(sol, carried)
-        worst = max(TARGETED, key=lambda k: relative(err[k], getattr(sol, k)))
-        rel = relative(err[worst], getattr(sol, worst))
+        rel, worst = max((relative(err[k], getattr(sol, k), DEFAULT_CHECK_FLOOR), k)
+                         for k in TARGETED)
         if rel <= DEFAULT_CHECK_RTOL:
             return
         why = f"estimated relative error {rel:.1e} of {worst}"

@@ -25,9 +25,9 @@ from continuation import ContinuationOptions, ContinuationProblem, continuation
 from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
-from .solve import (CHI_START, DEFAULT_CHECK_RTOL, ConvergenceError, check_rtol,
-                    halved_mesh_estimate, relative, same_state, scaled_for, scheme_for, solve,
-                    solve_at, solve_to_rtol, unresolved)
+from .solve import (CHI_START, DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, ConvergenceError,
+                    check_rtol, halved_mesh_estimate, relative, same_state, scaled_for,
+                    scheme_for, solve, solve_at, solve_to_rtol, unresolved)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -265,7 +265,7 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
 def _check_default(out):
     """The default mesh's check of itself (see `trace`), from the estimates
     made."""
-    worst, where = _worst_relative(out)
+    worst, where = _worst_relative(out, DEFAULT_CHECK_FLOOR)
     unestimated = [rb.name for rb in out.branches
                    if rb.end_error_estimate is None and _stable_end(rb, out.chi_max) is not None]
     if worst <= DEFAULT_CHECK_RTOL and not unestimated:
@@ -435,13 +435,14 @@ def _estimate_ends(out):
         rb.end_values = {k: coarse[k] for k in keys}
 
 
-def _worst_relative(out):
-    """The largest estimated relative error of a trace and where it is."""
+def _worst_relative(out, floor=0.0):
+    """The largest estimated relative error of a trace and where it is
+    (relative to max(|value|, floor))."""
     worst, where = 0.0, "none estimated"
 
     def see(err, value, what):
         nonlocal worst, where
-        rel = relative(err, value)
+        rel = relative(err, value, floor)
         if rel > worst:
             worst, where = rel, what
     for rb in out.branches:
@@ -502,7 +503,8 @@ def _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride
         return out
     if same_state(state, conn.last_state):
         out.notes.append(f"no second branch at chi = {chi_max:g}: the continuation in alpha "
-                         f"from a {want} rod arrives at the connected branch's end")
+                         f"from {'an' if want == 'extended' else 'a'} {want} rod arrives at the "
+                         f"connected branch's end")
         return out
     second = continuation(_chi_problem(params, mesh, scheme), state, math.log(chi_max),
                           _with_bounds(opts, math.log(chi_min), math.log(chi_max)),

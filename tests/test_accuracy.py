@@ -111,6 +111,16 @@ def test_default_trace_checks_its_ends_and_the_estimates_hold(reference):
     assert set(asked.end_error_estimate) == {"z_end", "twist_held"}
 
 
+def test_default_check_is_no_alarm_for_an_observable_zero_by_symmetry():
+    # folded flat (180 deg) the rod has no twist: twist_held is round-off
+    # (1e-32) with an estimate of round-off, which relative to |twist_held|
+    # alone read 0.3 and said the default mesh did not resolve the rod
+    res = trace(ROD.replace(alpha=math.pi), 100.0)
+    end = res.branches[0]
+    assert abs(end.end_values["twist_held"]) < 1e-20
+    assert not [n for n in res.notes if UNRESOLVED in n], res.notes
+
+
 @pytest.fixture(scope="module")
 def kappa_r_1000():
     # gauss3 on 160 nodes: twist_held within 3e-8 of 320 nodes
