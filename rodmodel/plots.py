@@ -82,10 +82,24 @@ def plot_trace(attrs, branches, path, title=None):
                     f"rho = {float(attrs.get('rho', np.nan)):.3g}, "
                     f"N = {int(attrs.get('nodes', 0))}, {attrs.get('scheme', 'box')}")
     fig.suptitle(sup, fontsize=10)
-    fig.tight_layout()
+    _layout(fig, attrs)
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def _layout(fig, attrs):
+    """Tight layout, with a line in red under the axes where the file's
+    notes say its mesh does not resolve the rod: a figure travels without
+    the notes."""
+    from .solve import UNRESOLVED
+    if UNRESOLVED not in str(attrs.get("notes", "")):
+        fig.tight_layout()
+        return
+    fig.text(0.5, 0.01, "the mesh of this figure does not resolve the rod (see the file's "
+             "notes): its curves may be wrong; recompute with --rtol 1e-8", ha="center",
+             va="bottom", color="C3", fontsize=9)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
 
 
 def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
@@ -133,7 +147,7 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
     ax2.legend(fontsize=8, loc="center left")
     fig.suptitle(title or (f"l1 = {l1:.4g}, G = {float(attrs.get('gravity', 0)):.4g}, "
                            f"N = {int(attrs.get('nodes', 0))}, {attrs.get('scheme', 'box')}"), fontsize=10)
-    fig.tight_layout()
+    _layout(fig, attrs)
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path

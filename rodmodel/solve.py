@@ -254,10 +254,13 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
     return sol
 
 
+UNRESOLVED = "does not resolve this rod"
+
+
 def unresolved(mesh, scheme, why, where=""):
     """What a default mesh's check of itself says when it fails."""
-    return (f"the default mesh ({mesh.nodes} nodes, {scheme}), meant for about 1e-8, does not "
-            f"resolve this rod{where}: {why}")
+    return (f"the default mesh ({mesh.nodes} nodes, {scheme}), meant for about 1e-8, "
+            f"{UNRESOLVED}{where}: {why}")
 
 
 def _check_default(sol, newton_options):

@@ -422,3 +422,16 @@ def test_fold_curve_summary_names_each_end():
         "closed curve: back at the start after 40 points"
     low = "reached the lower bound alpha = 0.523599"  # radians, from the library
     assert _ends([low, low]) == "both ends: reached the lower bound alpha = 30 deg"
+
+
+def test_a_figure_of_an_unresolved_rod_says_so():
+    # a PNG travels without the file's notes: where the default mesh's check
+    # failed, the figure carries a line saying so, and only there
+    from rodmodel.plots import _layout, _pyplot
+    from rodmodel.solve import UNRESOLVED
+    plt = _pyplot()
+    for notes, lines in (("no second branch", 0), (f"the default mesh ... {UNRESOLVED}: x", 1)):
+        fig = plt.figure()
+        _layout(fig, {"notes": notes})
+        assert len([t for t in fig.texts if "does not resolve the rod" in t.get_text()]) == lines
+        plt.close(fig)
