@@ -122,6 +122,20 @@ def write_phase(path, result):
                 cgp.attrs.update(alpha_deg_error_estimate=math.degrees(est.error["alpha"]),
                                  chi_error_estimate=est.error["chi"],
                                  z_end_error_estimate=est.error["z_end"])
+            # every cusp (a rod can have several: /cusp is the first of them)
+            all_ = f.create_group("cusps")
+            all_.create_dataset("alpha_deg", data=np.degrees([c.point[0] for c in result.cusps]))
+            all_.create_dataset("chi", data=np.array([c.point[1] for c in result.cusps], float))
+            all_.create_dataset("z_end", data=np.array([c.values.get("z_end", np.nan)
+                                                        for c in result.cusps], float))
+            ests = result.cusp_estimates
+            # only where every cusp has one (a missing one is in notes)
+            if len(ests) == len(result.cusps) and all(e is not None for e in ests):
+                all_.create_dataset("alpha_deg_error_estimate",
+                                    data=np.degrees([e.error["alpha"] for e in ests]))
+                for k in ("chi", "z_end"):
+                    all_.create_dataset(f"{k}_error_estimate",
+                                        data=np.array([e.error[k] for e in ests], float))
         s = f.create_group("alpha_sweeps")
         for sw in result.sweeps:
             grp = s.require_group(f"{sw['chi']:g}").create_group(f"from_{sw['start']}")
@@ -145,7 +159,9 @@ def write_phase(path, result):
 
 
 def read_phase(path):
-    """``(attrs, curves, cusp, sweeps)`` of a phase file as plain arrays."""
+    """``(attrs, curves, cusp, sweeps)`` of a phase file as plain arrays;
+    `cusp` holds the first cusp's attributes and, under ``"all"``, the
+    datasets of every cusp."""
     try:
         f = h5py.File(path, "r")
     except (OSError, ValueError) as e:
@@ -157,6 +173,8 @@ def read_phase(path):
         curves = {k: {d: np.asarray(v[d]) for d in ("alpha_deg", "chi", "z_end")}
                   for k, v in f["fold_curves"].items()}
         cusp = dict(f["cusp"].attrs) if "cusp" in f else None
+        if cusp is not None and "cusps" in f:
+            cusp["all"] = {d: np.asarray(v) for d, v in f["cusps"].items()}
         sweeps = {}
         for chi, g in f["alpha_sweeps"].items():
             sweeps[float(chi)] = {b: {d: np.asarray(v[d]) for d in ("alpha_deg", "z_end")}

@@ -117,8 +117,12 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
         ax1.plot(a, chi, "--", color="k", lw=1.5, label="fold curve" if name.endswith("_0")
                  else None)
     if cusp:
-        ax1.plot([cusp["alpha_deg"]], [cusp["chi"]], "r*", ms=13,
-                 label=f"cusp ({cusp['alpha_deg']:.2f} deg, chi = {cusp['chi']:.0f})")
+        more = len(cusp["all"]["chi"]) - 1 if "all" in cusp else 0
+        label = f"cusp ({cusp['alpha_deg']:.2f} deg, chi = {cusp['chi']:.0f})"
+        if more:
+            ax1.plot(cusp["all"]["alpha_deg"][1:], cusp["all"]["chi"][1:], "r*", ms=9,
+                     label=f"{more} more cusp{'s' if more > 1 else ''}")
+        ax1.plot([cusp["alpha_deg"]], [cusp["chi"]], "r*", ms=13, label=label)
     ax1.set_yscale("log")
     ax1.set_xlim(amin, amax)
     ax1.set_ylim(min([c["chi"].min() for c in curves.values()] + [chi_max]) / 3, chi_max)

@@ -397,6 +397,7 @@ def test_phase_rtol_meets_its_target_and_is_written(reference_cusp, reference_fo
         assert g.attrs["seed_chi"] == res.fold_curves[0].seed.value
         assert g.attrs["seed_chi_error_estimate"] == res.fold_curves[0].seed_estimate["chi"]
         assert f["cusp"].attrs["chi_error_estimate"] == res.cusp_estimates[0].error["chi"]
+        assert list(f["cusps/chi_error_estimate"]) == [res.cusp_estimates[0].error["chi"]]
         ends = res.fold_curves[0].ends
         assert list(g.attrs["chi_max_z_end_error_estimate"]) == [e.error["z_end"] for e in ends]
         assert list(g.attrs["chi_max_alpha_deg"]) == [math.degrees(e.coarse["alpha"])

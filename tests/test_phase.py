@@ -127,3 +127,24 @@ def test_a_closed_fold_curve_is_traced_once_round():
     assert len(c.chi) < 200
     assert 5000 < c.chi.min() and c.chi.max() < 1e4
     assert abs(c.chi[0] / c.chi[-1] - 1) < 0.05 and abs(c.first[0] - c.first[-1]) < 0.05
+
+
+def test_every_cusp_is_written_and_read(tmp_path):
+    # with rotational drag (l1 0.4, kappa_r 0.1) the fold curve has three
+    # cusps below chi 450, a swallowtail; the file used to keep the first
+    import h5py
+    from rodmodel.io import read_phase, write_phase
+    r = phase(RodParameters(chi=1.0, alpha=math.pi / 2, l1=0.4, kappa_r=0.1), chi_max=450.0,
+              sweeps=[])
+    assert len(r.cusps) == 3
+    for c in r.cusps:  # each turns back in both parameters at once
+        assert np.max(np.abs(c.tangent[1])) < 1e-6
+    write_phase(tmp_path / "p.h5", r)
+    with h5py.File(tmp_path / "p.h5", "r") as f:
+        assert list(f["cusps/alpha_deg"]) == [math.degrees(c.point[0]) for c in r.cusps]
+        assert list(f["cusps/chi"]) == [c.point[1] for c in r.cusps]
+        assert list(f["cusps/z_end"]) == [c.values["z_end"] for c in r.cusps]
+        assert f["cusp"].attrs["chi"] == r.cusps[0].point[1]
+        assert "chi_error_estimate" not in f["cusps"]  # none made: none written
+    cusp = read_phase(tmp_path / "p.h5")[2]
+    assert list(cusp["all"]["chi"]) == [c.point[1] for c in r.cusps]
