@@ -9,11 +9,16 @@ one relation E = y_b - y_a - h sum_i b_i f(Y_i) between its two end nodes.
 With the stages converged, dE/dy_a = -I - h [b_i J_i] W^-1 (1 x I) by the
 implicit function theorem: the stages are condensed out and the interval is
 one block row of the staircase, like a box interval.
+
+W is laid out block lower-triangular: `widx[i, r]` is the row of stage i,
+component r, and `starts` bounds the diagonal blocks (see `relax.gauss`):
+where components feed nothing else (the rod's d1 and z), W factors as
+several smaller blocks.
 """
 import numpy as np
 from numba import njit
 
-from ._dense import _lu, _lu_solve, _lu_solve_many
+from ._dense import _blu, _blu_solve, _blu_solve_many, _lu, _lu_solve
 
 
 @njit(cache=True)
@@ -26,33 +31,34 @@ def stage_points(s, h, c, active, sp):
 
 
 @njit(cache=True)
-def _build_w(W, hj, A, J, j):
-    """W = I - h (a_il J_l) of interval j."""
+def _build_w(W, hj, A, J, j, widx):
+    """W = I - h (a_il J_l) of interval j, in the layout of widx."""
     s = A.shape[0]
     n = J.shape[2]
     for i in range(s):
         for r in range(n):
+            row = widx[i, r]
             for l in range(s):
                 a = -hj * A[i, l]
                 for q in range(n):
-                    W[i * n + r, l * n + q] = a * J[j, l, r, q]
-            W[i * n + r, i * n + r] += 1.0
+                    W[row, widx[l, q]] = a * J[j, l, r, q]
+            W[row, row] += 1.0
 
 
 @njit(cache=True)
-def _minus_defect(Ys, Y, F, A, hj, j, g):
-    """g = -(Y_i - y_j - h sum_l a_il f(Y_l)), stage-major, of interval j."""
+def _minus_defect(Ys, Y, F, A, hj, j, g, widx):
+    """g = -(Y_i - y_j - h sum_l a_il f(Y_l)) of interval j, g[widx[i, r]]."""
     s, n = Ys.shape[1], Ys.shape[2]
     for i in range(s):
         for r in range(n):
             acc = Ys[j, i, r] - Y[j, r]
             for l in range(s):
                 acc -= hj * A[i, l] * F[j, l, r]
-            g[i * n + r] = -acc
+            g[widx[i, r]] = -acc
 
 
 @njit(cache=True)
-def stage_newton(h, active, Y, Ys, F, J, A, Wlu, piv, refactor):
+def stage_newton(h, active, Y, Ys, F, J, A, Wlu, piv, refactor, widx, starts):
     """One (simplified) Newton step on the stage equations of every active
     interval.
 
@@ -70,15 +76,15 @@ def stage_newton(h, active, Y, Ys, F, J, A, Wlu, piv, refactor):
         if not active[j]:
             continue
         hj = h[j]
-        _minus_defect(Ys, Y, F, A, hj, j, g)
+        _minus_defect(Ys, Y, F, A, hj, j, g, widx)
         if refactor:
-            _build_w(Wlu[j], hj, A, J, j)
-            if not _lu(Wlu[j], piv[j]):
+            _build_w(Wlu[j], hj, A, J, j, widx)
+            if not _blu(Wlu[j], piv[j], starts):
                 return np.inf
-        _lu_solve(Wlu[j], piv[j], g)
+        _blu_solve(Wlu[j], piv[j], starts, g)
         for i in range(s):
             for r in range(n):
-                d = g[i * n + r]
+                d = g[widx[i, r]]
                 Ys[j, i, r] += d
                 e = abs(d) / max(1.0, abs(Ys[j, i, r]))
                 if e > worst:
@@ -87,7 +93,7 @@ def stage_newton(h, active, Y, Ys, F, J, A, Wlu, piv, refactor):
 
 
 @njit(cache=True)
-def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv):
+def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv, widx, starts):
     """Interval rows E_j = y_{j+1} - y_j - h sum_i b_i f(Y_i) and, when
     `want_jac`, the condensed blocks S_j = -I - h [b_i J_i] W^-1 (1 x I),
     T_j = I; W (at the converged stages) is left factored in Wlu, piv for
@@ -107,8 +113,8 @@ def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv):
         if not want_jac:
             continue
         W = Wlu[j]
-        _build_w(W, hj, A, J, j)
-        if not _lu(W, piv[j]):
+        _build_w(W, hj, A, J, j, widx)
+        if not _blu(W, piv[j], starts):
             return False
         for r in range(n):
             for q in range(n):
@@ -117,11 +123,11 @@ def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv):
             S[j, r, r] = -1.0
             T[j, r, r] = 1.0
         # X = W^-1 (1 x I): the stages' response to y_j, all n columns at once
+        X[:] = 0.0
         for i in range(s):
             for r in range(n):
-                for q in range(n):
-                    X[i * n + r, q] = 1.0 if r == q else 0.0
-        _lu_solve_many(W, piv[j], X)
+                X[widx[i, r], r] = 1.0
+        _blu_solve_many(W, piv[j], starts, X)
         # S_j -= h sum_i b_i J_i X_i, along rows of X (contiguous) and past
         # the zeros of J (the rod's has 52 nonzeros of 225)
         for r in range(n):
@@ -131,7 +137,7 @@ def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv):
                     jv = J[j, i, r, t]
                     if jv != 0.0:
                         jv *= c
-                        row = i * n + t
+                        row = widx[i, t]
                         for q in range(n):
                             S[j, r, q] += jv * X[row, q]
     return True
@@ -169,7 +175,7 @@ def split_factor(h, active, J, b, lam, Mlu, piv):
 
 
 @njit(cache=True)
-def split_step(h, active, Y, Ys, F, A, Vl, Vr, Mlu, piv):
+def split_step(h, active, Y, Ys, F, A, Vl, Vr, Mlu, piv, widx):
     """One simplified Newton step on the stage equations with the split
     factors of `split_factor`: the correction is V w, w_k solving
     (I - h lam_k Jbar) w_k = (V^-1 x I) (-G) block by block; Vl (nr, s)
@@ -186,13 +192,13 @@ def split_step(h, active, Y, Ys, F, A, Vl, Vr, Mlu, piv):
     for j in range(M1):
         if not active[j]:
             continue
-        _minus_defect(Ys, Y, F, A, h[j], j, g)
+        _minus_defect(Ys, Y, F, A, h[j], j, g, widx)
         d[:] = 0.0
         for k in range(nr):
             for r in range(n):
                 acc = 0.0 + 0.0j
                 for i in range(s):
-                    acc += Vl[k, i] * g[i * n + r]
+                    acc += Vl[k, i] * g[widx[i, r]]
                 w[r] = acc
             _lu_solve(Mlu[j, k], piv[j, k], w)
             for i in range(s):

@@ -11,6 +11,7 @@ is the one-stage Gauss method).
 import numpy as np
 
 from . import _gauss
+from .layout import w_layout
 from .problem import ChunkError, System, nodes_at
 
 TABLEAUS = {}
@@ -112,6 +113,28 @@ class GaussSystem(System):
         self._lam, self._Vl, self._Vr = split(self.stages)
         self._Mlu = np.empty((C, len(self._lam), n, n), complex)
         self._Mpiv = np.empty((C, len(self._lam), n), np.int64)
+        self._pattern = None
+        self._relaid = False
+
+    def _sample_pattern(self, p):
+        """Where df/dy may be nonzero at these parameters: J at random
+        states (an entry zero at all of them is taken as structural; the
+        check in `_eval` catches one that is not)."""
+        n, m = self.n, 3
+        rng = np.random.default_rng(2000)
+        s0, s1 = float(self.mesh.s[0]), float(self.mesh.s[-1])
+        sp = s0 + (s1 - s0) * rng.random(m)
+        f, J = np.empty((m, n)), np.zeros((m, n, n))
+        try:
+            self.problem.rhs(sp, rng.standard_normal((m, n)), p, f, J, True)
+        except Exception:  # a kernel that rejects random states: no layout
+            return np.ones((n, n), bool)
+        return np.any((J != 0) | ~np.isfinite(J), axis=0)
+
+    def _set_layout(self, pattern):
+        self._pattern = pattern
+        self._widx, self._starts, upper = w_layout(pattern, self.stages)
+        self._ur, self._uq = upper[:, 0].copy(), upper[:, 1].copy()
 
     def _eval(self, sp, Ys, p, want_jac):
         m, n = Ys.shape[0] * self.stages, self.n
@@ -119,6 +142,15 @@ class GaussSystem(System):
         J = self._J[:Ys.shape[0]]
         self.problem.rhs(sp.reshape(m), Ys.reshape(m, n), p, F.reshape(m, n),
                          J.reshape(m, n, n), want_jac)
+        if want_jac and self._ur.size:
+            off = J[:, :, self._ur, self._uq]
+            if np.any(off[np.isfinite(off)] != 0.0):
+                # df/dy reaches above W's diagonal blocks here: widen the
+                # layout, and factor every W afresh in it
+                seen = np.any((J != 0.0) & np.isfinite(J), axis=(0, 1))
+                self._set_layout(self._pattern | seen)
+                self._have_lu = False
+                self._relaid = True
         return F, J
 
     def _w(self, a, b):
@@ -156,7 +188,7 @@ class GaussSystem(System):
             F, J = self._eval(sp[a:b], Ys, p, refactor)
             if exact:
                 worst = _gauss.stage_newton(h[a:b], self.active[a:b], Ya, Ys, F, J, self.A,
-                                            Wlu, piv, refactor)
+                                            Wlu, piv, refactor, self._widx, self._starts)
             else:
                 Mlu, Mpiv = self._Mlu[:b - a], self._Mpiv[:b - a]
                 if refactor and not _gauss.split_factor(h[a:b], self.active[a:b], J, self.b,
@@ -164,7 +196,7 @@ class GaussSystem(System):
                     worst = np.inf
                 else:
                     worst = _gauss.split_step(h[a:b], self.active[a:b], Ya, Ys, F, self.A,
-                                              self._Vl, self._Vr, Mlu, Mpiv)
+                                              self._Vl, self._Vr, Mlu, Mpiv, self._widx)
             if not np.isfinite(worst):
                 if exact:
                     raise StageError("stage equations singular or not finite")
@@ -188,6 +220,9 @@ class GaussSystem(System):
     def _prepare(self, Y, p):
         s_nodes, h = nodes_at(self.problem, self.mesh, p)
         _gauss.stage_points(s_nodes, h, self.c, self.active, self._sp)
+        if self._pattern is None:
+            self._set_layout(self._sample_pattern(p))
+        self._relaid = False
         self._warm = self._Ys is not None
         if not self._warm:
             self._Ys = np.empty((self.M - 1, self.stages, self.n))
@@ -202,7 +237,8 @@ class GaussSystem(System):
         F, J = self._eval(self._sp[a:b], Ys, p, want_jac)
         Wlu, piv = self._w(a, b)
         if not _gauss.gauss_pairs(h[a:b], self.active[a:b], Y[a:b + 1], F, J, self.A, self.b,
-                                  E[a:b], S, T, want_jac, Wlu, piv):
+                                  E[a:b], S, T, want_jac, Wlu, piv, self._widx,
+                                  self._starts):
             raise StageError("W singular at the converged stages")
 
     def _failed(self):
@@ -214,5 +250,7 @@ class GaussSystem(System):
         # linearization (a residual call may solve its stages on the split
         # W and leave W as it was, or a failed call half-factored)
         if want_jac:
-            self._have_lu = True
+            # (a layout widened during this call left the first chunks' W
+            # in the old one)
+            self._have_lu = not self._relaid
         self._Ykey = Y

@@ -1,0 +1,57 @@
+"""Block lower-triangular layout of a collocation W from the pattern of df/dy.
+
+W = I - h (A x J) couples component r of one stage to component q of every
+stage exactly where J[r, q] != 0 (or r = q).  Components that feed nothing
+else (a sink of the dependence graph, like the rod's d1 and z) and groups
+that depend on each other only one way make W block lower-triangular once
+its rows and columns are ordered by the strongly connected components of
+that graph, taken in dependence order; factoring the diagonal blocks alone
+is then exact, and cheaper by the sum of cubes.
+"""
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+
+def component_blocks(pattern):
+    """Groups of components, in an order where the derivative of each group
+    depends only on its own group and earlier ones (pattern[r, q]: f_r
+    depends on y_q).  Within a group, ascending order."""
+    P = np.asarray(pattern, dtype=bool)
+    k, label = connected_components(csr_matrix(P), directed=True, connection="strong")
+    groups = [sorted(np.flatnonzero(label == g).tolist()) for g in range(k)]
+    # dependence between groups: g needs h when some row of g reads a column of h
+    needs = [set() for _ in range(k)]
+    for r, q in zip(*np.nonzero(P)):
+        if label[r] != label[q]:
+            needs[label[r]].add(label[q])
+    order, done = [], set()
+    while len(order) < k:
+        # the ready group with the smallest first component: deterministic
+        ready = [g for g in range(k) if g not in done and needs[g] <= done]
+        g = min(ready, key=lambda g: groups[g][0])
+        order.append(g)
+        done.add(g)
+    return [groups[g] for g in order]
+
+
+def w_layout(pattern, s):
+    """The rows of W for `s` stages: widx (s, n) with widx[i, r] the row of
+    stage i, component r (stage-major inside each block of components), the
+    block starts (K + 1,), and the (r, q) pairs of J that must be zero for
+    the layout to be exact (rows of a block, columns of a later one)."""
+    blocks = component_blocks(pattern)
+    n = sum(len(b) for b in blocks)
+    widx = np.empty((s, n), np.int64)
+    starts = [0]
+    where = np.empty(n, np.int64)
+    for kb, comps in enumerate(blocks):
+        m = len(comps)
+        for pos, r in enumerate(comps):
+            where[r] = kb
+            for i in range(s):
+                widx[i, r] = starts[-1] + i * m + pos
+        starts.append(starts[-1] + s * m)
+    upper = np.array([(r, q) for r in range(n) for q in range(n) if where[r] < where[q]],
+                     dtype=np.int64).reshape(-1, 2)
+    return widx, np.array(starts, np.int64), upper

@@ -1,0 +1,128 @@
+"""The block lower-triangular layout of the collocation W: which components
+separate, that the blocked LU solves what the dense one does, and that a
+coupling the sampled pattern missed widens the layout instead of giving a
+wrong Jacobian."""
+import math
+
+import numpy as np
+import pytest
+from numba import njit
+
+from relax import BVProblem, Mesh
+from relax._dense import _blu, _blu_solve, _blu_solve_many
+from relax.gauss import GaussSystem
+from relax.layout import component_blocks, w_layout
+from rodmodel import RodParameters, rod_system, solve
+
+
+def test_rod_components_separate_into_core_z_and_d1():
+    """r_z and d1 feed no other component of MODEL.md's equations, with every
+    term on (twist, anisotropic and rotational drag): they are blocks of
+    their own after the other eleven."""
+    p = RodParameters(chi=1e3, alpha=math.radians(60), l1=0.4, G=3.0, Gamma=1.4, rho=0.6,
+                      kappa_r=0.01)
+    sy = rod_system(p, solve(p, nodes=20, scheme="gauss3").mesh, "gauss3")
+    blocks = component_blocks(sy._sample_pattern(p.as_array()))
+    assert blocks == [[0, 1, 3, 4, 5, 9, 10, 11, 12, 13, 14], [2], [6, 7, 8]]
+    widx, starts, upper = w_layout(sy._sample_pattern(p.as_array()), 3)
+    assert starts.tolist() == [0, 33, 36, 45]
+    assert sorted(widx.ravel().tolist()) == list(range(45))
+    # every pair that must vanish does, at a solution with all terms on
+    sol = solve(p, nodes=20, scheme="gauss3")
+    sy.linearize(sol.state, p.as_array())
+    J = sy._J
+    assert np.all(J[:, :, upper[:, 0], upper[:, 1]] == 0.0)
+    assert np.any(J[:, :, 9, 0] != 0.0) and np.any(J[:, :, 6, 12] != 0.0)
+
+
+@pytest.mark.parametrize("starts", [[0, 12], [0, 5, 6, 12], [0, 1, 4, 12]])
+def test_blocked_lu_solves_block_lower_triangular_systems(starts):
+    """Against numpy's dense solve, with pivots needed inside the blocks
+    (tiny diagonal entries) and dense blocks below the diagonal."""
+    rng = np.random.default_rng(len(starts))
+    m = 12
+    st = np.array(starts, np.int64)
+    W = rng.standard_normal((m, m))
+    for a, b in zip(starts, starts[1:]):
+        W[a:b, b:] = 0.0
+        if b - a > 1:
+            W[range(a, b), range(a, b)] *= 1e-8  # partial pivoting must swap
+    x = rng.standard_normal(m)
+    X = rng.standard_normal((m, 5))
+    ref, REF = np.linalg.solve(W, x), np.linalg.solve(W, X)
+    F, piv = W.copy(), np.empty(m, np.int64)
+    assert _blu(F, piv, st)
+    assert np.any(piv != np.arange(m))
+    for a, b in zip(starts, starts[1:]):
+        assert np.all((piv[a:b] >= a) & (piv[a:b] < b))
+        assert np.all(F[a:b, b:] == 0.0)
+    y, Y = x.copy(), X.copy()
+    _blu_solve(F, piv, st, y)
+    _blu_solve_many(F, piv, st, Y)
+    assert np.max(np.abs(y - ref)) < 1e-10 * np.max(np.abs(ref))
+    assert np.max(np.abs(Y - REF)) < 1e-10 * np.max(np.abs(REF))
+
+
+@njit(cache=False)
+def _rhs(s, y, p, f, J, want_jac):
+    # a' = b, b' = -a + p0 c^2, c' = a + s: c feeds a and b only while p0 != 0
+    for k in range(y.shape[0]):
+        a, b, c = y[k, 0], y[k, 1], y[k, 2]
+        f[k, 0] = b
+        f[k, 1] = -a + p[0] * c * c
+        f[k, 2] = a + s[k]
+        if want_jac:
+            J[k, :, :] = 0.0
+            J[k, 0, 1] = 1.0
+            J[k, 1, 0] = -1.0
+            J[k, 1, 2] = 2.0 * p[0] * c
+            J[k, 2, 0] = 1.0
+
+
+@njit(cache=False)
+def _left(y, p, E, J, want_jac):
+    E[0] = y[0]
+    E[1] = y[2] - 0.5
+    if want_jac:
+        J[:, :] = 0.0
+        J[0, 0] = 1.0
+        J[1, 2] = 1.0
+
+
+@njit(cache=False)
+def _right(y, p, E, J, want_jac):
+    E[0] = y[1] - 1.0
+    if want_jac:
+        J[:, :] = 0.0
+        J[0, 1] = 1.0
+
+
+@njit(cache=False)
+def _none(i, ya, yb, p, E, Ja, Jb, want_jac):
+    pass
+
+
+def test_a_coupling_the_sample_missed_widens_the_layout():
+    """The layout is sampled at the first parameters (p0 = 0: c is a sink).
+    At p0 = 0.7 c feeds b: the check widens the layout to one block, and
+    residual and blocks equal those of a system that saw p0 = 0.7 first;
+    at p0 = 0 the blocked layout equals the dense one."""
+    pb = BVProblem(3, 2, _rhs, _none, _left, _right, name="toy")
+    mesh = Mesh([0.0, 1.0], [8])
+    Y = np.column_stack([np.sin(mesh.s), np.cos(mesh.s), 0.5 + mesh.s ** 2])
+    p0, p1 = np.array([0.0]), np.array([0.7])
+    sy = GaussSystem(pb, mesh, 3)
+    R0, *B0 = sy.linearize(Y, p0)
+    assert sy._starts.tolist() == [0, 6, 9]
+    dense = GaussSystem(pb, mesh, 3)
+    dense._set_layout(np.ones((3, 3), bool))
+    D0 = dense.linearize(Y, p0)
+    for a, b in zip((R0, *B0), D0):
+        assert np.max(np.abs(a - b)) < 1e-13 * max(1.0, np.max(np.abs(b)))
+    for call in range(2):  # the widening call, then chord steps in the new layout
+        R1, *B1 = sy.linearize(Y * (1 + 1e-3 * call), p1)
+        assert sy._starts.tolist() == [0, 9]
+        fresh = GaussSystem(pb, mesh, 3).linearize(Y * (1 + 1e-3 * call), p1)
+        for a, b in zip((R1, *B1), fresh):
+            assert np.max(np.abs(a - b)) < 1e-13 * max(1.0, np.max(np.abs(b)))
+    assert np.max(np.abs(B1[1] - B0[1])) > 1e-3  # p0 does reach the blocks
