@@ -144,26 +144,30 @@ def _blu_solve(W, piv, starts, x):
 
 
 @njit(cache=True)
-def _blu_solve_many(W, piv, starts, X):
-    """`_blu_solve` for the columns of X (m x r), along the right-hand sides."""
+def _blu_solve_many(W, piv, starts, X, lead):
+    """`_blu_solve` for the columns of X (m x r), along the right-hand sides;
+    row i of X (and of the solution) is zero beyond its first lead[i]
+    columns, which rows of one block share and later blocks do not shrink
+    (r everywhere: no such zeros)."""
     m = W.shape[0]
-    r = X.shape[1]
     for c in range(m):
         p = piv[c]
         if p != c:
-            for k in range(r):
+            for k in range(lead[c]):
                 tmp = X[c, k]
                 X[c, k] = X[p, k]
                 X[p, k] = tmp
     for kb in range(starts.shape[0] - 1):
         a, b = starts[kb], starts[kb + 1]
         for i in range(a, b):
+            r = lead[i]
             for q in range(i):
                 l = W[i, q]
                 if l != 0.0:
                     for k in range(r):
                         X[i, k] -= l * X[q, k]
         for i in range(b - 1, a - 1, -1):
+            r = lead[i]
             for q in range(i + 1, b):
                 u = W[i, q]
                 if u != 0.0:

@@ -31,6 +31,20 @@ def stage_points(s, h, c, active, sp):
 
 
 @njit(cache=True)
+def _above(W, starts):
+    """Whether W has an entry above its diagonal blocks: df/dy couples what
+    the layout took as separate, and the blocked LU would drop it."""
+    m = W.shape[0]
+    for k in range(starts.shape[0] - 2):
+        for r in range(starts[k], starts[k + 1]):
+            for q in range(starts[k + 1], m):
+                v = W[r, q]
+                if v != 0.0 and v == v:  # (a nan fails later as it is)
+                    return True
+    return False
+
+
+@njit(cache=True)
 def _build_w(W, hj, A, J, j, widx):
     """W = I - h (a_il J_l) of interval j, in the layout of widx."""
     s = A.shape[0]
@@ -66,7 +80,8 @@ def stage_newton(h, active, Y, Ys, F, J, A, Wlu, piv, refactor, widx, starts):
     the current stages.  With `refactor`, W is built from J (M-1, s, n, n)
     at the current stages and factored into Wlu, piv; otherwise the factors
     already there are used (a chord step).  Returns the largest correction,
-    relative to max(1, |Y_i|) per entry.
+    relative to max(1, |Y_i|) per entry; inf if a W is singular, -1 if one
+    does not fit its layout (`_above`).
     """
     M1, s, n = Ys.shape
     m = s * n
@@ -79,6 +94,8 @@ def stage_newton(h, active, Y, Ys, F, J, A, Wlu, piv, refactor, widx, starts):
         _minus_defect(Ys, Y, F, A, hj, j, g, widx)
         if refactor:
             _build_w(Wlu[j], hj, A, J, j, widx)
+            if _above(Wlu[j], starts):
+                return -1.0
             if not _blu(Wlu[j], piv[j], starts):
                 return np.inf
         _blu_solve(Wlu[j], piv[j], starts, g)
@@ -93,11 +110,13 @@ def stage_newton(h, active, Y, Ys, F, J, A, Wlu, piv, refactor, widx, starts):
 
 
 @njit(cache=True)
-def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv, widx, starts):
+def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv, widx, starts,
+                order, lead):
     """Interval rows E_j = y_{j+1} - y_j - h sum_i b_i f(Y_i) and, when
     `want_jac`, the condensed blocks S_j = -I - h [b_i J_i] W^-1 (1 x I),
     T_j = I; W (at the converged stages) is left factored in Wlu, piv for
-    the chord steps of later calls.  False if a W is singular there."""
+    the chord steps of later calls.  Returns 0, or 1 if a W is singular
+    there, or 2 if one does not fit its layout (`_above`)."""
     M1, s, n = F.shape
     m = s * n
     X = np.empty((m, n))
@@ -114,33 +133,37 @@ def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv, widx, sta
             continue
         W = Wlu[j]
         _build_w(W, hj, A, J, j, widx)
+        if _above(W, starts):
+            return 2
         if not _blu(W, piv[j], starts):
-            return False
+            return 1
         for r in range(n):
             for q in range(n):
                 S[j, r, q] = 0.0
                 T[j, r, q] = 0.0
             S[j, r, r] = -1.0
             T[j, r, r] = 1.0
-        # X = W^-1 (1 x I): the stages' response to y_j, all n columns at once
+        # X = W^-1 (1 x I): the stages' response to y_j, all n columns at
+        # once, column c for component order[c] (so that a block's rows
+        # need only the first lead[row] columns)
         X[:] = 0.0
         for i in range(s):
-            for r in range(n):
-                X[widx[i, r], r] = 1.0
-        _blu_solve_many(W, piv[j], starts, X)
+            for c in range(n):
+                X[widx[i, order[c]], c] = 1.0
+        _blu_solve_many(W, piv[j], starts, X, lead)
         # S_j -= h sum_i b_i J_i X_i, along rows of X (contiguous) and past
         # the zeros of J (the rod's has 52 nonzeros of 225)
         for r in range(n):
             for i in range(s):
-                c = -hj * b[i]
+                cf = -hj * b[i]
                 for t in range(n):
                     jv = J[j, i, r, t]
                     if jv != 0.0:
-                        jv *= c
+                        jv *= cf
                         row = widx[i, t]
-                        for q in range(n):
-                            S[j, r, q] += jv * X[row, q]
-    return True
+                        for c in range(lead[row]):
+                            S[j, r, order[c]] += jv * X[row, c]
+    return 0
 
 
 @njit(cache=True)

@@ -11,7 +11,7 @@ is the one-stage Gauss method).
 import numpy as np
 
 from . import _gauss
-from .layout import w_layout
+from .layout import WLayout
 from .problem import ChunkError, System, nodes_at
 
 TABLEAUS = {}
@@ -133,8 +133,8 @@ class GaussSystem(System):
 
     def _set_layout(self, pattern):
         self._pattern = pattern
-        self._widx, self._starts, upper = w_layout(pattern, self.stages)
-        self._ur, self._uq = upper[:, 0].copy(), upper[:, 1].copy()
+        self._layout = WLayout(pattern, self.stages)
+        self._widx, self._starts = self._layout.widx, self._layout.starts
 
     def _eval(self, sp, Ys, p, want_jac):
         m, n = Ys.shape[0] * self.stages, self.n
@@ -142,16 +142,16 @@ class GaussSystem(System):
         J = self._J[:Ys.shape[0]]
         self.problem.rhs(sp.reshape(m), Ys.reshape(m, n), p, F.reshape(m, n),
                          J.reshape(m, n, n), want_jac)
-        if want_jac and self._ur.size:
-            off = J[:, :, self._ur, self._uq]
-            if np.any(off[np.isfinite(off)] != 0.0):
-                # df/dy reaches above W's diagonal blocks here: widen the
-                # layout, and factor every W afresh in it
-                seen = np.any((J != 0.0) & np.isfinite(J), axis=(0, 1))
-                self._set_layout(self._pattern | seen)
-                self._have_lu = False
-                self._relaid = True
         return F, J
+
+    def _widen(self, J):
+        """df/dy (J, of the current chunk) couples blocks of the layout that
+        the sampled pattern kept apart: widen the layout, and factor every
+        W afresh in it."""
+        seen = np.any((J != 0.0) & np.isfinite(J), axis=(0, 1))
+        self._set_layout(self._pattern | seen)
+        self._have_lu = False
+        self._relaid = True
 
     def _w(self, a, b):
         if self._cache_w:
@@ -189,6 +189,10 @@ class GaussSystem(System):
             if exact:
                 worst = _gauss.stage_newton(h[a:b], self.active[a:b], Ya, Ys, F, J, self.A,
                                             Wlu, piv, refactor, self._widx, self._starts)
+                if worst < 0.0:
+                    self._widen(J)
+                    refactor = True
+                    continue
             else:
                 Mlu, Mpiv = self._Mlu[:b - a], self._Mpiv[:b - a]
                 if refactor and not _gauss.split_factor(h[a:b], self.active[a:b], J, self.b,
@@ -236,9 +240,14 @@ class GaussSystem(System):
         Ys = self._stages(Y, p, h, self._sp, a, b)
         F, J = self._eval(self._sp[a:b], Ys, p, want_jac)
         Wlu, piv = self._w(a, b)
-        if not _gauss.gauss_pairs(h[a:b], self.active[a:b], Y[a:b + 1], F, J, self.A, self.b,
-                                  E[a:b], S, T, want_jac, Wlu, piv, self._widx,
-                                  self._starts):
+        for _ in range(2):
+            code = _gauss.gauss_pairs(h[a:b], self.active[a:b], Y[a:b + 1], F, J, self.A,
+                                      self.b, E[a:b], S, T, want_jac, Wlu, piv, self._widx,
+                                      self._starts, self._layout.order, self._layout.lead)
+            if code != 2:
+                break
+            self._widen(J)  # then once more: the layout now has all of J
+        if code:
             raise StageError("W singular at the converged stages")
 
     def _failed(self):

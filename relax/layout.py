@@ -35,23 +35,34 @@ def component_blocks(pattern):
     return [groups[g] for g in order]
 
 
-def w_layout(pattern, s):
-    """The rows of W for `s` stages: widx (s, n) with widx[i, r] the row of
-    stage i, component r (stage-major inside each block of components), the
-    block starts (K + 1,), and the (r, q) pairs of J that must be zero for
-    the layout to be exact (rows of a block, columns of a later one)."""
-    blocks = component_blocks(pattern)
-    n = sum(len(b) for b in blocks)
-    widx = np.empty((s, n), np.int64)
-    starts = [0]
-    where = np.empty(n, np.int64)
-    for kb, comps in enumerate(blocks):
-        m = len(comps)
-        for pos, r in enumerate(comps):
-            where[r] = kb
-            for i in range(s):
-                widx[i, r] = starts[-1] + i * m + pos
-        starts.append(starts[-1] + s * m)
-    upper = np.array([(r, q) for r in range(n) for q in range(n) if where[r] < where[q]],
-                     dtype=np.int64).reshape(-1, 2)
-    return widx, np.array(starts, np.int64), upper
+class WLayout:
+    """The rows of W for `s` stages and the pattern of df/dy.
+
+    widx (s, n): widx[i, r] is the row (and column) of stage i, component r,
+    stage-major inside each block of components; starts (K + 1,): where the
+    diagonal blocks begin; upper (k, 2): the (r, q) of J that must be zero
+    for the layout to be exact (rows of a block, columns of a later one).
+    For the condensation's right-hand sides (1 x I), whose columns are the
+    components: order (n,) puts them block by block, and lead (s n,) is how
+    many of those columns can be nonzero in each row of W^-1 (1 x I), since
+    a block's rows never see the columns of later blocks.
+    """
+
+    def __init__(self, pattern, s):
+        blocks = component_blocks(pattern)
+        n = sum(len(b) for b in blocks)
+        self.widx = np.empty((s, n), np.int64)
+        self.lead = np.empty(s * n, np.int64)
+        starts, where = [0], np.empty(n, np.int64)
+        for kb, comps in enumerate(blocks):
+            m = len(comps)
+            for pos, r in enumerate(comps):
+                where[r] = kb
+                for i in range(s):
+                    self.widx[i, r] = starts[-1] + i * m + pos
+            starts.append(starts[-1] + s * m)
+            self.lead[starts[-2]:starts[-1]] = starts[-1] // s
+        self.starts = np.array(starts, np.int64)
+        self.order = np.array([r for comps in blocks for r in comps], np.int64)
+        self.upper = np.array([(r, q) for r in range(n) for q in range(n)
+                               if where[r] < where[q]], dtype=np.int64).reshape(-1, 2)

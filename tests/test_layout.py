@@ -11,7 +11,7 @@ from numba import njit
 from relax import BVProblem, Mesh
 from relax._dense import _blu, _blu_solve, _blu_solve_many
 from relax.gauss import GaussSystem
-from relax.layout import component_blocks, w_layout
+from relax.layout import WLayout, component_blocks
 from rodmodel import RodParameters, rod_system, solve
 
 
@@ -24,9 +24,12 @@ def test_rod_components_separate_into_core_z_and_d1():
     sy = rod_system(p, solve(p, nodes=20, scheme="gauss3").mesh, "gauss3")
     blocks = component_blocks(sy._sample_pattern(p.as_array()))
     assert blocks == [[0, 1, 3, 4, 5, 9, 10, 11, 12, 13, 14], [2], [6, 7, 8]]
-    widx, starts, upper = w_layout(sy._sample_pattern(p.as_array()), 3)
-    assert starts.tolist() == [0, 33, 36, 45]
-    assert sorted(widx.ravel().tolist()) == list(range(45))
+    lay = WLayout(sy._sample_pattern(p.as_array()), 3)
+    upper = lay.upper
+    assert lay.starts.tolist() == [0, 33, 36, 45]
+    assert sorted(lay.widx.ravel().tolist()) == list(range(45))
+    assert lay.lead.tolist() == [11] * 33 + [12] * 3 + [15] * 9
+    assert lay.order.tolist() == blocks[0] + blocks[1] + blocks[2]
     # every pair that must vanish does, at a solution with all terms on
     sol = solve(p, nodes=20, scheme="gauss3")
     sy.linearize(sol.state, p.as_array())
@@ -58,7 +61,7 @@ def test_blocked_lu_solves_block_lower_triangular_systems(starts):
         assert np.all(F[a:b, b:] == 0.0)
     y, Y = x.copy(), X.copy()
     _blu_solve(F, piv, st, y)
-    _blu_solve_many(F, piv, st, Y)
+    _blu_solve_many(F, piv, st, Y, np.full(m, 5, np.int64))
     assert np.max(np.abs(y - ref)) < 1e-10 * np.max(np.abs(ref))
     assert np.max(np.abs(Y - REF)) < 1e-10 * np.max(np.abs(REF))
 
