@@ -18,7 +18,7 @@ several smaller blocks.
 import numpy as np
 from numba import njit
 
-from ._dense import _blu, _blu_solve, _blu_solve_many, _lu, _lu_solve
+from ._dense import _blu, _blu_solve, _blu_solve_many
 
 
 @njit(cache=True)
@@ -167,12 +167,14 @@ def gauss_pairs(h, active, Y, F, J, A, b, E, S, T, want_jac, Wlu, piv, widx, sta
 
 
 @njit(cache=True)
-def split_factor(h, active, J, b, lam, Mlu, piv):
+def split_factor(h, active, J, b, lam, Mlu, piv, cpos, cstarts):
     """Factor the blocks I - h lam_k Jbar of every active interval, with
     Jbar = sum_l b_l J_l the quadrature mean of the stage Jacobians: the
     simplified W = I - h A x Jbar, split by the eigenvectors of A into one
-    n x n block per eigenvalue (one of each conjugate pair).  False when a
-    block is singular."""
+    n x n block per eigenvalue (one of each conjugate pair), laid out like
+    W's component blocks (row cpos[r] for component r, blocks cstarts).
+    Returns 0, or 1 when a block is singular, or 2 when one does not fit
+    its layout."""
     M1, s, n = J.shape[0], J.shape[1], J.shape[2]
     nr = lam.shape[0]
     Jbar = np.empty((n, n))
@@ -190,15 +192,17 @@ def split_factor(h, active, J, b, lam, Mlu, piv):
             B = Mlu[j, k]
             for r in range(n):
                 for q in range(n):
-                    B[r, q] = c * Jbar[r, q]
-                B[r, r] += 1.0
-            if not _lu(B, piv[j, k]):
-                return False
-    return True
+                    B[cpos[r], cpos[q]] = c * Jbar[r, q]
+                B[cpos[r], cpos[r]] += 1.0
+            if _above(B, cstarts):
+                return 2
+            if not _blu(B, piv[j, k], cstarts):
+                return 1
+    return 0
 
 
 @njit(cache=True)
-def split_step(h, active, Y, Ys, F, A, Vl, Vr, Mlu, piv, widx):
+def split_step(h, active, Y, Ys, F, A, Vl, Vr, Mlu, piv, widx, cpos, cstarts):
     """One simplified Newton step on the stage equations with the split
     factors of `split_factor`: the correction is V w, w_k solving
     (I - h lam_k Jbar) w_k = (V^-1 x I) (-G) block by block; Vl (nr, s)
@@ -222,12 +226,12 @@ def split_step(h, active, Y, Ys, F, A, Vl, Vr, Mlu, piv, widx):
                 acc = 0.0 + 0.0j
                 for i in range(s):
                     acc += Vl[k, i] * g[widx[i, r]]
-                w[r] = acc
-            _lu_solve(Mlu[j, k], piv[j, k], w)
+                w[cpos[r]] = acc
+            _blu_solve(Mlu[j, k], piv[j, k], cstarts, w)
             for i in range(s):
                 v = Vr[i, k]
                 for r in range(n):
-                    d[i, r] += (v * w[r]).real
+                    d[i, r] += (v * w[cpos[r]]).real
         for i in range(s):
             for r in range(n):
                 Ys[j, i, r] += d[i, r]

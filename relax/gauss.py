@@ -195,12 +195,20 @@ class GaussSystem(System):
                     continue
             else:
                 Mlu, Mpiv = self._Mlu[:b - a], self._Mpiv[:b - a]
-                if refactor and not _gauss.split_factor(h[a:b], self.active[a:b], J, self.b,
-                                                        self._lam, Mlu, Mpiv):
+                lay = self._layout
+                code = 0
+                if refactor:
+                    code = _gauss.split_factor(h[a:b], self.active[a:b], J, self.b, self._lam,
+                                               Mlu, Mpiv, lay.cpos, lay.cstarts)
+                    if code == 2:
+                        self._widen(J)
+                        continue
+                if code:
                     worst = np.inf
                 else:
                     worst = _gauss.split_step(h[a:b], self.active[a:b], Ya, Ys, F, self.A,
-                                              self._Vl, self._Vr, Mlu, Mpiv, self._widx)
+                                              self._Vl, self._Vr, Mlu, Mpiv, self._widx,
+                                              lay.cpos, lay.cstarts)
             if not np.isfinite(worst):
                 if exact:
                     raise StageError("stage equations singular or not finite")

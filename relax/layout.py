@@ -45,7 +45,9 @@ class WLayout:
     For the condensation's right-hand sides (1 x I), whose columns are the
     components: order (n,) puts them block by block, and lead (s n,) is how
     many of those columns can be nonzero in each row of W^-1 (1 x I), since
-    a block's rows never see the columns of later blocks.
+    a block's rows never see the columns of later blocks.  cpos (n,) and
+    cstarts (K + 1,) are the same layout for an n x n matrix with the
+    pattern of J (cpos[r]: the row of component r).
     """
 
     def __init__(self, pattern, s):
@@ -64,5 +66,7 @@ class WLayout:
             self.lead[starts[-2]:starts[-1]] = starts[-1] // s
         self.starts = np.array(starts, np.int64)
         self.order = np.array([r for comps in blocks for r in comps], np.int64)
+        self.cpos = np.argsort(self.order).astype(np.int64)
+        self.cstarts = self.starts // s
         self.upper = np.array([(r, q) for r in range(n) for q in range(n)
                                if where[r] < where[q]], dtype=np.int64).reshape(-1, 2)

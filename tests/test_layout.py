@@ -129,3 +129,17 @@ def test_a_coupling_the_sample_missed_widens_the_layout():
         for a, b in zip((R1, *B1), fresh):
             assert np.max(np.abs(a - b)) < 1e-13 * max(1.0, np.max(np.abs(b)))
     assert np.max(np.abs(B1[1] - B0[1])) > 1e-3  # p0 does reach the blocks
+    # the same found by the split stage solve (no W kept yet: a residual
+    # call leaves none), whose n x n blocks share the layout
+    sy2 = GaussSystem(pb, mesh, 3)
+    sy2.residual(Y, p0)
+    assert sy2._starts.tolist() == [0, 6, 9] and not sy2._have_lu
+    R2 = sy2.residual(Y, p1)
+    assert sy2._starts.tolist() == [0, 9]
+    ref = GaussSystem(pb, mesh, 3).residual(Y, p1)
+    assert np.max(np.abs(R2 - ref)) < 1e-13 * max(1.0, np.max(np.abs(ref)))
+    R2, *B2 = sy2.linearize(Y, p1)
+    assert sy2._starts.tolist() == [0, 9]
+    fresh = GaussSystem(pb, mesh, 3).linearize(Y, p1)
+    for a, b in zip((R2, *B2), fresh):
+        assert np.max(np.abs(a - b)) < 1e-13 * max(1.0, np.max(np.abs(b)))

@@ -233,7 +233,7 @@ def test_split_stage_solve_agrees_with_exact_w(scheme, monkeypatch):
     assert steps and steps[-1] <= 1e-14
     # from the linear interpolant, each step gains at least two digits here
     assert all(b < 1e-2 * a for a, b in zip(steps, steps[1:]) if b > 1e-15)
-    monkeypatch.setattr(_g, "split_factor", lambda *a: False)
+    monkeypatch.setattr(_g, "split_factor", lambda *a: 1)  # "singular"
     steps.clear()
     R_exact = rod_system(p, sol.mesh, scheme).residual(Y, pa)
     assert not steps
