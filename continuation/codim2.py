@@ -138,6 +138,25 @@ class FoldProblem:
         out[..., r:, c:] = A
         return out
 
+    def _edges_only(self, c):
+        pb = getattr(self.system, "problem", None)
+        return (pb is not None and hasattr(self.system, "edges")
+                and pb.reads_only_edges(self.p, self.indices[c]))
+
+    def _edge_rows(self, Y, V, p):
+        """[F; F_Y V] in its rows that the end and interface kernels write,
+        zero elsewhere: where a parameter that reaches only those kernels
+        changes it (the other rows of its difference vanish identically)."""
+        nl, n, M = self.n_left, self.n, self.M
+        El, Lb, Er, Rb, pairs = self.system.edges(Y, p)
+        R, RV = np.zeros(n * M), np.zeros(n * M)
+        R[:nl], RV[:nl] = El, Lb @ V[0]
+        R[nl + n * (M - 1):], RV[nl + n * (M - 1):] = Er, Rb @ V[-1]
+        for j, E, S, T in pairs:
+            rows = slice(nl + n * j, nl + n * (j + 1))
+            R[rows], RV[rows] = E, S @ V[j] + T @ V[j + 1]
+        return self._interleave(R, RV)
+
     def _g(self, V):
         return np.array([float(np.sum(self.ell * V)) - 1.0])
 
@@ -165,12 +184,16 @@ class FoldProblem:
         lam = np.asarray(lam, dtype=float)
         for c in range(2):
             d = 1e-6 * max(1.0, abs(lam[c]))
+            edges = self._edges_only(c)
             cols = []
             for sgn in (1.0, -1.0):
                 lp = lam.copy()
                 lp[c] += sgn * d
-                Rs, *bl = self.system.linearize(Y, self.params(lp))
-                cols.append(self._interleave(Rs, self._apply(bl, V)))
+                if edges:
+                    cols.append(self._edge_rows(Y, V, self.params(lp)))
+                else:
+                    Rs, *bl = self.system.linearize(Y, self.params(lp))
+                    cols.append(self._interleave(Rs, self._apply(bl, V)))
             Rl[:, c] = (cols[0] - cols[1]) / (2 * d)
         gY = np.zeros((1, self.M, 2 * self.n))
         gY[0, :, self.n:] = self.ell

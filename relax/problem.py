@@ -37,6 +37,11 @@ class BVProblem:
     breaks : callable, optional
         ``breaks(p)``: segment ends as a function of the parameters, when
         interface positions are parameters (the mesh then moves with them).
+    boundary_only : callable, optional
+        ``boundary_only(p)``: indices of the parameters that only the
+        interface and end kernels read (not `rhs`, not `breaks`), such as
+        the angle of a kink.  A derivative in one of them needs those
+        kernels alone (`System.edges`), not the whole discretization.
     """
     n: int
     n_left: int
@@ -46,6 +51,11 @@ class BVProblem:
     right: object
     name: str = "problem"
     breaks: object = None
+    boundary_only: object = None
+
+    def reads_only_edges(self, p, i):
+        """Whether parameter i reaches only the interface and end kernels."""
+        return self.boundary_only is not None and int(i) in set(self.boundary_only(p))
 
 
 def nodes_at(problem, mesh, p):
@@ -124,6 +134,24 @@ class System:
             self._failed()
             raise
         self._finish(Y, True)
+
+    def edges(self, Y, p):
+        """The rows that the end and interface kernels write, with their
+        blocks: ``(El, Lb, Er, Rb, [(j, E_j, S_j, T_j), ...])``, one entry
+        per doubled node j (pair j), and nothing of the scheme's own pairs.
+        What a change of a `BVProblem.boundary_only` parameter changes."""
+        pb, nl, n = self.problem, self.n_left, self.n
+        Y = np.ascontiguousarray(Y, dtype=float)
+        El, Lb = np.empty(nl), np.empty((nl, n))
+        Er, Rb = np.empty(n - nl), np.empty((n - nl, n))
+        pb.left(Y[0], p, El, Lb, True)
+        pb.right(Y[-1], p, Er, Rb, True)
+        pairs = []
+        for i, j in enumerate(self.mesh.interfaces):
+            E, S, T = np.empty(n), np.empty((n, n)), np.empty((n, n))
+            pb.interface(i, Y[j], Y[j + 1], p, E, S, T, True)
+            pairs.append((j, E, S, T))
+        return El, Lb, Er, Rb, pairs
 
     @property
     def workspace(self):

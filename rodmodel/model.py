@@ -15,9 +15,15 @@ def _breaks(p):
     return np.concatenate([[0.0], p[KINK0:KINK0 + 2 * nk:2], [1.0]])
 
 
+def _angles(p):
+    """The kink angles: only the kink kernel reads them."""
+    nk = int(p[NKINKS])
+    return range(KINK0 + 1, KINK0 + 2 * nk, 2)
+
+
 ROD = BVProblem(n=_kernels.N_STATE, n_left=_kernels.N_LEFT, rhs=_kernels.rhs,
                 interface=_kernels.kink, left=_kernels.clamp, right=_kernels.free_end,
-                name="kinked rod", breaks=_breaks)
+                name="kinked rod", breaks=_breaks, boundary_only=_angles)
 
 OBSERVABLES = ("z_end", "x_end", "y_end", "twist_held", "twist_free", "moment_held",
                "r_perp_max")

@@ -38,6 +38,38 @@ def test_extended_system_jacobian_against_differences():
     assert np.allclose(gY, gn, atol=1e-8)
 
 
+def test_kink_angle_column_from_the_kink_kernel_alone(monkeypatch):
+    """The kink angle reaches only the kink kernel, so the fold system's
+    alpha column is made from `System.edges` (no condensation): it equals
+    the column from whole linearizations at alpha +- d (gauss3, two kinks,
+    where only the second kink's angle is continued), whose rows away
+    from the kinks and ends differ only by the stage solves' round-off."""
+    from relax.problem import System
+    from rodmodel.model import ROD
+    p = RodParameters(chi=500.0, kinks=((0.4, 1.2), (0.7, 0.5)), G=1.0)
+    pa = p.as_array()
+    assert [i for i in range(pa.size) if ROD.reads_only_edges(pa, i)] == [7, 9]
+    mesh = Mesh(p.breaks, [4, 3, 3])
+    from rodmodel import rest_state
+    rng = np.random.default_rng(1)
+    Y = rest_state(p, mesh) + 0.05 * rng.standard_normal((mesh.nodes, 15))
+    V = rng.standard_normal((mesh.nodes, 15))
+    lam = np.array([0.5, math.log(500.0)])
+    cols = []
+    calls = []
+    edges = System.edges
+    monkeypatch.setattr(System, "edges", lambda *a: calls.append(1) or edges(*a))
+    for only in (True, False):
+        if not only:
+            monkeypatch.setattr(FoldProblem, "_edges_only", lambda self, c: False)
+        fp = FoldProblem(rod_system(p, mesh, "gauss3"), pa, (9, 0), log=(False, True))
+        Z, fp.ell = FoldProblem.start(Y, V)
+        cols.append(fp.linearize(Z, lam)[5])
+    assert len(calls) == 2  # the angle's two sides; chi takes whole linearizations
+    assert np.max(np.abs(cols[0] - cols[1])) < 1e-10 * np.max(np.abs(cols[1]))
+    assert np.max(np.abs(cols[0][:, 0])) > 1e-3
+
+
 @pytest.fixture(scope="module")
 def diagram():
     return phase(G0, nodes=100, sweeps=(1500.0, 1e4), scheme="box")
