@@ -87,11 +87,16 @@ def cusp_estimate(params, curve, cusp, scheme="box", box=(math.radians(2.0), 0.1
     opts = replace(default_options(dlam_max=0.02), ds=0.02, ds_max=0.1,
                    lam_min=[a_c - box[0], math.log(chi_c) - box[1]],
                    lam_max=[a_c + box[0], math.log(chi_c) + box[1]])
+    # towards the cusp first: alpha is monotone on the way there (the cusp
+    # is its turning point), and the other way only leaves the box
+    toward = 1 if a_c >= float(lam0[0]) else -1
     found = []
-    for direction in (-1, 1):
+    for direction in (toward, -toward):
         br = continuation(fp, Z0, np.array(lam0, dtype=float), opts, direction=direction,
                           name="cusp refinement")
         found += _cusps(br.folds)
+        if found:
+            break
     if not found:
         raise ConvergenceError(f"the cusp at alpha = {math.degrees(a_c):.6g} deg, "
                                f"chi = {chi_c:.6g} was not found again on the halved mesh")
