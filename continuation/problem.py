@@ -39,7 +39,10 @@ class ContinuationProblem:
     That affects only the predictor and the rate of the corrector, never
     the converged points (they solve R = 0) nor the folds (dlam/ds
     vanishes where F_Y is singular, whatever R_lam is); a central
-    difference, twice the calls, cost 15 % more per trace.
+    difference, twice the calls, cost 15 % more per trace.  A parameter
+    that only the interface and end kernels read (`BVProblem.boundary_only`,
+    such as a kink angle) changes those rows alone, which are all the
+    difference takes then.
     """
 
     k = 1
@@ -54,6 +57,9 @@ class ContinuationProblem:
         # the corrector is done with one factorization before the next
         self.workspace = Workspace()
         self._no_g = (np.zeros(0), np.zeros((0, system.size)), np.zeros((0, 1)))
+        pb = getattr(system, "problem", None)
+        self._edges_only = (pb is not None and hasattr(system, "with_edges")
+                            and pb.reads_only_edges(self.p, self.index))
 
     def lam_of(self, value):
         """Continuation variable of a parameter value."""
@@ -85,4 +91,6 @@ class ContinuationProblem:
         """dR/dlam at (Y, lam) by a forward difference from R = R(Y, lam)."""
         lam = float(np.asarray(lam).reshape(-1)[0])
         d = 1e-6 * max(1.0, abs(lam))
+        if self._edges_only:
+            return (self.system.with_edges(R, Y, self.params(lam + d)) - R) / d
         return (self.system.residual(Y, self.params(lam + d)) - R) / d

@@ -153,6 +153,19 @@ class System:
             pairs.append((j, E, S, T))
         return El, Lb, Er, Rb, pairs
 
+    def with_edges(self, R, Y, p):
+        """R with the rows of the end and interface kernels made again at p:
+        the residual at p when only `BVProblem.boundary_only` parameters
+        changed since R was made."""
+        nl, n = self.n_left, self.n
+        El, _, Er, _, pairs = self.edges(Y, p)
+        out = np.array(R, dtype=float)
+        out[:nl] = El
+        out[len(out) - (n - nl):] = Er
+        for j, E, _, _ in pairs:
+            out[nl + n * j:nl + n * (j + 1)] = E
+        return out
+
     @property
     def workspace(self):
         """Factor arrays for solvers that factor this system's Jacobians one

@@ -202,6 +202,30 @@ def test_the_parameter_column_is_a_forward_difference_that_moves_no_fold(monkeyp
     assert abs(fold().value / forward.value - 1) < 1e-10
 
 
+def test_kink_angle_derivative_from_the_kink_kernel_alone():
+    """In alpha, which only the kink kernel reads, dR/dlam comes from the
+    end and kink rows alone: it equals the forward difference of whole
+    residuals (gauss3) to their stage solves' round-off, and is exactly
+    zero on every pair of nodes inside a leg."""
+    from rodmodel import solve
+    p = RodParameters(chi=2000.0, alpha=math.radians(100), G=3.0)
+    sol = solve(p, nodes=30, scheme="gauss3")
+    cp = ContinuationProblem(rod_system(p, sol.mesh, "gauss3"), p.as_array(), 7, name="alpha")
+    assert cp._edges_only
+    lam = np.array([p.alpha])
+    R = cp.system.residual(sol.state, p.as_array())
+    dR = cp.dresidual(sol.state, lam, R)
+    cp._edges_only = False
+    full = cp.dresidual(sol.state, lam, R)
+    assert np.max(np.abs(dR - full)) < 1e-8 * np.max(np.abs(full))
+    n, nl, j = 15, 9, sol.mesh.interfaces[0]
+    kink = slice(nl + n * j, nl + n * (j + 1))
+    assert np.max(np.abs(dR[kink])) > 0.1
+    inside = np.ones(dR.size, bool)
+    inside[kink] = False
+    assert np.all(dR[inside] == 0.0)
+
+
 def test_solve_second_branch_is_the_traced_one_and_absent_below_the_fold():
     """solve(branch="second") gives the folded state of the trace's second
     branch where it exists (alpha 90: for chi above its fold, 1677), and
