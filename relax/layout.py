@@ -9,8 +9,44 @@ that graph, taken in dependence order; factoring the diagonal blocks alone
 is then exact, and cheaper by the sum of cubes.
 """
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
+
+
+def _strong_components(P):
+    """Strongly connected components of the graph r -> q where P[r, q]
+    (Kosaraju: n is a few dozen, so plain Python and no scipy import)."""
+    n = P.shape[0]
+    out = [np.flatnonzero(P[r]).tolist() for r in range(n)]
+    inn = [np.flatnonzero(P[:, q]).tolist() for q in range(n)]
+    seen, finish = [False] * n, []
+    for root in range(n):
+        if seen[root]:
+            continue
+        seen[root] = True
+        stack = [(root, iter(out[root]))]
+        while stack:
+            v, it = stack[-1]
+            w = next(it, None)
+            if w is None:
+                stack.pop()
+                finish.append(v)
+            elif not seen[w]:
+                seen[w] = True
+                stack.append((w, iter(out[w])))
+    label = [-1] * n
+    k = 0
+    for root in reversed(finish):
+        if label[root] >= 0:
+            continue
+        label[root] = k
+        todo = [root]
+        while todo:
+            v = todo.pop()
+            for w in inn[v]:
+                if label[w] < 0:
+                    label[w] = k
+                    todo.append(w)
+        k += 1
+    return k, np.array(label)
 
 
 def component_blocks(pattern):
@@ -18,7 +54,7 @@ def component_blocks(pattern):
     depends only on its own group and earlier ones (pattern[r, q]: f_r
     depends on y_q).  Within a group, ascending order."""
     P = np.asarray(pattern, dtype=bool)
-    k, label = connected_components(csr_matrix(P), directed=True, connection="strong")
+    k, label = _strong_components(P)
     groups = [sorted(np.flatnonzero(label == g).tolist()) for g in range(k)]
     # dependence between groups: g needs h when some row of g reads a column of h
     needs = [set() for _ in range(k)]

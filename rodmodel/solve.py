@@ -377,9 +377,10 @@ def solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options, climb
 
 
 # cost of a node per Newton iteration against gauss2, from
-# benchmarks/bench_scaling.py (1e3 nodes: box 6.8, gauss2 39.6, gauss3 86.4
-# us per node and solve): what the steps of a trace on the mesh cost
-NODE_COST = {"box": 0.17, "gauss2": 1.0, "gauss3": 2.2}
+# benchmarks/bench_scaling.py (full run at 6e6456a, 1e3 nodes: box 7.3,
+# gauss2 30.4, gauss3 62.3 us per node and solve; before the block-
+# triangular W, 6.8, 39.6, 86.4): what the steps of a trace on the mesh cost
+NODE_COST = {"box": 0.24, "gauss2": 1.0, "gauss3": 2.05}
 HIGHER = {"box": "gauss2", "gauss2": "gauss3"}
 CLIMB_GAIN = 2.0
 

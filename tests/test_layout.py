@@ -38,6 +38,29 @@ def test_rod_components_separate_into_core_z_and_d1():
     assert np.any(J[:, :, 9, 0] != 0.0) and np.any(J[:, :, 6, 12] != 0.0)
 
 
+def test_component_blocks_of_random_patterns():
+    """The groups are scipy's strongly connected components (an independent
+    implementation), and in their order no row of a group reads a column of
+    a later one."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+    rng = np.random.default_rng(3)
+    for _ in range(400):
+        n = int(rng.integers(1, 30))
+        P = rng.random((n, n)) < rng.uniform(0.02, 0.25)
+        blocks = component_blocks(P)
+        k, label = connected_components(csr_matrix(P), directed=True, connection="strong")
+        assert len(blocks) == k
+        assert sorted(sorted(b) for b in blocks) == sorted(
+            np.flatnonzero(label == g).tolist() for g in range(k))
+        where = np.empty(n, int)
+        for kb, comps in enumerate(blocks):
+            where[comps] = kb
+        r, q = np.nonzero(P)
+        assert np.all(where[r] >= where[q])
+        assert np.array_equal(np.sort(WLayout(P, 2).widx.ravel()), np.arange(2 * n))
+
+
 @pytest.mark.parametrize("starts", [[0, 12], [0, 5, 6, 12], [0, 1, 4, 12]])
 def test_blocked_lu_solves_block_lower_triangular_systems(starts):
     """Against numpy's dense solve, with pivots needed inside the blocks
