@@ -119,7 +119,8 @@ class GaussSystem(System):
     def _sample_pattern(self, p):
         """Where df/dy may be nonzero at these parameters: J at random
         states (an entry zero at all of them is taken as structural; the
-        check in `_eval` catches one that is not)."""
+        kernels check every W as it is built, and `_widen` the layout where
+        one is not)."""
         n, m = self.n, 3
         rng = np.random.default_rng(2000)
         s0, s1 = float(self.mesh.s[0]), float(self.mesh.s[-1])
