@@ -184,11 +184,12 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
         Range of chi, 0 < chi_min < chi_max.
     nodes : int, optional
         Mesh points (spacing about 1/nodes).  Without `nodes`, `mesh` and
-        `rtol`, DEFAULT_TRACE_NODES, and the trace checks itself: z_end
-        and twist_held at every branch's stable end at chi_max are
-        estimated as with `rtol` (`end_error_estimate`), and a note says
-        when a relative estimate is above DEFAULT_CHECK_RTOL or an end
-        could not be estimated: a rod this mesh does not resolve.
+        `rtol`, DEFAULT_TRACE_NODES, and the trace checks itself: every
+        located fold (chi and z_end, its `error_estimate`) and z_end and
+        twist_held at every branch's stable end at chi_max
+        (`end_error_estimate`) are estimated as with `rtol`, and a note
+        says when a relative estimate is above DEFAULT_CHECK_RTOL or a fold
+        or an end could not be estimated: a rod this mesh does not resolve.
     options : ContinuationOptions, optional
         Defaults: `default_options()`.
     profile_stride : int
@@ -254,8 +255,8 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
     out = _trace_on(run, mesh, scheme or DEFAULT_TRACE_SCHEME)
     if error_estimate or default:
         _estimate_ends(out)
-    if error_estimate:
         _estimate_folds(out)
+    if error_estimate:
         _check_path(out, progress)
     if default:
         _check_default(out)
@@ -266,12 +267,14 @@ def _check_default(out):
     """The default mesh's check of itself (see `trace`), from the estimates
     made."""
     worst, where = _worst_relative(out, DEFAULT_CHECK_FLOOR)
-    unestimated = [rb.name for rb in out.branches
+    unestimated = [f"the end of {rb.name}" for rb in out.branches
                    if rb.end_error_estimate is None and _stable_end(rb, out.chi_max) is not None]
+    unestimated += [f"the fold of {rb.name} at chi = {f.value:.6g}" for rb in out.branches
+                    for f in rb.branch.folds if f.located and f.error_estimate is None]
     if worst <= DEFAULT_CHECK_RTOL and not unestimated:
         return
     why = (f"estimated relative error {worst:.1e} ({where})" if worst > DEFAULT_CHECK_RTOL
-           else f"Newton cannot carry the end of {unestimated[0]} to the halved mesh")
+           else f"Newton cannot carry {unestimated[0]} to the halved mesh")
     out.notes.append(unresolved(out.mesh, out.scheme, why) + "; its branches and folds may "
                      "be wrong too (ask for rtol = 1e-8, or more nodes)")
 

@@ -8,7 +8,7 @@ from conftest import finer_gauss3
 from rodmodel import RodParameters, solve
 from rodmodel.model import observables, rod_mesh
 from rodmodel.phase import phase
-from rodmodel.solve import DEFAULT_CHECK_RTOL
+from rodmodel.solve import DEFAULT_CHECK_RTOL, ConvergenceError
 from rodmodel.trace import _stable_end, trace
 
 ROD = RodParameters(chi=1.0, alpha=math.pi / 2, l1=2 / 3, G=0.0)
@@ -104,11 +104,29 @@ def test_default_trace_checks_its_ends_and_the_estimates_hold(reference):
             true = abs(rb.end_values[k] - ref[k])
             assert est < DEFAULT_CHECK_RTOL * abs(ref[k]), (rb.name, k, est)
             assert 0.8 < est / true < 1.25, (rb.name, k, est, true)
+    # and its fold (seen: both within 1 % of the true errors)
+    f, fr = fold_of(res), fold_of(reference)
+    for key, true in (("chi", abs(f.value - fr.value)),
+                      ("z_end", abs(f.values["z_end"] - fr.values["z_end"]))):
+        assert 0.8 < f.error_estimate[key] / true < 1.25, (key, f.error_estimate, true)
     # a mesh the caller chose is not checked: nothing computed unasked; but
     # asked, its ends are estimated as the folds are
-    assert trace(ROD, 100.0, nodes=40).branches[0].end_error_estimate is None
+    given = trace(ROD, 1e4, nodes=40)
+    assert given.branches[0].end_error_estimate is None and fold_of(given).error_estimate is None
     asked = trace(ROD, 100.0, nodes=40, error_estimate=True).branches[0]
     assert set(asked.end_error_estimate) == {"z_end", "twist_held"}
+
+
+def test_default_trace_says_when_a_fold_cannot_be_estimated(monkeypatch):
+    # a fold Newton cannot carry to the halved mesh is an alarm, as an end is
+    import rodmodel.accuracy as acc
+
+    def fails(params, mesh, fold, scheme, options=None):
+        raise ConvergenceError("not found (patched)")
+    monkeypatch.setattr(acc, "fold_estimate", fails)
+    res = trace(ROD, 1e4)
+    (note,) = [n for n in res.notes if UNRESOLVED in n]
+    assert f"Newton cannot carry the fold of second at chi = {fold_of(res).value:.6g}" in note
 
 
 def test_default_check_is_no_alarm_for_an_observable_zero_by_symmetry():
