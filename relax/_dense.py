@@ -1,84 +1,6 @@
 """Small dense LU with partial pivoting (numba), for blocks inside kernels."""
+import numpy as np
 from numba import njit
-
-
-@njit(cache=True)
-def _lu(W, piv):
-    m = W.shape[0]
-    for c in range(m):
-        p = c
-        amax = abs(W[c, c])
-        for r in range(c + 1, m):
-            if abs(W[r, c]) > amax:
-                amax = abs(W[r, c])
-                p = r
-        piv[c] = p
-        if amax == 0.0:
-            return False
-        if p != c:
-            for q in range(m):
-                tmp = W[c, q]
-                W[c, q] = W[p, q]
-                W[p, q] = tmp
-        inv = 1.0 / W[c, c]
-        for r in range(c + 1, m):
-            l = W[r, c] * inv
-            W[r, c] = l
-            if l != 0.0:
-                for q in range(c + 1, m):
-                    W[r, q] -= l * W[c, q]
-    return True
-
-
-@njit(cache=True)
-def _lu_solve(W, piv, x):
-    m = W.shape[0]
-    for c in range(m):
-        p = piv[c]
-        if p != c:
-            tmp = x[c]
-            x[c] = x[p]
-            x[p] = tmp
-    for i in range(1, m):
-        acc = x[i]
-        for q in range(i):
-            acc -= W[i, q] * x[q]
-        x[i] = acc
-    for i in range(m - 1, -1, -1):
-        acc = x[i]
-        for q in range(i + 1, m):
-            acc -= W[i, q] * x[q]
-        x[i] = acc / W[i, i]
-
-
-@njit(cache=True)
-def _lu_solve_many(W, piv, X):
-    """Solve W Z = X in place for the columns of X (m x r), with the
-    factors of `_lu`; the inner loops run along the r right-hand sides."""
-    m = W.shape[0]
-    r = X.shape[1]
-    for c in range(m):
-        p = piv[c]
-        if p != c:
-            for k in range(r):
-                tmp = X[c, k]
-                X[c, k] = X[p, k]
-                X[p, k] = tmp
-    for i in range(1, m):
-        for q in range(i):
-            l = W[i, q]
-            if l != 0.0:
-                for k in range(r):
-                    X[i, k] -= l * X[q, k]
-    for i in range(m - 1, -1, -1):
-        for q in range(i + 1, m):
-            u = W[i, q]
-            if u != 0.0:
-                for k in range(r):
-                    X[i, k] -= u * X[q, k]
-        inv = 1.0 / W[i, i]
-        for k in range(r):
-            X[i, k] *= inv
 
 
 # Block lower-triangular matrices: the diagonal blocks are rows and columns
@@ -86,8 +8,8 @@ def _lu_solve_many(W, piv, X):
 # that shape when the pivots are sought inside each diagonal block only,
 # which costs the sum of the blocks' cubes instead of the whole one's; the
 # blocks below the diagonal stay as they are (row-swapped with their rows)
-# and enter the solves as a product.  With starts = (0, m) these are the
-# dense LU and solves above.
+# and enter the solves as a product.  With starts = (0, m) they are the
+# plain dense LU and solve (`_lu`, `_lu_solve`).
 
 
 @njit(cache=True)
@@ -176,3 +98,13 @@ def _blu_solve_many(W, piv, starts, X, lead):
             inv = 1.0 / W[i, i]
             for k in range(r):
                 X[i, k] *= inv
+
+
+@njit(cache=True)
+def _lu(W, piv):
+    return _blu(W, piv, np.array((0, W.shape[0]), np.int64))
+
+
+@njit(cache=True)
+def _lu_solve(W, piv, x):
+    _blu_solve(W, piv, np.array((0, W.shape[0]), np.int64), x)
