@@ -11,7 +11,7 @@ it runs; at the end a table of exit codes and wall times, and the total.
 
 Budget: 10 minutes in all on the 2-core shared machine.  In full mode
 they take about 27 minutes (linear_solve 130, terms 14, trace 75, phase
-185, work_precision 150, trace_accuracy 112, scaling 257, rtol 368,
+185, work_precision 150, trace_accuracy 112, scaling 257, rtol 368 (181 at 07643d4),
 grading 9 s; load about 1) and fine_solve several more, so by default
 every script runs with --quick except bench_terms and bench_grading, whose
 full runs cost about as much as their quick ones (MODES below): 420 s
