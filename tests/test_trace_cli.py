@@ -262,8 +262,10 @@ def test_corrupt_numba_cache_falls_back_to_compiling(tmp_path):
     cache = tmp_path / "cache"
     cache.mkdir()
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
-    cmd = [sys.executable, "-m", "rodmodel.cli", "solve", "--chi", "10", "--nodes", "20",
-           "--json"]
+    # below CHI_START and on the box scheme: Newton from rest, no continuation,
+    # so the two compilations from nothing cost 14 s each and not 32 s
+    cmd = [sys.executable, "-m", "rodmodel.cli", "solve", "--chi", "0.005", "--nodes", "20",
+           "--scheme", "box", "--json"]
     first = subprocess.run(cmd, env=env, capture_output=True, text=True)
     assert first.returncode == 0
     files = [p for p in cache.rglob("*") if p.is_file()]
