@@ -17,7 +17,10 @@ every script runs with --quick except bench_terms and bench_grading, whose
 full runs cost about as much as their quick ones (MODES below): 420 s
 measured for the first nine (2026-12-13 at 49627ad, load 0.9-1.3;
 linear_solve 9, terms 11, trace 30, phase 119, work_precision 56,
-trace_accuracy 55, scaling 91, rtol 41, grading 7 s), and fine_solve 28 s.
+trace_accuracy 55, scaling 91, rtol 41, grading 7 s), and fine_solve 28 s;
+455 s for all ten at 6bd3bc2.  On 2026-12-18 (at f89f2eb, load about 1) a
+host that ran the same code 2.3x slower took 776 and 803 s: over budget
+there; phase's quick mode then dropped its cold --jobs 1 run (58 s there).
 --full runs them all in full mode.  Results go to benchmarks/results/ as usual (quick
 results overwrite full ones).
 """

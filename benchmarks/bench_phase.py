@@ -6,7 +6,8 @@ against box on 200 nodes (the default until gauss3 on 40 replaced it).
 numba cache filled (median of 3 per jobs setting, interleaved with the
 same command with ``--scheme box --nodes 200``), cold = NUMBA_CACHE_DIR at a
 fresh empty folder so every kernel compiles (one run per jobs setting; the
-worker processes share that cache folder).
+worker processes share that cache folder; --quick: --jobs 2 only, the
+default, and one warm run of each).
 
 Usage: python benchmarks/bench_phase.py [--quick]
 Writes benchmarks/results/phase.json.
@@ -50,12 +51,15 @@ def main():
             warm.append(run(jobs)[0])
             t, base_out = run(jobs, extra=BASELINE)
             base.append(t)
-        with tempfile.TemporaryDirectory() as cache:
-            cold, out = run(jobs, {"NUMBA_CACHE_DIR": cache})
+        cold = None
+        if not (quick and jobs == 1):  # (a minute of compiling; quick: the default's only)
+            with tempfile.TemporaryDirectory() as cache:
+                cold, out = run(jobs, {"NUMBA_CACHE_DIR": cache})
         w, b = statistics.median(warm), statistics.median(base)
         rec[f"jobs{jobs}"] = dict(warm_s=w, warm_all=warm, cold_s=cold, baseline_warm_s=b,
                                   baseline_all=base, ratio=w / b)
-        print(f"--jobs {jobs}: warm {w:.2f} s (median of {len(warm)}), cold {cold:.1f} s; "
+        cold_text = "skipped in --quick" if cold is None else f"{cold:.1f} s"
+        print(f"--jobs {jobs}: warm {w:.2f} s (median of {len(warm)}), cold {cold_text}; "
               f"box/200 warm {b:.2f} s: ratio {w / b:.2f}")
     rec["output"] = out
     rec["baseline_output"] = base_out
