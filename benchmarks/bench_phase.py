@@ -48,13 +48,14 @@ def main():
     for jobs in (1, 2):
         warm, base = [], []
         for _ in range(1 if quick else 3):
-            warm.append(run(jobs)[0])
+            t, out = run(jobs)
+            warm.append(t)
             t, base_out = run(jobs, extra=BASELINE)
             base.append(t)
         cold = None
         if not (quick and jobs == 1):  # (a minute of compiling; quick: the default's only)
             with tempfile.TemporaryDirectory() as cache:
-                cold, out = run(jobs, {"NUMBA_CACHE_DIR": cache})
+                cold = run(jobs, {"NUMBA_CACHE_DIR": cache})[0]
         w, b = statistics.median(warm), statistics.median(base)
         rec[f"jobs{jobs}"] = dict(warm_s=w, warm_all=warm, cold_s=cold, baseline_warm_s=b,
                                   baseline_all=base, ratio=w / b)

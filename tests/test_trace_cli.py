@@ -264,6 +264,7 @@ def test_corrupt_numba_cache_falls_back_to_compiling(tmp_path):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
     # below CHI_START and on the box scheme: Newton from rest, no continuation,
     # so the two compilations from nothing cost 14 s each and not 32 s
+    # (2026-12-18's host)
     cmd = [sys.executable, "-m", "rodmodel.cli", "solve", "--chi", "0.005", "--nodes", "20",
            "--scheme", "box", "--json"]
     first = subprocess.run(cmd, env=env, capture_output=True, text=True)
