@@ -273,15 +273,16 @@ class BoxSystem(System):
         _box.box_pairs(h[a:b], Y[a:b + 1], self._f[a:b], J, E[a:b], S, T, want_jac)
 
 
-SCHEMES = ("box", "gauss2", "gauss3")
+SCHEMES = ("box", "gauss2", "gauss3", "gauss4")
 
 
 def make_system(problem, mesh, scheme="box"):
     """The discretization of `problem` on `mesh` by `scheme`: ``box``
-    (implicit midpoint, order 2), ``gauss2`` (order 4) or ``gauss3`` (order 6)."""
+    (implicit midpoint, order 2), ``gauss2`` (order 4), ``gauss3`` (order 6)
+    or ``gauss4`` (order 8, AUTO-07p's default collocation)."""
     if scheme == "box":
         return BoxSystem(problem, mesh)
-    if scheme in ("gauss2", "gauss3"):
+    if scheme in SCHEMES:
         from .gauss import GaussSystem
         return GaussSystem(problem, mesh, int(scheme[-1]))
     raise ValueError(f"scheme = {scheme!r} is not one of {SCHEMES}")

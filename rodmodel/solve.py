@@ -110,10 +110,10 @@ class BranchNotFound(RuntimeError):
 BRANCHES = ("connected", "second")
 
 
-ORDERS = {"box": 2, "gauss2": 4, "gauss3": 6}
+ORDERS = {"box": 2, "gauss2": 4, "gauss3": 6, "gauss4": 8}
 # pilot meshes of the accuracy-driven solve, and the scheme for a tolerance
 # (from benchmarks/bench_work_precision.py: the cheapest scheme at each error)
-PILOT_NODES = {"box": 100, "gauss2": 24, "gauss3": 16}
+PILOT_NODES = {"box": 100, "gauss2": 24, "gauss3": 16, "gauss4": 12}
 TARGETED = ("z_end", "twist_held")
 
 
@@ -190,9 +190,9 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
         uniform one of `nodes` points; for refinement studies.
     chi_start : float
         Where continuation starts.
-    scheme : {"box", "gauss2", "gauss3"}, optional
+    scheme : {"box", "gauss2", "gauss3", "gauss4"}, optional
         Discretization: box (implicit midpoint, order 2) or Gauss-Legendre
-        collocation with 2 or 3 stages (orders 4 and 6); default
+        collocation with 2, 3 or 4 stages (orders 4, 6 and 8); default
         `DEFAULT_SCHEME` (gauss3), or the choice of `rtol`.
     error_estimate : bool
         Also solve on the mesh with every interval halved (Newton from the
@@ -379,9 +379,10 @@ def solve_to_rtol(params, branch, chi_start, scheme, rtol, newton_options, climb
 # cost of a node per Newton iteration against gauss2, from
 # benchmarks/bench_scaling.py (full run at 6e6456a, 1e3 nodes: box 7.3,
 # gauss2 30.4, gauss3 62.3 us per node and solve; before the block-
-# triangular W, 6.8, 39.6, 86.4): what the steps of a trace on the mesh cost
-NODE_COST = {"box": 0.24, "gauss2": 1.0, "gauss3": 2.05}
-HIGHER = {"box": "gauss2", "gauss2": "gauss3"}
+# triangular W, 6.8, 39.6, 86.4; gauss4 measured later at 3.5x gauss2,
+# 105 us, with gauss3 at 1.97x): what the steps of a trace on the mesh cost
+NODE_COST = {"box": 0.24, "gauss2": 1.0, "gauss3": 2.05, "gauss4": 3.5}
+HIGHER = {"box": "gauss2", "gauss2": "gauss3", "gauss3": "gauss4"}
 CLIMB_GAIN = 2.0
 
 

@@ -203,8 +203,8 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
         where the return value is ignored, as for `solve`.
     mesh : relax.Mesh, optional
         Use this mesh instead of the uniform one of `nodes` points.
-    scheme : {"box", "gauss2", "gauss3"}, optional
-        Discretization (orders 2, 4, 6); the defaults (gauss3 on 40 nodes)
+    scheme : {"box", "gauss2", "gauss3", "gauss4"}, optional
+        Discretization (orders 2, 4, 6, 8); the defaults (gauss3 on 40 nodes)
         give observables and folds to about 1e-8 relative up to chi = 1e4
         for rods without rotational drag (with it, not always: see `nodes`).
         With `rtol`, the default is `scheme_for(rtol)`, or the scheme of

@@ -35,7 +35,7 @@ def pilot_c():
 
 
 def test_tableau_is_gauss():
-    for s in (1, 2, 3):
+    for s in (1, 2, 3, 4):
         c, A, b = tableau(s)
         # order conditions of a 2s-order collocation method
         for k in range(1, 2 * s + 1):
@@ -51,6 +51,26 @@ def test_orders_case_a(scheme, nodes, want):
     for name in ("z_end", "twist_held"):
         o = orders([getattr(s, name) for s in sols])
         assert np.all(np.abs(o - want) < 0.2), (scheme, name, o)
+
+
+def test_gauss4_is_eighth_order():
+    """Order 8 leaves a window of about two halvings between the coarse
+    meshes where the rod's boundary layers are not yet resolved and
+    round-off (1e-14 in the differences): case (a) from 10 nodes, whose
+    finest triple (20, 40, 80) is in it for both observables, and z_end in
+    case (c) from 20 nodes.  (twist_held of case (c) is still
+    pre-asymptotic, 10.2 then 6.7, when its differences reach 4e-12.)"""
+    sols = sequence(CASE_A, "gauss4", 10, 4)
+    for name in ("z_end", "twist_held"):
+        o = orders([getattr(s, name) for s in sols])
+        assert abs(o[-1] - 8) < 0.2, (name, o)
+    o = orders([s.z_end for s in sols])
+    assert np.all(np.abs(o - 8) < 0.2), o
+    sols = sequence(CASE_C, "gauss4", 20, 3)
+    o = orders([s.z_end for s in sols])
+    assert abs(o[0] - 8) < 0.2, o
+    # the differences are above round-off (the test would mean nothing at 1e-15)
+    assert abs(sols[2].z_end - sols[1].z_end) > 1e-12
 
 
 def test_richardson_is_fourth_order():
@@ -80,7 +100,7 @@ def test_orders_case_c(pilot_c, scheme, nodes, want):
         assert np.all(np.abs(o - want) < 0.2), (scheme, name, o)
 
 
-@pytest.mark.parametrize("scheme", ["gauss2", "gauss3"])
+@pytest.mark.parametrize("scheme", ["box", "gauss2", "gauss3", "gauss4"])
 def test_invariants_every_scheme(scheme):
     sol = solve(CASE_A.replace(Gamma=0.7), nodes=30, scheme=scheme)
     Y = sol.state
@@ -94,7 +114,7 @@ def test_invariants_every_scheme(scheme):
 
 def test_error_estimates_are_right():
     ref = solve(CASE_A, nodes=120, scheme="gauss3")
-    for scheme, nodes in (("box", 200), ("gauss2", 30), ("gauss3", 14)):
+    for scheme, nodes in (("box", 200), ("gauss2", 30), ("gauss3", 14), ("gauss4", 10)):
         sol = solve(CASE_A, nodes=nodes, scheme=scheme, error_estimate=True)
         for name in ("z_end", "twist_held"):
             true = abs(getattr(sol, name) - getattr(ref, name))
@@ -173,7 +193,7 @@ def test_accuracy_target_when_newton_cannot_carry_a_state_to_the_finer_mesh(monk
         assert e < 1e-8, (k, e)
 
 
-@pytest.mark.parametrize("scheme", ["gauss2", "gauss3"])
+@pytest.mark.parametrize("scheme", ["gauss2", "gauss3", "gauss4"])
 def test_chunked_stages_agree(scheme, monkeypatch):
     """Stage work in chunks of intervals, with W refactored per chunk (no W
     kept between calls, as on large meshes), gives the same residual and
@@ -210,7 +230,7 @@ def test_box_jacobian_in_chunks_is_the_same(monkeypatch):
             assert np.array_equal(a, b)
 
 
-@pytest.mark.parametrize("scheme", ["gauss2", "gauss3"])
+@pytest.mark.parametrize("scheme", ["gauss2", "gauss3", "gauss4"])
 def test_split_stage_solve_agrees_with_exact_w(scheme, monkeypatch):
     """The stage equations solved by simplified steps on the eigen-split
     W ~ I - h A x Jbar converge to the stages that Newton with the exact W
@@ -239,6 +259,7 @@ def test_split_stage_solve_agrees_with_exact_w(scheme, monkeypatch):
     assert not steps
     assert np.max(np.abs(R_split - R_exact)) < 1e-13 * max(1.0, np.max(np.abs(R_exact)))
     assert gauss.split(3)[0].shape == (2,) and gauss.split(2)[0].shape == (1,)
+    assert gauss.split(4)[0].shape == (2,)  # two complex pairs
 
 
 def test_residual_calls_never_chord_on_stale_w():
