@@ -6,12 +6,14 @@ rho = 1/2) from rest, chi = 1e-2, to chi = 1e4.
 Accuracy of a setting (scheme, N = `rod_mesh` nodes): the z_end error at
 chi = 1000 and 5500 of its discrete solution (Newton on that mesh from the
 reference interpolated: the state the trace's corrector converges to),
-against gauss3 on 800 nodes (checked against 400).  Among gauss3 meshes the
-smallest whose larger error of the two is below 2x the level is taken for
-the levels 1e-6, 1e-9, 1e-11, and for the AUTO comparisons the smallest
-with error <= 2.1e-8 (AUTO NTST=5's larger error), <= 5e-12 (as asked, to
-compare with NTST=10; AUTO's own errors there are 5e-12 / 4e-11) and
-<= 1e-12 (NTST=20).
+against gauss3 on 800 nodes (checked against 400).  Among the gauss3 and
+among the gauss4 meshes the smallest whose larger error of the two is
+below 2x the level is taken for the levels 1e-6, 1e-9, 1e-11, and for the
+AUTO comparisons the smallest with error <= 2.1e-8 (AUTO NTST=5's larger
+error), <= 5e-12 (as asked, to compare with NTST=10; AUTO's own errors
+there are 5e-12 / 4e-11) and <= 1e-12 (NTST=20).  Both are timed; the
+summary row of a level is the faster of the two (the other is kept in
+`alternative`).
 
 Timed: the whole `connected_branch(p, mesh, 1e-2, 1e4, scheme=...)` (the
 start at chi = 1e-2 included), warm (one untimed run first), median of 5,
@@ -74,7 +76,9 @@ OUT = ROOT / "benchmarks" / "results" / "trace_accuracy.json"
 P0 = RodParameters(chi=0.0, alpha=math.radians(87), l1=2 / 3, G=6.8)
 CHI_MIN, CHI_MAX = 1e-2, 1e4
 CHECK = (1000.0, 5500.0)
-CANDIDATES = [6, 8, 10, 12, 14, 16, 20, 24, 28, 32, 40, 48, 56, 64, 72, 80, 96, 112, 128]
+CANDIDATES = {"gauss3": [6, 8, 10, 12, 14, 16, 20, 24, 28, 32, 40, 48, 56, 64, 72, 80, 96, 112,
+                        128],
+              "gauss4": [8, 10, 12, 14, 16, 20, 24, 28, 32, 40, 48]}
 LEVELS = {"1e-6": 1e-6, "1e-9": 1e-9, "1e-11": 1e-11}
 AUTO = {
     "NTST=5": dict(time=0.79, ms_per_step=8.6, err=(1.4e-9, 2.1e-8), want=2.1e-8),
@@ -186,21 +190,27 @@ def main():
     threads = blas_threads_effect(1 if args.quick else 3)
     loads.append(("after threads check", load()))
     refs = references()
-    cands = [e for e in (setting_errors("gauss3", N, refs) for N in CANDIDATES) if e]
+    cands = {s: [e for e in (setting_errors(s, N, refs) for N in Ns) if e]
+             for s, Ns in CANDIDATES.items()}
     others = [e for e in (setting_errors(s, N, refs) for s, N in
                           [("gauss2", 24), ("gauss2", 48), ("box", 400), ("box", 800)]) if e]
 
     def smallest(limit):
-        ok = [c for c in cands if c["max_err"] <= limit]
-        return ok[0] if ok else cands[-1]
+        """The smallest mesh of each scheme that meets the limit."""
+        out = []
+        for cs in cands.values():
+            ok = [c for c in cs if c["max_err"] <= limit]
+            out.append(ok[0] if ok else cs[-1])
+        return out
     chosen = {}
     for name, lev in LEVELS.items():
         chosen[f"level {name}"] = smallest(2 * lev)
     for name, a in AUTO.items():
         chosen[f"vs AUTO {name}"] = smallest(a["want"])
     settings = {}
-    order = {"gauss3": 0, "gauss2": 1, "box": 2}
-    for c in sorted(list(chosen.values()) + others, key=lambda c: (order[c["scheme"]], c["N"])):
+    order = {"gauss4": 0, "gauss3": 1, "gauss2": 2, "box": 3}
+    for c in sorted([c for cs in chosen.values() for c in cs] + others,
+                    key=lambda c: (order[c["scheme"]], c["N"])):
         settings.setdefault((c["scheme"], c["N"]), c)
 
     chis = sorted(set(float(c) for c in geometric_chi(CHI_MAX, CHI_MIN, per_decade=2))
@@ -253,8 +263,10 @@ def main():
 
     by_key = {(o["scheme"], o["N"]): o for o in ours}
     summary = []
-    for name, c in chosen.items():
-        o = by_key[(c["scheme"], c["N"])]
+    for name, cs in chosen.items():
+        # the faster of the schemes' smallest meshes that meet the level
+        both = sorted((by_key[(c["scheme"], c["N"])] for c in cs), key=lambda o: o["time"])
+        o = both[0]
         pm, t_int, how = match(o["max_err"])
         row = dict(name=name, scheme=o["scheme"], N=o["N"], err_z_end=o["err_z_end"],
                    time=o["time"], steps=o["steps"], newton_iterations=o["newton_iterations"],
@@ -263,7 +275,9 @@ def main():
                    peer_err=pm["max_err"] if pm else None,
                    peer_ratio=(pm["time"] / o["time"]) if pm else None,
                    peer_time_at_our_error=t_int, peer_time_how=how,
-                   peer_ratio_interpolated=(t_int / o["time"]) if t_int else None)
+                   peer_ratio_interpolated=(t_int / o["time"]) if t_int else None,
+                   alternative={k: both[1][k] for k in ("scheme", "N", "err_z_end", "time",
+                                                        "ms_per_step")})
         if name.startswith("vs AUTO"):
             a = AUTO[name.split()[-1]]
             row.update(auto_time=a["time"], auto_ms_per_step=a["ms_per_step"],
@@ -304,7 +318,9 @@ def main():
         auto = (f"{r['auto_time']:6.2f} {r['auto_over_ours']:9.2f} "
                 f"{r['auto_per_step_over_ours']:8.2f}" if "auto_time" in r else "")
         print(f"{r['name']:>16} {r['scheme'] + ' ' + str(r['N']):>10} {max(r['err_z_end']):8.1e} "
-              f"{r['time']:7.3f} {r['ms_per_step']:7.2f} {ptol} {pt} {pr} {pi} {auto}")
+              f"{r['time']:7.3f} {r['ms_per_step']:7.2f} {ptol} {pt} {pr} {pi} {auto}"
+              f"  (else {r['alternative']['scheme']} {r['alternative']['N']}: "
+              f"{r['alternative']['time']:.3f} s)")
     print(f"OpenBLAS threads: the warm {threads['setting'][0]} N={threads['setting'][1]} trace "
           f"takes {threads['median']['default']:.2f} s with the default thread count and "
           f"{threads['median']['one']:.2f} s with one thread ({threads['default_over_one']:.1f}x; "
@@ -319,7 +335,8 @@ def main():
                check_chi=list(CHECK),
                reference={str(c): dict(values=refs[c]["values"], diff_400_800=refs[c]["check_400"])
                           for c in CHECK},
-               candidates=cands, other_schemes=others, ours=ours, peer=peers,
+               candidates=cands["gauss3"], candidates_gauss4=cands["gauss4"],
+               other_schemes=others, ours=ours, peer=peers,
                peer_chi_values=chis, summary=summary,
                auto=dict(figures=AUTO, steps=AUTO_STEPS, newton_iterations=AUTO_NEWTON),
                load=loads, rounds=rounds, blas_threads=threads,
