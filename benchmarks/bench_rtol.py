@@ -12,7 +12,7 @@ chi 1e5, connected) and rtol = 1e-6 and 1e-8:
   `solve(params, branch=..., nodes=N, scheme=s)` on uniform meshes of
   N = N0 * 1.25^k nodes, the first N whose true error is below rtol (box
   starts where its second-order error could first be that small); the
-  cheapest of the three by median wall time.
+  cheapest of the four (box, gauss2, gauss3, gauss4) by median wall time.
 
 Goal (issue 5): true error below rtol, and cost at most twice the
 cheapest.  The whole pipeline is timed (continuation from chi = 1e-2 up to
@@ -54,7 +54,7 @@ from rodmodel.trace import trace  # noqa: E402
 OUT = ROOT / "benchmarks" / "results" / "rtol.json"
 OBS = ("z_end", "twist_held")
 REPEATS = 3
-START = {"box": 2000, "gauss2": 30, "gauss3": 16}
+START = {"box": 2000, "gauss2": 30, "gauss3": 16, "gauss4": 10}
 GROWTH = 1.25
 
 
@@ -94,7 +94,7 @@ def cheapest(params, branch, ref, rtol, repeats, schemes):
                 found[scheme] = dict(nodes=N, error=err, seconds=t, runs=ts)
                 break
             # jump ahead by the scheme's order once the error is known
-            p = {"box": 2, "gauss2": 4, "gauss3": 6}[scheme]
+            p = {"box": 2, "gauss2": 4, "gauss3": 6, "gauss4": 8}[scheme]
             need = (err / rtol) ** (1.0 / p)
             N = int(math.ceil(N * max(GROWTH, 0.9 * need))) if need > 2 else \
                 int(math.ceil(N * GROWTH))
@@ -139,7 +139,8 @@ def main():
             sol, t, ts = timed(lambda: solve(params, branch=branch, rtol=rtol), repeats)
             err = rel_error(sol, ref)
             best, found = cheapest(params, branch, ref, rtol, repeats,
-                                   ("gauss2", "gauss3") if args.quick else tuple(START))
+                                   ("gauss2", "gauss3", "gauss4") if args.quick
+                                   else tuple(START))
             row = dict(case=key, branch=branch, rtol=rtol, scheme=sol.scheme,
                        nodes=sol.mesh.nodes, seconds=t, runs=ts, true_error=err,
                        estimated=max(sol.error_estimate[k] / abs(getattr(sol, k)) for k in OBS),

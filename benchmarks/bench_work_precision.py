@@ -16,6 +16,7 @@ halve every interval exactly):
              its cost is the sum of the two (median) solve times
   gauss2     2-stage Gauss collocation (order 4), 6 .. 1536 intervals
   gauss3     3-stage Gauss collocation (order 6), 6 .. 1536 intervals
+  gauss4     4-stage Gauss collocation (order 8), 6 .. 384 intervals
   solve_bvp  benchmarks/peers/scipy_bvp.py, tol = 1e-3 .. 1e-10, guess: the
              same neighbour interpolated onto 51 uniform nodes (solve_peer's
              default initial mesh), max_nodes capped (PEER_MAX_NODES) so that
@@ -38,7 +39,8 @@ Pareto front in log-log, and their ratio.  A time marked "<=" means that
 the method's cheapest run is already that accurate (an upper bound).
 
 Usage: python benchmarks/bench_work_precision.py [--quick]
-  --quick: 3 rounds, box to 6144 intervals, gauss2 to 384, peer tol to 1e-8.
+  --quick: 3 rounds, box to 6144 intervals, gauss2 to 384, gauss4 to 192,
+  peer tol to 1e-8.
 Writes benchmarks/results/work_precision.json and work_precision.png.
 """
 import argparse
@@ -73,9 +75,9 @@ from rodmodel.trace import label_of  # noqa: E402
 OUT = ROOT / "benchmarks" / "results"
 OBS = ("z_end", "twist_held")
 LEVELS = [10.0 ** -k for k in range(4, 11)]
-OURS = ("box", "box+R", "gauss2", "gauss3")
+OURS = ("box", "box+R", "gauss2", "gauss3", "gauss4")
 METHODS = OURS + ("solve_bvp",)
-ORDERS = {"box": 2, "box+R": 4, "gauss2": 4, "gauss3": 6}
+ORDERS = {"box": 2, "box+R": 4, "gauss2": 4, "gauss3": 6, "gauss4": 8}
 NEIGHBOUR_NODES = 200
 NEIGHBOUR_FACTOR = 0.9
 PEER_NODES = 51
@@ -102,9 +104,11 @@ def base_mesh(p):
 
 def plan(quick):
     if quick:
-        return (dict(box=range(4, 12), gauss2=range(1, 8), gauss3=range(1, 9)),
+        return (dict(box=range(4, 12), gauss2=range(1, 8), gauss3=range(1, 9),
+                     gauss4=range(1, 7)),
                 [10.0 ** -k for k in range(3, 9)], 3)
-    return (dict(box=range(4, 14), gauss2=range(1, 10), gauss3=range(1, 10)),
+    return (dict(box=range(4, 14), gauss2=range(1, 10), gauss3=range(1, 10),
+                 gauss4=range(1, 8)),
             [10.0 ** -k for k in range(3, 11)], 5)
 
 
@@ -124,11 +128,11 @@ def twice(f):
     t = time.perf_counter(); f(); first = time.perf_counter() - t
     t = time.perf_counter(); f(); warm = time.perf_counter() - t
     return dict(first_s=first, warm_s=warm, compile_s=first - warm)
-for s in ("box", "gauss2", "gauss3"):
+for s in ("box", "gauss2", "gauss3", "gauss4"):
     out[s] = twice(lambda: solve_at(p, mesh, Y0, s))
 out["continuation"] = twice(lambda: connected_branch(p, mesh, 1e-2, 10.0, scheme="box"))
 out["total_compile_s"] = sum(out[k]["compile_s"] for k in ("box", "gauss2", "gauss3",
-                                                           "continuation"))
+                                                           "gauss4", "continuation"))
 print(json.dumps(out))
 """
 
@@ -261,7 +265,7 @@ def run_case(key, spec, quick):
 
     # observed orders from consecutive halvings, where both errors are above round-off
     orders = {}
-    for meth in ("box", "box+R", "gauss2", "gauss3"):
+    for meth in OURS:
         rs = [r for r in rows if r["method"] == meth and "err_z_end" in r]
         orders[meth] = {}
         for k in OBS:
@@ -358,6 +362,7 @@ def plot(results, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     style = {"box": "C0o-", "box+R": "C1s--", "gauss2": "C2^-", "gauss3": "C3v-",
+             "gauss4": "C4<-",
              "solve_bvp": "kD-"}
     fig, axes = plt.subplots(len(results), 2, figsize=(11, 4 * len(results)), squeeze=False)
     for i, c in enumerate(results):
@@ -387,6 +392,7 @@ def main():
     e = comp["empty_cache"]
     print(f"numba compile (fresh process, empty cache): box {e['box']['compile_s']:.1f} s, "
           f"gauss2 {e['gauss2']['compile_s']:.1f} s, gauss3 {e['gauss3']['compile_s']:.1f} s, "
+          f"gauss4 {e['gauss4']['compile_s']:.1f} s (the kernels of gauss2), "
           f"continuation {e['continuation']['compile_s']:.1f} s; total "
           f"{e['total_compile_s']:.1f} s (import {e['import_s']:.1f} s); with the cache filled "
           f"the first calls cost {comp['filled_cache']['total_compile_s']:.2f} s more than warm")
