@@ -35,6 +35,13 @@ DEFAULT_TRACE_NODES = 40
 # the cheapest setting for about 1e-8 relative error up to chi = 1e4
 # (benchmarks/bench_work_precision.py): 6th-order Gauss collocation on 40 nodes
 DEFAULT_TRACE_SCHEME = "gauss3"
+# With rtol, folds are located until |dlam/ds| <= FOLD_TOL_PER_RTOL rtol
+# (when that is below options.fold_tol): z_end at a fold is off by about
+# |dlam/ds| dz/ds / (d2lam/ds2), so the default 1e-9 alone left the
+# paper rod's fold z_end 4e-11 off and made rtol = 1e-11 unreachable on
+# any mesh (the halved-mesh estimates were that noise); at 1e-12 the trace
+# meets 1e-11 on gauss4/43 with a fold estimate of 3e-13
+FOLD_TOL_PER_RTOL = 0.1
 
 
 def default_options(**changes):
@@ -227,7 +234,9 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
         at every branch's stable end at chi_max (`end_error_estimate`).  If
         a relative estimate is above rtol, the mesh is refined by the
         factor that the scheme's order predicts and the trace run once
-        more; an estimate still above rtol is reported in `notes`.
+        more; an estimate still above rtol is reported in `notes`.  Folds
+        are located to FOLD_TOL_PER_RTOL rtol in dlam/ds (where that is
+        tighter than `options.fold_tol`).
 
     Returns
     -------
@@ -243,9 +252,11 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
     if not (math.isfinite(chi_max) and chi_max > chi_min):
         raise ValueError(f"chi_max = {chi_max} is out of range: allowed chi_min < chi_max < inf")
     opts = options or default_options()
-    run = (params, chi_min, chi_max, opts, profile_stride, progress)
     if rtol is not None:
         check_rtol(rtol)
+        opts = replace(opts, fold_tol=min(opts.fold_tol, FOLD_TOL_PER_RTOL * rtol))
+    run = (params, chi_min, chi_max, opts, profile_stride, progress)
+    if rtol is not None:
         if mesh is not None:
             raise ValueError("mesh and rtol exclude each other: rtol chooses the mesh")
         return _trace_to_rtol(run, scheme, rtol)

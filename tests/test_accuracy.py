@@ -219,6 +219,29 @@ def test_trace_rtol_meets_its_target(reference):
     _assert_within_rtol(res, reference, 1e-8)
 
 
+def test_trace_rtol_below_the_default_fold_tolerance():
+    """rtol = 1e-11 on the paper's rod: the trace climbs to gauss4 and
+    locates its fold to rtol / 10 in dlam/ds.  With the default fold_tol
+    (1e-9) alone, the fold's z_end was 4e-11 off on every mesh, and the
+    trace noted rtol not met on 59 nodes.  Reference: gauss4 on the mesh
+    halved, folds located to 1e-13."""
+    from rodmodel.trace import default_options
+    paper = RodParameters(chi=1.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
+    res = trace(paper, 1e4, rtol=1e-11)
+    assert res.notes == [] and res.scheme == "gauss4"
+    ref = trace(paper, 1e4, mesh=res.mesh.refined(2), scheme="gauss4",
+                options=default_options(fold_tol=1e-13))
+    assert [len(rb.branch.folds) for rb in res.branches] == [0, 1]
+    f, fr = res.branches[1].branch.folds[0], ref.branches[1].branch.folds[0]
+    assert abs(f.value - fr.value) < 1e-11 * fr.value
+    assert abs(f.values["z_end"] - fr.values["z_end"]) < 1e-11 * abs(fr.values["z_end"])
+    assert f.error_estimate["z_end"] < 1e-11 * abs(f.values["z_end"])
+    for rb, rr in zip(res.branches, ref.branches):
+        ends = observables(paper.replace(chi=1e4), ref.mesh, _stable_end(rr, 1e4))
+        for k in rb.end_error_estimate:
+            assert abs(rb.end_values[k] - ends[k]) < 1e-11 * abs(ends[k]), (rb.name, k)
+
+
 def _forced_pilot(monkeypatch, module, runner, mesh):
     """Make `module` pick `mesh` for rtol; the nodes of every run of its
     `runner` are recorded in the list returned."""
