@@ -64,12 +64,14 @@ def fold_estimate(params, mesh, fold, scheme, options=None):
                      dict(chi=chi, z_end=float(pt.Y[-1, 2])), scheme)
 
 
-def cusp_estimate(params, curve, cusp, scheme="box", box=(math.radians(2.0), 0.1)):
+def cusp_estimate(params, curve, cusp, scheme="box", box=(math.radians(2.0), 0.1),
+                  fold_tol=None):
     """Error estimate of a cusp (alpha, chi, z_end) of the fold curve
     `curve` (a `phase.FoldCurve` on `curve.problem`'s mesh): the curve is
     continued on the halved mesh from its stored point nearest the cusp
     through a box of half-widths `box` (alpha in radians, log chi) around
-    it, and the cusp located there again."""
+    it, and the cusp located there again (to `fold_tol`, default that of
+    `default_options`)."""
     mesh = curve.problem.system.mesh
     fine = mesh.refined(2)
     a_c, chi_c = float(cusp.point[0]), float(cusp.point[1])
@@ -84,7 +86,8 @@ def cusp_estimate(params, curve, cusp, scheme="box", box=(math.radians(2.0), 0.1
     fp = fold_problem(params.replace(alpha=float(lam0[0])), fine, scheme=scheme)
     Z0, fp.ell = FoldProblem.start(mesh.transfer(Zc[:, :n], fine),
                                    mesh.transfer(Zc[:, n:], fine))
-    opts = replace(default_options(dlam_max=0.02), ds=0.02, ds_max=0.1,
+    opts = replace(default_options(dlam_max=0.02, **({} if fold_tol is None else
+                                                     {"fold_tol": fold_tol})), ds=0.02, ds_max=0.1,
                    lam_min=[a_c - box[0], math.log(chi_c) - box[1]],
                    lam_max=[a_c + box[0], math.log(chi_c) + box[1]])
     # towards the cusp first: alpha is monotone on the way there (the cusp

@@ -24,8 +24,8 @@ from continuation.palc import _fix, correct
 from .model import observables, rod_mesh, rod_system
 from .parameters import CHI, KINK0
 from .solve import DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, check_rtol, relative, unresolved
-from .trace import (_rtol_solution, _trace_from_rest, default_options, label_of, run_to_rtol,
-                    trace)
+from .trace import (FOLD_TOL_PER_RTOL, _rtol_solution, _trace_from_rest, default_options,
+                    label_of, run_to_rtol, trace)
 
 PARAMETERS = {"alpha": (KINK0 + 1, False), "l1": (KINK0, False), "chi": (CHI, True)}
 CUSP_TOL = 1e-6
@@ -164,10 +164,12 @@ def _segment_state(curve, i):
     return pts[i], pts[i + 1]
 
 
-def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, scheme="box"):
+def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, scheme="box",
+                fold_tol=None):
     """Continuation in alpha at fixed chi from an extended rod at alpha_min
     (``start="extended"``) or a folded one at alpha_max, through the folds
-    of the hysteresis loop, to the other bound."""
+    of the hysteresis loop (located to `fold_tol`, default that of
+    `default_options`), to the other bound."""
     a0 = alpha_min if start == "extended" else alpha_max
     rod = params.replace(alpha=a0)
     ref = _trace_from_rest(rod, mesh, min(chi_min, chi / 10), chi, default_options(
@@ -177,16 +179,21 @@ def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, sc
                              name="alpha")
     obs = lambda Y, p: {k: v for k, v in observables(pa, mesh, Y).items()
                         if k in ("z_end", "twist_held")}
-    opts = default_options(lam_min=alpha_min, lam_max=alpha_max, dlam_max=math.radians(2.0))
+    opts = default_options(lam_min=alpha_min, lam_max=alpha_max, dlam_max=math.radians(2.0),
+                           **_tol(fold_tol))
     br = continuation(cp, ref.last_state, a0, opts, direction=1 if start == "extended" else -1,
                       observe=obs, name=start)
     br.start_label = label_of(ref.last_state[-1, 2], params)
     return br
 
 
+def _tol(fold_tol):
+    return {} if fold_tol is None else {"fold_tol": fold_tol}
+
+
 def _sweep_job(args):
-    params, mesh, chi, start, amin, amax, scheme = args
-    br = alpha_sweep(params, mesh, chi, start, amin, amax, scheme=scheme)
+    params, mesh, chi, start, amin, amax, scheme, fold_tol = args
+    br = alpha_sweep(params, mesh, chi, start, amin, amax, scheme=scheme, fold_tol=fold_tol)
     # each located fold's state and null vector go back too (a few kB), for
     # its error estimate on the halved mesh
     return dict(chi=chi, start=start, alpha=np.array(br.value), z_end=br.array("z_end"),
@@ -300,8 +307,12 @@ def _phase_to_rtol(run, scheme, rtol):
     sol = _rtol_solution(params.replace(alpha=seed_alpha), chi_max, scheme, rtol, run[8])
     scheme, mesh = sol.scheme, sol.mesh
 
+    # every fold and the cusp located to rtol/10 in the turning component
+    # of the tangent, as by trace(rtol=...)
+    fold_tol = min(default_options().fold_tol, FOLD_TOL_PER_RTOL * rtol)
+
     def checked(mesh):
-        out = _phase_on(run, mesh, scheme)
+        out = _phase_on(run, mesh, scheme, fold_tol)
         _estimate(out)
         return out, _worst_relative(out)
     out, where = run_to_rtol(checked, mesh, rtol, scheme)
@@ -344,7 +355,8 @@ def _estimate(out):
     for cv in out.fold_curves:
         for c in cv.cusps:
             try:
-                out.cusp_estimates.append(cusp_estimate(out.params, cv, c, out.scheme))
+                out.cusp_estimates.append(cusp_estimate(out.params, cv, c, out.scheme,
+                                                        fold_tol=out.options.fold_tol))
             except ConvergenceError as e:
                 out.cusp_estimates.append(None)
                 out.notes.append(f"no error estimate for the cusp: {e}")
@@ -394,17 +406,18 @@ def _check_default(out):
                      "too (ask for rtol = 1e-8, or more nodes)")
 
 
-def _phase_on(run, mesh, scheme):
+def _phase_on(run, mesh, scheme, fold_tol=None):
     params, alpha_min, alpha_max, chi_max, sweeps, jobs, seed_alpha, chi_floor, progress = run
     notes = []
+    opts = default_options(**_tol(fold_tol))
     # sweeps from the extended end first; one from the folded end only where
     # the first did not already arrive there folded (then it is the same curve)
-    jobs_args = [(params, mesh, float(c), "extended", alpha_min, alpha_max, scheme)
+    jobs_args = [(params, mesh, float(c), "extended", alpha_min, alpha_max, scheme, fold_tol)
                  for c in sweeps]
     pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
     futures = [pool.submit(_sweep_job, a) for a in jobs_args] if pool else None
     try:
-        seed = trace(params.replace(alpha=seed_alpha), chi_max, mesh=mesh,
+        seed = trace(params.replace(alpha=seed_alpha), chi_max, mesh=mesh, options=opts,
                      scheme=scheme, progress=(lambda phase, v: progress(v)) if progress
                      else None)
         folds = [f for b in seed.branches for f in b.branch.folds if f.located]
@@ -417,6 +430,7 @@ def _phase_on(run, mesh, scheme):
             curves.append(fold_curve(params.replace(alpha=seed_alpha), mesh, f,
                                      first_bounds=(alpha_min, alpha_max),
                                      chi_bounds=(chi_floor, chi_max),
+                                     options=replace(opts, dlam_max=0.1),
                                      name=f"fold_curve_{len(curves)}", progress=progress,
                                      scheme=scheme))
             curves[-1].seed = f
@@ -426,7 +440,7 @@ def _phase_on(run, mesh, scheme):
                          f"at other angles; another seed angle may start a curve there)")
         sweeps_out = ([fu.result() for fu in futures] if pool
                       else [_sweep_job(a) for a in jobs_args])
-        more = [(params, mesh, s["chi"], "folded", alpha_min, alpha_max, scheme)
+        more = [(params, mesh, s["chi"], "folded", alpha_min, alpha_max, scheme, fold_tol)
                 for s in sweeps_out
                 if not (s["stop_reason"].startswith("reached the upper")
                         and label_of(s["z_end"][-1], params) == "folded")]
@@ -438,4 +452,4 @@ def _phase_on(run, mesh, scheme):
             pool.shutdown(cancel_futures=True)
     cusps = [c for cv in curves for c in cv.cusps]
     return PhaseResult(params, mesh, alpha_min, alpha_max, chi_max, seed_alpha, curves, cusps,
-                       sweeps_out, notes, default_options(), [], scheme)
+                       sweeps_out, notes, opts, [], scheme)

@@ -457,3 +457,39 @@ def test_phase_rtol_refines_a_mesh_that_misses_it(reference_cusp, reference_fold
     assert res.notes == [] and res.mesh.nodes == runs[1]
     _assert_phase_within_rtol(res, reference_cusp, reference_fold, 1e-6,
                               ("alpha", "chi", "z_end"))
+
+
+
+def test_phase_locates_its_folds_to_the_tolerance_rtol_sets(monkeypatch):
+    """phase(rtol=...) hands its runs fold_tol = min(1e-9, rtol/10), as
+    trace(rtol=...) does, and the seed fold and the cusp are then located
+    to it: on gauss3/22 to chi = 2000 the default (1e-9) leaves |dlam/ds|
+    at 3.4e-11 at the seed fold and the cusp's turning component at 3e-10
+    (so the seed fold's z_end was 1.4e-10 off at chi_max = 1e4 on gauss4/44,
+    and phase(rtol=1e-10) missed its target on every mesh)."""
+    import rodmodel.phase as P
+    mesh = rod_mesh(ROD, 20)
+    run = (ROD, math.radians(30), math.radians(150), PHASE_CHI_MAX, (), 1, math.pi / 2, 10.0,
+           None)
+
+    def turning(out):
+        (cv,) = out.fold_curves
+        (c,) = out.cusps
+        return abs(cv.seed.tangent[1][0]), abs(c.tangent[1][c.component])
+    assert max(turning(P._phase_on(run, mesh, "gauss3"))) > 1e-10
+    assert max(turning(P._phase_on(run, mesh, "gauss3", 1e-11))) <= 1e-11
+    given = []
+
+    class Stop(Exception):
+        pass
+
+    def record(run, mesh, scheme, fold_tol=None):
+        given.append(fold_tol)
+        raise Stop
+    monkeypatch.setattr(P, "_rtol_solution", lambda params, chi_max, scheme, rtol, *_:
+                        solve(params.replace(chi=chi_max), mesh=mesh, scheme="gauss3"))
+    monkeypatch.setattr(P, "_phase_on", record)
+    for rtol in (1e-10, 1e-6):
+        with pytest.raises(Stop):
+            P.phase(ROD, sweeps=(), chi_max=PHASE_CHI_MAX, rtol=rtol)
+    assert given == [pytest.approx(1e-11), 1e-9]
