@@ -2,7 +2,7 @@
 
 Newton solves (`relax.newton`, default tolerances) of the paper's rod
 (alpha = 87 deg, l1 = 2/3, G = 6.79) at chi = 1000 on a uniform mesh of
-about N = 1e3, 1e4, 1e5 nodes, for box, gauss2 and gauss3, from the
+about N = 1e3, 1e4, 1e5 nodes, for box, gauss2, gauss3 and gauss4, from the
 converged state (gauss3, 200 nodes) interpolated linearly onto the mesh.
 Reported: time / iterations, and that per node, (1) for repeated solves on
 one system, whose blocks and factor arrays are then reused: the steady cost
@@ -18,7 +18,7 @@ the peak resident memory of the whole process: VmHWM of /proc/self/status
 Linux carries the parent's resident size into it across the exec).  The baseline is the same process without the measured
 solves (imports, the 200-node state and the small warm-up solve).  Rounds:
 every round runs every case once (interleaved, same load), medians; the
-gauss2 and gauss3 solves at 1e5 take tens of seconds and run in the first
+Gauss solves at 1e5 take tens of seconds and run in the first
 round only.  For scale, the LU factors of one Jacobian alone take
 (n_l + 2n) n doubles per node (4.7 kB for the rod: n = 15, n_l = 9), which
 the factorization in place of the blocks reaches; the rest is the state
@@ -27,7 +27,7 @@ gives the share of the main kernels.  OpenBLAS is single-threaded (as
 everywhere here; the Newton solve does not use BLAS on long vectors anyway).
 
 Usage: python benchmarks/bench_scaling.py [--quick]
-  --quick: 2 rounds, gauss2 and gauss3 at 1e5 skipped (stated in the output).
+  --quick: 2 rounds, the Gauss schemes at 1e5 skipped (stated in the output).
 Writes benchmarks/results/scaling.json.
 """
 import argparse
@@ -52,9 +52,9 @@ from benchmarks._common import load  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "results" / "scaling.json"
 SIZES = (1000, 10000, 100000)
-SCHEMES = ("box", "gauss2", "gauss3")
+SCHEMES = ("box", "gauss2", "gauss3", "gauss4")
 MODES = ("factor", "stream")  # relax.newton(memory=...): auto is factor at 1e3, stream at 1e5
-SLOW = {(s, 100000, m) for s in ("gauss2", "gauss3") for m in MODES}  # first round only
+SLOW = {(s, 100000, m) for s in ("gauss2", "gauss3", "gauss4") for m in MODES}  # first round only
 GOAL_RATIO, GOAL_MB = 1.5, 500.0
 
 _PROBE = r"""
@@ -127,7 +127,7 @@ def probe(state_file, scheme, N, mode="factor", profile=False):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true",
-                    help="2 rounds; gauss2 and gauss3 at 1e5 skipped")
+                    help="2 rounds; the Gauss schemes at 1e5 skipped")
     args = ap.parse_args()
     rounds = 2 if args.quick else 5
     t_all = time.perf_counter()
