@@ -6,8 +6,9 @@ against box on 200 nodes (the default until gauss3 on 40 replaced it).
 numba cache filled (median of 3 per jobs setting, interleaved with the
 same command with ``--scheme box --nodes 200``), cold = NUMBA_CACHE_DIR at a
 fresh empty folder so every kernel compiles (one run per jobs setting; the
-worker processes share that cache folder; --quick: --jobs 2 only, the
-default, and one warm run of each).
+worker processes share that cache folder).  --quick: one warm run of each
+and no cold run (65 s of the 135 s it took on 2026-12-18; the compile time
+is measured apart by bench_work_precision and bench_trace).
 
 Usage: python benchmarks/bench_phase.py [--quick]
 Writes benchmarks/results/phase.json.
@@ -53,7 +54,7 @@ def main():
             t, base_out = run(jobs, extra=BASELINE)
             base.append(t)
         cold = None
-        if not (quick and jobs == 1):  # (a minute of compiling; quick: the default's only)
+        if not quick:  # (a minute of compiling)
             with tempfile.TemporaryDirectory() as cache:
                 cold = run(jobs, {"NUMBA_CACHE_DIR": cache})[0]
         w, b = statistics.median(warm), statistics.median(base)

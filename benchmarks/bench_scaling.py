@@ -27,7 +27,9 @@ gives the share of the main kernels.  OpenBLAS is single-threaded (as
 everywhere here; the Newton solve does not use BLAS on long vectors anyway).
 
 Usage: python benchmarks/bench_scaling.py [--quick]
-  --quick: 2 rounds, the Gauss schemes at 1e5 skipped (stated in the output).
+  --quick: 2 rounds, the Gauss schemes at 1e5 skipped, and below it their
+  memory="stream" runs (the default factors there) and the profiles (all
+  stated in the output).
 Writes benchmarks/results/scaling.json.
 """
 import argparse
@@ -127,7 +129,8 @@ def probe(state_file, scheme, N, mode="factor", profile=False):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true",
-                    help="2 rounds; the Gauss schemes at 1e5 skipped")
+                    help="2 rounds; the Gauss schemes at 1e5, their stream runs and the "
+                    "profiles skipped")
     args = ap.parse_args()
     rounds = 2 if args.quick else 5
     t_all = time.perf_counter()
@@ -143,6 +146,9 @@ def main():
     if args.quick:
         for c in SLOW:
             skipped[c] = "skipped in --quick (tens of seconds per solve)"
+        for c in cases:
+            if c[0] != "box" and c[2] == "stream" and c[1] < 100000:
+                skipped[c] = "skipped in --quick (memory=auto factors below 1e5)"
     runs = {c: [] for c in cases}
     base = {s: [] for s in SCHEMES}
     with tempfile.TemporaryDirectory() as d:
@@ -156,8 +162,10 @@ def main():
                     continue
                 runs[c].append(probe(f, *c))
             loads.append((f"after round {r + 1}", load()))
-        profiles = {s: probe(f, s, 10000, profile=True)["profile"] for s in SCHEMES}
-        profiles["box stream"] = probe(f, "box", 10000, "stream", profile=True)["profile"]
+        profiles = {}
+        if not args.quick:
+            profiles = {s: probe(f, s, 10000, profile=True)["profile"] for s in SCHEMES}
+            profiles["box stream"] = probe(f, "box", 10000, "stream", profile=True)["profile"]
     loads.append(("end", load()))
 
     rows = []
@@ -182,6 +190,8 @@ def main():
     for s, m in [(s, m) for s in SCHEMES for m in MODES]:
         r3 = next(r for r in rows if (r["scheme"], r["mode"], r["N"]) == (s, m, 1000))
         r5 = next(r for r in rows if (r["scheme"], r["mode"], r["N"]) == (s, m, 100000))
+        if "us_per_node_iteration" not in r3:
+            continue
         if "us_per_node_iteration" in r5:
             ratio = r5["us_per_node_iteration"] / r3["us_per_node_iteration"]
             summary[f"{s} {m}"] = dict(fresh_ratio_1e5_over_1e3=r5["fresh_us_per_node_iteration"] /
@@ -241,7 +251,8 @@ def main():
             print(f"{s:>7} default (memory=auto: factor at 1e3, stream at 1e5): whole solve "
                   f"{a['us_per_node_solve_1e3']:.1f} -> {b['us_per_node_solve_1e5']:.1f} us/node "
                   f"({auto[s]['ratio']:.2f}x), peak {b['peak_mb_1e5']:.0f} MB")
-    print("\nshare of one solve at N=1e4 (cProfile, own time):")
+    print("\nshare of one solve at N=1e4 (cProfile, own time):"
+          + (" skipped in --quick" if args.quick else ""))
     for s, pr in profiles.items():
         print(f"{s:>7}: " + ", ".join(f"{name} {100 * x:.0f}%" for name, x in pr[:4]))
     print("machine load: " + ", ".join(f"{n} {v[0]}" for n, v in loads))
