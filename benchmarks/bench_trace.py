@@ -14,6 +14,8 @@ Measured:
   medians of 5 (2 with --quick).
 
 Usage: python benchmarks/bench_trace.py [--quick]
+  --quick: 2 runs of each warm measurement, no cold run (24 s on 2026-12-18;
+  bench_work_precision measures the compile time in a fresh process).
 Writes benchmarks/results/trace.json.
 """
 import json
@@ -107,7 +109,7 @@ def main():
     run_cli()  # fill the cache
     warm = [run_cli() for _ in range(2 if quick else 5)]
     cold = []
-    for _ in range(1 if quick else 3):
+    for _ in range(0 if quick else 3):  # quick: compile time from bench_work_precision
         with tempfile.TemporaryDirectory() as cache:
             cold.append(run_cli({"NUMBA_CACHE_DIR": cache}))
     t_in, share, points, iters, result = in_process(2 if quick else 5)
@@ -116,7 +118,8 @@ def main():
     check = check_cost(2 if quick else 5)
     folds = [(b.name, f.value, f.values["z_end"]) for b in result.branches for f in b.branch.folds]
     rec = dict(command="twirl " + " ".join(CMD), warm_cli_s=statistics.median(warm),
-               warm_cli_all=warm, cold_cli_s=statistics.median(cold), cold_cli_all=cold,
+               warm_cli_all=warm, cold_cli_s=statistics.median(cold) if cold else None,
+               cold_cli_all=cold,
                trace_in_process_s=t_in, stored_points=points, corrector_iterations=iters,
                ms_per_stored_point=1e3 * t_in / points, linear_solve_share=share,
                folds=folds, machine=dict(cpus=os.cpu_count(), python=sys.version.split()[0]),
@@ -124,8 +127,10 @@ def main():
                default_warm_cli_s=statistics.median(default), default_check_s=check,
                load=os.getloadavg(),
                date=time.strftime("%Y-%m-%d %H:%M"))
+    cold_text = (f"{rec['cold_cli_s']:.1f} s (median of {len(cold)})" if cold
+                 else "skipped in --quick")
     print(f"twirl trace (paper's rod, N = 400): warm {rec['warm_cli_s']:.2f} s "
-          f"(median of {len(warm)}), cold {rec['cold_cli_s']:.1f} s (median of {len(cold)})")
+          f"(median of {len(warm)}), cold {cold_text}")
     print(f"in process: {t_in:.3f} s for {points} stored points of the two branches "
           f"({iters} corrector iterations): {rec['ms_per_stored_point']:.2f} ms per point, "
           f"{100 * share:.0f} % in the staircase factor + solve")

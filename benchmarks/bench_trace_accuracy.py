@@ -43,7 +43,7 @@ Machine load (os.getloadavg) is recorded at the start, after every round
 and at the end.
 
 Usage: python benchmarks/bench_trace_accuracy.py [--quick]
-  --quick: 3 rounds, peer tol 1e-3 .. 1e-7.
+  --quick: 3 rounds, peer tol 1e-3 .. 1e-6, no OpenBLAS threads check.
 Writes benchmarks/results/trace_accuracy.json.
 """
 import argparse
@@ -183,11 +183,11 @@ def main():
     ap.add_argument("--quick", action="store_true", help="fewer rounds and peer tolerances")
     args = ap.parse_args()
     rounds = 3 if args.quick else 5
-    tols = [10.0 ** -k for k in range(3, 8 if args.quick else 9)]
+    tols = [10.0 ** -k for k in range(3, 7 if args.quick else 9)]
     t_all = time.perf_counter()
     loads = [("start", load())]
 
-    threads = blas_threads_effect(1 if args.quick else 3)
+    threads = None if args.quick else blas_threads_effect(3)
     loads.append(("after threads check", load()))
     refs = references()
     cands = {s: [e for e in (setting_errors(s, N, refs) for N in Ns) if e]
@@ -321,10 +321,11 @@ def main():
               f"{r['time']:7.3f} {r['ms_per_step']:7.2f} {ptol} {pt} {pr} {pi} {auto}"
               f"  (else {r['alternative']['scheme']} {r['alternative']['N']}: "
               f"{r['alternative']['time']:.3f} s)")
-    print(f"OpenBLAS threads: the warm {threads['setting'][0]} N={threads['setting'][1]} trace "
-          f"takes {threads['median']['default']:.2f} s with the default thread count and "
-          f"{threads['median']['one']:.2f} s with one thread ({threads['default_over_one']:.1f}x; "
-          f"all timings above use one thread)")
+    if threads:
+        print(f"OpenBLAS threads: the warm {threads['setting'][0]} N={threads['setting'][1]} trace "
+              f"takes {threads['median']['default']:.2f} s with the default thread count and "
+              f"{threads['median']['one']:.2f} s with one thread ({threads['default_over_one']:.1f}x; "
+              f"all timings above use one thread)")
     print(f"AUTO: {AUTO_STEPS} steps, {AUTO_NEWTON} Newton iterations; machine load "
           + ", ".join(f"{n} {v[0]}" for n, v in loads))
 
