@@ -21,6 +21,13 @@ trace_accuracy 55, scaling 91, rtol 41, grading 7 s), and fine_solve 28 s;
 455 s for all ten at 6bd3bc2.  On 2026-12-18 (at f89f2eb, load about 1) a
 host that ran the same code 2.3x slower took 776 and 803 s: over budget
 there; phase's quick mode then dropped its cold --jobs 1 run (58 s there).
+With gauss4 added (2026-12-18, same host) the suite took 711 s; the quick
+modes of phase (no cold run), scaling (no Gauss memory=stream runs below
+1e5, no profiles), trace (no cold run) and trace_accuracy (no threads
+check, peer tolerances to 1e-6) then brought it to 533 s at 2590ede
+(linear_solve 16, terms 13, trace 39, phase 74, work_precision 87,
+trace_accuracy 68, scaling 119, rtol 69, grading 11, fine_solve 37 s;
+load about 1).
 --full runs them all in full mode.  Results go to benchmarks/results/ as usual (quick
 results overwrite full ones).
 """
