@@ -322,9 +322,10 @@ def main():
               f"  (else {r['alternative']['scheme']} {r['alternative']['N']}: "
               f"{r['alternative']['time']:.3f} s)")
     if threads:
+        med = threads["median"]
         print(f"OpenBLAS threads: the warm {threads['setting'][0]} N={threads['setting'][1]} trace "
-              f"takes {threads['median']['default']:.2f} s with the default thread count and "
-              f"{threads['median']['one']:.2f} s with one thread ({threads['default_over_one']:.1f}x; "
+              f"takes {med['default']:.2f} s with the default thread count and "
+              f"{med['one']:.2f} s with one thread ({threads['default_over_one']:.1f}x; "
               f"all timings above use one thread)")
     print(f"AUTO: {AUTO_STEPS} steps, {AUTO_NEWTON} Newton iterations; machine load "
           + ", ".join(f"{n} {v[0]}" for n, v in loads))

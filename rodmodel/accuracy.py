@@ -19,7 +19,7 @@ from continuation import continuation
 from continuation.codim2 import FoldProblem
 from continuation.palc import _fix, correct
 
-from .phase import _cusps, crossings, fold_problem
+from .phase import _cusps, _tol, crossings, fold_problem
 from .solve import ConvergenceError, halved_mesh_estimate
 from .trace import default_options
 
@@ -86,8 +86,7 @@ def cusp_estimate(params, curve, cusp, scheme="box", box=(math.radians(2.0), 0.1
     fp = fold_problem(params.replace(alpha=float(lam0[0])), fine, scheme=scheme)
     Z0, fp.ell = FoldProblem.start(mesh.transfer(Zc[:, :n], fine),
                                    mesh.transfer(Zc[:, n:], fine))
-    opts = replace(default_options(dlam_max=0.02, **({} if fold_tol is None else
-                                                     {"fold_tol": fold_tol})), ds=0.02, ds_max=0.1,
+    opts = replace(default_options(dlam_max=0.02, **_tol(fold_tol)), ds=0.02, ds_max=0.1,
                    lam_min=[a_c - box[0], math.log(chi_c) - box[1]],
                    lam_max=[a_c + box[0], math.log(chi_c) + box[1]])
     # towards the cusp first: alpha is monotone on the way there (the cusp

@@ -601,8 +601,8 @@ def build_parser():
     p.add_argument("--branch", choices=("connected", "second"), default="connected",
                    help="the branch through rest, or the other stable state (default connected)")
     p.add_argument("--scheme", choices=SCHEME_CHOICES, default=None,
-                   help=f"box (order 2), gauss2 (4), gauss3 (6) or gauss4 (8); default {DEFAULT_SCHEME}, "
-                   "or the choice of --rtol")
+                   help=f"box (order 2), gauss2 (4), gauss3 (6) or gauss4 (8); default "
+                   f"{DEFAULT_SCHEME}, or the choice of --rtol")
     p.add_argument("--rtol", type=_real, default=None,
                    help="relative accuracy target for z_end and twist_held: picks scheme and "
                    "mesh (overrides --nodes)")
