@@ -49,6 +49,7 @@ if str(ROOT) not in sys.path:
 
 from benchmarks._common import load  # noqa: E402
 from rodmodel import RodParameters, solve  # noqa: E402
+from rodmodel.solve import ORDERS  # noqa: E402
 from rodmodel.trace import trace  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "results" / "rtol.json"
@@ -94,8 +95,7 @@ def cheapest(params, branch, ref, rtol, repeats, schemes):
                 found[scheme] = dict(nodes=N, error=err, seconds=t, runs=ts)
                 break
             # jump ahead by the scheme's order once the error is known
-            p = {"box": 2, "gauss2": 4, "gauss3": 6, "gauss4": 8}[scheme]
-            need = (err / rtol) ** (1.0 / p)
+            need = (err / rtol) ** (1.0 / ORDERS[scheme])
             N = int(math.ceil(N * max(GROWTH, 0.9 * need))) if need > 2 else \
                 int(math.ceil(N * GROWTH))
     best = min(found, key=lambda s: found[s]["seconds"])

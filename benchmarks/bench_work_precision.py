@@ -77,7 +77,6 @@ OBS = ("z_end", "twist_held")
 LEVELS = [10.0 ** -k for k in range(4, 11)]
 OURS = ("box", "box+R", "gauss2", "gauss3", "gauss4")
 METHODS = OURS + ("solve_bvp",)
-ORDERS = {"box": 2, "box+R": 4, "gauss2": 4, "gauss3": 6, "gauss4": 8}
 NEIGHBOUR_NODES = 200
 NEIGHBOUR_FACTOR = 0.9
 PEER_NODES = 51

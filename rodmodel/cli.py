@@ -8,10 +8,9 @@ import sys
 
 import numpy as np
 
+from relax import SCHEMES
+
 from .model import OBSERVABLES
-
-
-SCHEME_CHOICES = ("box", "gauss2", "gauss3", "gauss4")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -573,7 +572,7 @@ def _add_trace_arguments(p):
                    help=f"mesh points in all (default {DEFAULT_TRACE_NODES}, and a check of "
                    "the branch ends on the halved mesh that says when it does not resolve "
                    "the rod)")
-    p.add_argument("--scheme", choices=SCHEME_CHOICES, default=None,
+    p.add_argument("--scheme", choices=SCHEMES, default=None,
                    help=f"discretization (default {DEFAULT_TRACE_SCHEME}: about 1e-8 relative "
                    "error up to chi = 1e4 with the default nodes; or the choice of --rtol)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -600,7 +599,7 @@ def build_parser():
                    "a check on the halved mesh that warns when it does not resolve the rod)")
     p.add_argument("--branch", choices=("connected", "second"), default="connected",
                    help="the branch through rest, or the other stable state (default connected)")
-    p.add_argument("--scheme", choices=SCHEME_CHOICES, default=None,
+    p.add_argument("--scheme", choices=SCHEMES, default=None,
                    help=f"box (order 2), gauss2 (4), gauss3 (6) or gauss4 (8); default "
                    f"{DEFAULT_SCHEME}, or the choice of --rtol")
     p.add_argument("--rtol", type=_real, default=None,
@@ -651,7 +650,7 @@ def build_parser():
                    help=f"mesh points (default {DEFAULT_PHASE_NODES}, and a check of the seed "
                    "folds and the bistable range at chi_max on the halved mesh that says when "
                    "it does not resolve the rod)")
-    p.add_argument("--scheme", choices=SCHEME_CHOICES, default=None,
+    p.add_argument("--scheme", choices=SCHEMES, default=None,
                    help=f"discretization (default {DEFAULT_PHASE_SCHEME}, or the choice of "
                    "--rtol)")
     p.add_argument("--jobs", type=int, default=1, help="parallel processes for the sweeps")

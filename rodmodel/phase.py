@@ -24,8 +24,8 @@ from continuation.palc import _fix, correct
 from .model import observables, rod_mesh, rod_system
 from .parameters import CHI, KINK0
 from .solve import DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, check_rtol, relative, unresolved
-from .trace import (FOLD_TOL_PER_RTOL, _rtol_solution, _trace_from_rest, default_options,
-                    label_of, run_to_rtol, trace)
+from .trace import (_rtol_solution, _trace_from_rest, default_options, fold_tol_for, label_of,
+                    run_to_rtol, trace)
 
 PARAMETERS = {"alpha": (KINK0 + 1, False), "l1": (KINK0, False), "chi": (CHI, True)}
 CUSP_TOL = 1e-6
@@ -309,7 +309,7 @@ def _phase_to_rtol(run, scheme, rtol):
 
     # every fold and the cusp located to rtol/10 in the turning component
     # of the tangent, as by trace(rtol=...)
-    fold_tol = min(default_options().fold_tol, FOLD_TOL_PER_RTOL * rtol)
+    fold_tol = fold_tol_for(rtol, default_options().fold_tol)
 
     def checked(mesh):
         out = _phase_on(run, mesh, scheme, fold_tol)

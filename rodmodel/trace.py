@@ -44,6 +44,12 @@ DEFAULT_TRACE_SCHEME = "gauss3"
 FOLD_TOL_PER_RTOL = 0.1
 
 
+def fold_tol_for(rtol, fold_tol):
+    """The fold tolerance that serves rtol: FOLD_TOL_PER_RTOL rtol, or
+    `fold_tol` where that is tighter already."""
+    return min(fold_tol, FOLD_TOL_PER_RTOL * rtol)
+
+
 def default_options(**changes):
     """Continuation settings used by `trace` (see ContinuationOptions)."""
     base = dict(ds=0.1, ds_max=2.0, theta=0.1, dlam_max=0.3)
@@ -254,11 +260,11 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
     opts = options or default_options()
     if rtol is not None:
         check_rtol(rtol)
-        opts = replace(opts, fold_tol=min(opts.fold_tol, FOLD_TOL_PER_RTOL * rtol))
-    run = (params, chi_min, chi_max, opts, profile_stride, progress)
-    if rtol is not None:
         if mesh is not None:
             raise ValueError("mesh and rtol exclude each other: rtol chooses the mesh")
+        opts = replace(opts, fold_tol=fold_tol_for(rtol, opts.fold_tol))
+    run = (params, chi_min, chi_max, opts, profile_stride, progress)
+    if rtol is not None:
         return _trace_to_rtol(run, scheme, rtol)
     default = nodes is None and mesh is None
     mesh = mesh if mesh is not None else rod_mesh(

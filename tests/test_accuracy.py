@@ -459,7 +459,6 @@ def test_phase_rtol_refines_a_mesh_that_misses_it(reference_cusp, reference_fold
                               ("alpha", "chi", "z_end"))
 
 
-
 def test_phase_locates_its_folds_to_the_tolerance_rtol_sets(monkeypatch):
     """phase(rtol=...) hands its runs fold_tol = min(1e-9, rtol/10), as
     trace(rtol=...) does, and the seed fold and the cusp are then located
