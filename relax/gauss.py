@@ -16,6 +16,19 @@ from .problem import ChunkError, System, nodes_at
 
 TABLEAUS = {}
 SPLITS = {}
+# WLayout is a pure function of (pattern, s) and costs about 1 ms to build:
+# as much as a whole Newton iteration on a coarse mesh, paid by every new
+# system (every single solve).  Shared, so never modified in place.
+LAYOUTS = {}
+
+
+def layout(pattern, s):
+    """The (shared) `WLayout` of a df/dy pattern for s stages."""
+    pattern = np.asarray(pattern, dtype=bool)
+    key = (pattern.shape, pattern.tobytes(), int(s))
+    if key not in LAYOUTS:
+        LAYOUTS[key] = WLayout(pattern, s)
+    return LAYOUTS[key]
 
 
 def tableau(s):
@@ -134,7 +147,7 @@ class GaussSystem(System):
 
     def _set_layout(self, pattern):
         self._pattern = pattern
-        self._layout = WLayout(pattern, self.stages)
+        self._layout = layout(pattern, self.stages)
         self._widx, self._starts = self._layout.widx, self._layout.starts
 
     def _eval(self, sp, Ys, p, want_jac):

@@ -7,6 +7,7 @@ monotonicity test).  This test is invariant under scaling of the equations,
 which matters here: the rows of a boundary-value problem mix positions,
 angles, forces and moments of very different sizes.
 """
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -67,7 +68,10 @@ def _scale(Y):
 
 
 def _norm(dY, scale):
-    return float(np.sqrt(np.mean((dY / scale) ** 2)))
+    # a dot product rather than mean(x**2): on a coarse mesh, where a whole
+    # solve takes a few ms, numpy's mean was a tenth of it
+    q = (dY / scale).ravel()
+    return math.sqrt(float(np.dot(q, q)) / q.size)
 
 
 def _residual_small(R, Y, ftol):
@@ -219,7 +223,7 @@ def factor_bytes(system):
 
 
 def _rms(R):
-    return float(np.sqrt(np.mean(R * R)))
+    return math.sqrt(float(np.dot(R, R)) / R.size)
 
 
 def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min, callback=None):

@@ -140,6 +140,7 @@ def test_a_coupling_the_sample_missed_widens_the_layout():
     sy = GaussSystem(pb, mesh, 3)
     R0, *B0 = sy.linearize(Y, p0)
     assert sy._starts.tolist() == [0, 6, 9]
+    R0_layout = sy._layout
     dense = GaussSystem(pb, mesh, 3)
     dense._set_layout(np.ones((3, 3), bool))
     D0 = dense.linearize(Y, p0)
@@ -166,3 +167,9 @@ def test_a_coupling_the_sample_missed_widens_the_layout():
     fresh = GaussSystem(pb, mesh, 3).linearize(Y, p1)
     for a, b in zip((R2, *B2), fresh):
         assert np.max(np.abs(a - b)) < 1e-13 * max(1.0, np.max(np.abs(b)))
+    # systems share the layout of one pattern (relax.gauss.layout): the
+    # widening of sy and sy2 left that of a later system at p0 as it was
+    later = GaussSystem(pb, mesh, 3)
+    later.residual(Y, p0)
+    assert later._starts.tolist() == [0, 6, 9] and later._layout is R0_layout
+    assert sy._layout is sy2._layout and sy._layout is not R0_layout
