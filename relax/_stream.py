@@ -100,8 +100,9 @@ def eliminate(ntup, nltup, S, T, b, left, C, d):
 
 @njit(cache=True)
 def back_substitute(C, d, ylast, x):
-    """x (M, n): x[M-1] = ylast, then x_j = d_j - C_j x_{j+1} downward."""
-    M1, n = d.shape
+    """x (M, n): x[M-1] = ylast, then x_j = d_j - C_j x_{j+1} downward
+    (d: its first M - 1 rows; x may be d itself)."""
+    M1, n = C.shape[0], C.shape[1]
     for i in range(n):
         x[M1, i] = ylast[i]
     for j in range(M1 - 1, -1, -1):

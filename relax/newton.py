@@ -235,8 +235,11 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min, callback=
     R = None
 
     def done(status):
-        ok = R is not None and np.all(np.isfinite(R))
-        rn = float(np.max(np.abs(R))) if ok else np.inf
+        if R is not None:
+            ok = np.all(np.isfinite(R))
+            rn = float(np.max(np.abs(R))) if ok else np.inf
+        else:  # the damping gave up: R at Y was let go, its norm kept
+            rn = res[-1] if status == DAMPING_FAILED else np.inf
         return NewtonResult(Y, status == CONVERGED, status, MESSAGES[status], len(corr),
                             res, corr, damp, rn)
 
@@ -253,7 +256,7 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min, callback=
     out, why = step(Y)
     if out is None:
         return done(why)
-    R, dY = out
+    (R, dY), out = out, None
     res.append(float(np.max(np.abs(R))))
     if not np.all(np.isfinite(R)):
         return done(NOT_FINITE)
@@ -273,8 +276,15 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min, callback=
                 return done(CONVERGED)
         else:
             r0 = _rms(R)
+            # only R's norms count from here (res[-1] is its max): at 1e5
+            # nodes every state-sized array alive while a trial residual is
+            # made adds 12 MB to the solve's peak, so R, the last trial and
+            # the temporary of Y + lam dY go first
+            R = Yt = Rt = None
             while True:
-                Yt = Y + lam * dY
+                Yt = Rt = None
+                Yt = np.multiply(dY, lam)
+                Yt += Y
                 Rt = system.residual(Yt, p)
                 if np.all(np.isfinite(Rt)):
                     rt = _rms(Rt)
@@ -315,7 +325,9 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min, callback=
         out, why = step(Y)
         if out is None:
             return done(why)
-        R, dY = out
+        # (and `out` lets them go too: holding the last pair through the
+        # next solve cost 23 MB at the peak, at 1e5 nodes)
+        (R, dY), out = out, None
         res.append(float(np.max(np.abs(R))))
         lam = min(1.0, 4.0 * lam)
     return done(MAX_ITERATIONS)

@@ -21,10 +21,13 @@ def stream_solve(system, Y, p):
     dY = -F_Y^{-1} R, shape (M, n).  Raises SingularMatrixError, or the
     system's ChunkError where the residual is not defined."""
     n, nl, M = system.n, system.n_left, system.M
-    bufs = getattr(system, "_stream_buffers", None)
-    if bufs is None or bufs[0].shape[0] != M - 1:
-        bufs = system._stream_buffers = (np.empty((M - 1, n, n)), np.empty((M - 1, n)))
-    C, d = bufs
+    C = getattr(system, "_stream_C", None)
+    if C is None or C.shape[0] != M - 1:
+        C = system._stream_C = np.empty((M - 1, n, n))
+    # d becomes dY in place (back substitution reads d_j before writing
+    # x_j): one state-sized array less at the peak, 12 MB at 1e5 nodes; it
+    # is new every call because the caller keeps dY
+    d = np.empty((M, n))
     ntup, nltup, _ = dims(n, nl, 0)
     gen = system.stream(Y, p)
     R, Lb, Rb = next(gen)
@@ -42,6 +45,5 @@ def stream_solve(system, Y, p):
         ylast = np.linalg.solve(A, rhs)
     except np.linalg.LinAlgError:
         raise SingularMatrixError("staircase matrix is singular (the final block)") from None
-    dY = np.empty((M, n))
-    _stream.back_substitute(C, d, ylast, dY)
-    return R, dY
+    _stream.back_substitute(C, d, ylast, d)
+    return R, d

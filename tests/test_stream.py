@@ -84,6 +84,19 @@ def test_streaming_newton_damps_from_far():
     assert np.max(np.abs(a.y - b.y)) < 1e-10
 
 
+@pytest.mark.parametrize("memory", ["factor", "stream"])
+def test_newton_that_cannot_damp_reports_the_residual_where_it_stopped(memory):
+    """The streaming path lets the residual at y go before its trial steps
+    (memory); a solve that gives up there still reports that residual."""
+    from rodmodel import rest_state, rod_mesh
+    mesh = rod_mesh(ROD, 80)
+    sy = rod_system(ROD, mesh)
+    r = newton(sy, rest_state(ROD, mesh), ROD.as_array(), memory=memory, lambda_min=0.99)
+    assert r.status == rn.DAMPING_FAILED and not r.converged
+    true = float(np.max(np.abs(rod_system(ROD, mesh).residual(r.y, ROD.as_array()))))
+    assert true > 1.0 and r.residual_norm == pytest.approx(true, rel=1e-12)
+
+
 def test_auto_streams_only_large_systems(near, monkeypatch):
     mesh, Y = near
     calls = []
