@@ -5,10 +5,12 @@ For every combination of the matrix (alpha x l1 x G x Gamma x rho), and
 a sample with rotational drag (alpha x l1 x kappa_r), the
 branch connected to rest is traced in log chi from 1e-2 to chi_max (1e4;
 1e6 for a sample), box scheme, N = 100; a separate set varies N from 20 to
-1e5 at a few parameter points.  With --scheme gauss2 or gauss3 the same
-matrix runs on N = 40 (the default of `twirl trace`), the sample to 1e6
-on 80 and the set of sizes from 10 to 20,000 nodes (past 4,000 intervals
-the stage equations are solved on the split W, as on every first call).
+1e5 at a few parameter points.  With --scheme gauss2, gauss3 or gauss4
+the same matrix runs on N = 40 (the default of `twirl trace`), the sample
+to 1e6 on 80 and the set of sizes from 10 to 20,000 nodes (where the W of
+all intervals would pass 64 MB, about 4,000 intervals for gauss3 and 2,300
+for gauss4, the stage equations are solved on the split W, as on every
+first call).
 Per run: completed or stopped, the stop reason, points, folds, time, the
 largest residual and the largest
 invariant error (|d3| - 1, |d1| - 1, d1.d3, and the spread of M.d3 along
@@ -146,7 +148,8 @@ def main():
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--timeout", type=float, default=600.0)
-    ap.add_argument("--scheme", choices=("box", "gauss2", "gauss3"), default="box")
+    from relax import SCHEMES
+    ap.add_argument("--scheme", choices=SCHEMES, default="box")
     args = ap.parse_args()
     cases = matrix(args.quick, args.scheme)
     t0 = time.perf_counter()
