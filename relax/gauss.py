@@ -16,9 +16,10 @@ from .problem import ChunkError, System, nodes_at
 
 TABLEAUS = {}
 SPLITS = {}
-# WLayout is a pure function of (pattern, s) and costs about 1 ms to build:
-# as much as a whole Newton iteration on a coarse mesh, paid by every new
-# system (every single solve).  Shared, so never modified in place.
+# WLayout is a pure function of (pattern, s) and took about 0.5 ms to build,
+# a seventh of a coarse gauss3 solve, paid by every new system (every single
+# solve).  Shared, so never modified in place; a problem has a few patterns
+# (one per set of terms switched on), so the dict stays small.
 LAYOUTS = {}
 
 

@@ -280,7 +280,7 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min, callback=
             # nodes every state-sized array alive while a trial residual is
             # made adds 12 MB to the solve's peak, so R, the last trial and
             # the temporary of Y + lam dY go first
-            R = Yt = Rt = None
+            R = None
             while True:
                 Yt = Rt = None
                 Yt = np.multiply(dY, lam)
