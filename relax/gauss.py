@@ -12,7 +12,7 @@ import numpy as np
 
 from . import _gauss
 from .layout import WLayout
-from .problem import ChunkError, System, nodes_at
+from .problem import ChunkError, System
 
 TABLEAUS = {}
 SPLITS = {}
@@ -21,6 +21,8 @@ SPLITS = {}
 # solve).  Shared, so never modified in place; a problem has a few patterns
 # (one per set of terms switched on), so the dict stays small.
 LAYOUTS = {}
+# sampled df/dy patterns by (problem, mesh ends, p): see `_sample_pattern`
+PATTERNS = {}
 
 
 def layout(pattern, s):
@@ -115,6 +117,7 @@ class GaussSystem(System):
         self.chunk = int(max(1, min(chunk, M - 1)))
         C = self.chunk
         self._sp = np.empty((M - 1, s))
+        self._sp_of = None
         self._F = np.empty((C, s, n))
         self._J = np.empty((C, s, n, n))
         self._Ys = None
@@ -135,9 +138,23 @@ class GaussSystem(System):
         states (an entry zero at all of them is taken as structural; the
         kernels check every W as it is built, and `_widen` the layout where
         one is not)."""
+        s0, s1 = float(self.mesh.s[0]), float(self.mesh.s[-1])
+        # a pure function of these (a fixed seed), and 0.2 ms, a fifteenth
+        # of a coarse solve, that every new system (every single solve) paid
+        key = (id(self.problem), s0, s1, np.asarray(p, dtype=float).tobytes())
+        hit = PATTERNS.get(key)
+        if hit is not None and hit[0] is self.problem:
+            return hit[1]
+        if len(PATTERNS) >= 256:
+            PATTERNS.clear()
+        pattern = self._sample_pattern_at(p, s0, s1)
+        pattern.setflags(write=False)
+        PATTERNS[key] = (self.problem, pattern)
+        return pattern
+
+    def _sample_pattern_at(self, p, s0, s1):
         n, m = self.n, 3
         rng = np.random.default_rng(2000)
-        s0, s1 = float(self.mesh.s[0]), float(self.mesh.s[-1])
         sp = s0 + (s1 - s0) * rng.random(m)
         f, J = np.empty((m, n)), np.zeros((m, n, n))
         try:
@@ -245,8 +262,12 @@ class GaussSystem(System):
         raise StageError(f"stage equations did not converge (last correction {worst:.1e})")
 
     def _prepare(self, Y, p):
-        s_nodes, h = nodes_at(self.problem, self.mesh, p)
-        _gauss.stage_points(s_nodes, h, self.c, self.active, self._sp)
+        s_nodes, h = self._nodes(p)
+        if self._sp_of is None or self._sp_of[0] is not s_nodes or self._sp_of[1] is not h:
+            # (the same arrays while the breaks stay where they are: the
+            # mesh's own, whatever else of p changes)
+            _gauss.stage_points(s_nodes, h, self.c, self.active, self._sp)
+            self._sp_of = (s_nodes, h)
         if self._pattern is None:
             self._set_layout(self._sample_pattern(p))
         self._relaid = False

@@ -64,7 +64,9 @@ class NewtonResult:
 
 
 def _scale(Y):
-    return np.maximum(1.0, np.max(np.abs(Y), axis=0))
+    # (array methods: numpy's function wrappers cost a few us a call, and a
+    # coarse solve makes hundreds of such calls)
+    return np.maximum(np.abs(Y).max(axis=0), 1.0)
 
 
 def _norm(dY, scale):
@@ -77,8 +79,8 @@ def _norm(dY, scale):
 def _residual_small(R, Y, ftol):
     """The residual max-norm, and whether it is below ftol times the
     largest component scale (the residual half of convergence)."""
-    rn = float(np.max(np.abs(R)))
-    return rn, rn <= ftol * float(np.max(_scale(Y)))
+    rn = float(np.abs(R).max())
+    return rn, rn <= ftol * float(_scale(Y).max())
 
 
 def _residual_converged(R, Y, ftol, res):
@@ -145,7 +147,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
     # system's own buffers and factors in place, so a large solve holds one
     # copy of the blocks (2 n^2 M doubles) and allocates nothing per iteration
     R, *blocks = system.linearize(Y, p, reuse=True)
-    res = [float(np.max(np.abs(R)))]
+    res = [float(np.abs(R).max())]  # (nan or inf where R is not finite)
     corr, damp = [], []
     lam = 1.0
     # the system's own factor arrays when it offers them (so repeated solves
@@ -153,11 +155,11 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
     ws = getattr(system, "workspace", None) or Workspace()
 
     def done(status):
-        rn = float(np.max(np.abs(R))) if np.all(np.isfinite(R)) else np.inf
+        rn = float(np.abs(R).max())
         return NewtonResult(Y, status == CONVERGED, status, MESSAGES[status], len(corr),
-                            res, corr, damp, rn)
+                            res, corr, damp, rn if math.isfinite(rn) else np.inf)
 
-    if not np.all(np.isfinite(R)):
+    if not math.isfinite(res[0]):
         return done(NOT_FINITE)
     for _ in range(max_iter):
         if callback is not None:
@@ -206,7 +208,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
             if _residual_converged(R, Y, ftol, res):
                 return done(CONVERGED)
         R, *blocks = system.linearize(Y, p, reuse=True)
-        res.append(float(np.max(np.abs(R))))
+        res.append(float(np.abs(R).max()))
         lam = min(1.0, 4.0 * lam)
     return done(MAX_ITERATIONS)
 

@@ -183,6 +183,17 @@ class System:
             self._ST = (np.empty((M - 1, n, n)), np.empty((M - 1, n, n)))
         return self._ST
 
+    def _nodes(self, p):
+        """`nodes_at` for this mesh, kept for the last parameters: Newton
+        asks for it several times per iteration at one p, and the
+        problem's breaks(p) with the comparison cost a tenth of a fill on
+        a coarse mesh."""
+        key = np.asarray(p, dtype=float).tobytes()
+        if key != getattr(self, "_nodes_key", None):
+            self._nodes_val = nodes_at(self.problem, self.mesh, p)
+            self._nodes_key = key
+        return self._nodes_val
+
     def _ends(self, Y, p, want_jac):
         pb, nl, n, M = self.problem, self.n_left, self.n, self.M
         R = np.empty(n * M)
@@ -255,7 +266,7 @@ class BoxSystem(System):
         self._Jc = np.empty((min(BOX_CHUNK, M - 1), n, n))
 
     def _prepare(self, Y, p):
-        s, h = nodes_at(self.problem, self.mesh, p)
+        s, h = self._nodes(p)
         _box.midpoints(s, Y, self._sm, self._Ym)
         return h
 

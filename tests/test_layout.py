@@ -173,3 +173,35 @@ def test_a_coupling_the_sample_missed_widens_the_layout():
     later.residual(Y, p0)
     assert later._starts.tolist() == [0, 6, 9] and later._layout is R0_layout
     assert sy._layout is sy2._layout and sy._layout is not R0_layout
+
+
+def test_a_new_system_shares_the_sampled_pattern_and_a_widening_leaves_it():
+    """Sampling df/dy took a fifteenth of a coarse solve, paid by every new
+    system: systems of one problem, mesh span and p share the sample, and a
+    widening of one system's layout makes a new pattern, not a changed one."""
+    from relax.gauss import PATTERNS
+    pb = BVProblem(3, 2, _rhs, _none, _left, _right, name="toy")
+    mesh = Mesh([0.0, 1.0], [8])
+    Y = np.column_stack([np.sin(mesh.s), np.cos(mesh.s), 0.5 + mesh.s ** 2])
+    p0, p1 = np.array([0.0]), np.array([0.7])
+    PATTERNS.clear()
+    a = GaussSystem(pb, mesh, 3)
+    a.residual(Y, p0)
+    b = GaussSystem(pb, mesh, 3)
+    b.residual(Y, p0)
+    assert b._pattern is a._pattern and not a._pattern.flags.writeable
+    assert np.array_equal(a._pattern, a._sample_pattern_at(p0, 0.0, 1.0))
+    assert a._pattern.tolist() == [[False, True, False], [True, False, False],
+                                   [True, False, False]]
+    a.linearize(Y, p1)  # c feeds b at p0 = 0.7: a's layout widens
+    assert a._starts.tolist() == [0, 9] and a._pattern is not b._pattern
+    c = GaussSystem(pb, mesh, 3)
+    c.residual(Y, p0)
+    assert c._pattern is b._pattern and c._starts.tolist() == [0, 6, 9]
+    assert b._pattern.tolist() == [[False, True, False], [True, False, False],
+                                   [True, False, False]]
+    # another p is another sample (the pattern is a function of p)
+    d = GaussSystem(pb, mesh, 3)
+    d.residual(Y, p1)
+    assert d._pattern is not b._pattern and d._pattern[1, 2]
+
