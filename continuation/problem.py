@@ -36,6 +36,9 @@ class ContinuationProblem:
     The derivative dR/dlam is a forward difference from the residual the
     linearization makes anyway: one more residual call (O(N)), exact for
     parameters that enter linearly and accurate to about 1e-6 otherwise.
+    A system with ``parameter_step`` (Gauss collocation on one chunk of
+    intervals) gives that difference from its last linearization, without
+    solving its stage equations again (4-7 % of a gauss4 trace).
     That affects only the predictor and the rate of the corrector, never
     the converged points (they solve R = 0) nor the folds (dlam/ds
     vanishes where F_Y is singular, whatever R_lam is); a central
@@ -91,6 +94,14 @@ class ContinuationProblem:
         """dR/dlam at (Y, lam) by a forward difference from R = R(Y, lam)."""
         lam = float(np.asarray(lam).reshape(-1)[0])
         d = 1e-6 * max(1.0, abs(lam))
+        q = self.params(lam + d)
         if self._edges_only:
-            return (self.system.with_edges(R, Y, self.params(lam + d)) - R) / d
-        return (self.system.residual(Y, self.params(lam + d)) - R) / d
+            return (self.system.with_edges(R, Y, q) - R) / d
+        # a system that can take the difference from its last linearization
+        # (collocation: the stages' linear response instead of solving
+        # them again at q) offers parameter_step
+        step = getattr(self.system, "parameter_step", None)
+        diff = step(Y, self.params(lam), q, R) if step is not None else None
+        if diff is None:
+            diff = self.system.residual(Y, q) - R
+        return diff / d

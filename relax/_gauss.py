@@ -239,3 +239,37 @@ def split_step(h, active, Y, Ys, F, A, Vl, Vr, Mlu, piv, widx, cpos, cstarts):
                 if e > worst:
                     worst = e
     return worst
+
+
+@njit(cache=True)
+def gauss_dp(h, active, F, Fq, J, A, b, Wlu, piv, widx, starts, E):
+    """The first-order change of the interval rows when the parameters go
+    from p to q at fixed node values, from the state a linearization at p
+    left: F and J are f and df/dy at the converged stages, Fq is f at the
+    same stages and q, and W is factored there.  The stages respond by
+    W dY = h (A x I)(Fq - F), and E_j = -h sum_i b_i (Fq_i - F_i + J_i dY_i)."""
+    M1, s, n = F.shape
+    g = np.empty(s * n)
+    for j in range(M1):
+        if not active[j]:
+            for r in range(n):
+                E[j, r] = 0.0
+            continue
+        hj = h[j]
+        for i in range(s):
+            for r in range(n):
+                acc = 0.0
+                for l in range(s):
+                    acc += A[i, l] * (Fq[j, l, r] - F[j, l, r])
+                g[widx[i, r]] = hj * acc
+        _blu_solve(Wlu[j], piv[j], starts, g)
+        for r in range(n):
+            acc = 0.0
+            for i in range(s):
+                v = Fq[j, i, r] - F[j, i, r]
+                for t in range(n):
+                    jv = J[j, i, r, t]
+                    if jv != 0.0:
+                        v += jv * g[widx[i, t]]
+                acc += b[i] * v
+            E[j, r] = -hj * acc

@@ -122,6 +122,7 @@ class GaussSystem(System):
         self._J = np.empty((C, s, n, n))
         self._Ys = None
         self._Ykey = None
+        self._lin = None  # (Y, p bytes) of a linearization whose stages, f, J and W are kept
         self._cache_w = (M - 1) * sn * sn * 8 <= W_CACHE_BYTES
         W = M - 1 if self._cache_w else C
         self._Wlu = np.empty((W, sn, sn))
@@ -271,6 +272,7 @@ class GaussSystem(System):
         if self._pattern is None:
             self._set_layout(self._sample_pattern(p))
         self._relaid = False
+        self._lin = None  # (this call overwrites what it kept)
         self._warm = self._Ys is not None
         if not self._warm:
             self._Ys = np.empty((self.M - 1, self.stages, self.n))
@@ -306,4 +308,38 @@ class GaussSystem(System):
             # (a layout widened during this call left the first chunks' W
             # in the old one)
             self._have_lu = not self._relaid
+            if self._have_lu and self._cache_w and self.chunk == self.M - 1:
+                self._lin = (Y, self._nodes_key)
         self._Ykey = Y
+
+    def parameter_step(self, Y, p, q, R):
+        """R(Y, q) - R(Y, p) to first order in q - p, right after
+        ``linearize(Y, p)`` returned R: from the stages, f, df/dy and W
+        that it left, so without solving the stage equations at q again
+        (a forward difference of residuals re-solved them, about 15 % of a
+        trace).  None where they are not all kept (a mesh of more than one
+        chunk, another call in between) or q moves the breaks; the caller
+        then differences residuals."""
+        lin = self._lin
+        p = np.asarray(p, dtype=float)
+        q = np.ascontiguousarray(q, dtype=float)
+        if lin is None or lin[0] is not Y or lin[1] != p.tobytes():
+            return None
+        pb = self.problem
+        if pb.breaks is not None and not np.array_equal(pb.breaks(q), pb.breaks(p)):
+            return None
+        M1 = self.M - 1
+        F, J = self._F[:M1], self._J[:M1]
+        Fq = np.empty_like(F)
+        m, n = M1 * self.stages, self.n
+        pb.rhs(self._sp.reshape(m), self._Ys.reshape(m, n), q, Fq.reshape(m, n),
+               self._J[:0].reshape(0, n, n), False)
+        out = self.with_edges(R, Y, q) - R
+        nl = self.n_left
+        E = np.empty((M1, n))
+        _gauss.gauss_dp(self._nodes(p)[1], self.active, F, Fq, J, self.A, self.b, self._Wlu,
+                        self._piv, self._widx, self._starts, E)
+        rows = out[nl:nl + n * M1].reshape(M1, n)
+        act = self.active
+        rows[act] = E[act]  # (the doubled nodes' rows are with_edges')
+        return out

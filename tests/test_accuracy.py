@@ -461,11 +461,17 @@ def test_phase_rtol_refines_a_mesh_that_misses_it(reference_cusp, reference_fold
 
 def test_phase_locates_its_folds_to_the_tolerance_rtol_sets(monkeypatch):
     """phase(rtol=...) hands its runs fold_tol = min(1e-9, rtol/10), as
-    trace(rtol=...) does, and the seed fold and the cusp are then located
-    to it: on gauss3/22 to chi = 2000 the default (1e-9) leaves |dlam/ds|
-    at 3.4e-11 at the seed fold and the cusp's turning component at 3e-10
-    (so the seed fold's z_end was 1.4e-10 off at chi_max = 1e4 on gauss4/44,
-    and phase(rtol=1e-10) missed its target on every mesh)."""
+    trace(rtol=...) does, and the seed fold is then located to it: on
+    gauss3/20 to chi = 2000 the default (1e-9) leaves |dlam/ds| at 3.4e-11
+    at the seed fold (so the seed fold's z_end was 1.4e-10 off at chi_max =
+    1e4 on gauss4/44, and phase(rtol=1e-10) missed its target on every
+    mesh).  The cusp's turning component goes down from 1e-10..6e-10 to
+    the noise of the fold curve's tangent, whose second derivatives are
+    central differences at 1e-6 (about 1e-10 of round-off): over gauss3/16
+    to /24 it ends between 4e-12 and 1.4e-10 at fold_tol = 1e-11, changed
+    at random by any round-off change upstream (the forward difference's
+    step 1.1e-6 in place of 1e-6 moved gauss3/20's from 9e-12 to 5e-12,
+    gauss3/16's from 8e-12 to 1.4e-10)."""
     import rodmodel.phase as P
     mesh = rod_mesh(ROD, 20)
     run = (ROD, math.radians(30), math.radians(150), PHASE_CHI_MAX, (), 1, math.pi / 2, 10.0,
@@ -475,8 +481,10 @@ def test_phase_locates_its_folds_to_the_tolerance_rtol_sets(monkeypatch):
         (cv,) = out.fold_curves
         (c,) = out.cusps
         return abs(cv.seed.tangent[1][0]), abs(c.tangent[1][c.component])
-    assert max(turning(P._phase_on(run, mesh, "gauss3"))) > 1e-10
-    assert max(turning(P._phase_on(run, mesh, "gauss3", 1e-11))) <= 1e-11
+    seed_default, cusp_default = turning(P._phase_on(run, mesh, "gauss3"))
+    seed, cusp = turning(P._phase_on(run, mesh, "gauss3", 1e-11))
+    assert seed_default > 1e-11 >= seed
+    assert cusp_default > 5e-11 and cusp <= 1e-10
     given = []
 
     class Stop(Exception):

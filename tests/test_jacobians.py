@@ -98,3 +98,45 @@ def test_rhs_against_numpy_twin():
         want = np.concatenate([d3, np.cross(Om, d3), np.cross(Om, d1), fd_ - G * z,
                                -np.cross(d3, F) + m])
         assert np.allclose(f[k], want, rtol=1e-13, atol=1e-12)
+
+
+@pytest.mark.parametrize("scheme", ["gauss2", "gauss4"])
+def test_collocation_parameter_step_is_the_derivative_of_the_residual(scheme):
+    """`GaussSystem.parameter_step` takes dR/dp from the stages, f, df/dy and
+    W of the last linearization (the stages' linear response) instead of
+    solving the stages again at p + d: for every parameter of the rhs it is
+    the central difference of re-solved residuals, to that difference's own
+    error (1e-9 here; the forward difference it replaces is no closer).
+    Where what it
+    needs is not kept it says so (None), and the caller differences."""
+    from rodmodel import rod_mesh, rod_system, solve
+    from rodmodel.parameters import KINK0
+    p = RodParameters(chi=800.0, alpha=1.52, l1=2 / 3, G=6.79, Gamma=1.3, rho=0.6,
+                      kappa_r=0.01)
+    sol = solve(p, nodes=30, scheme="gauss3")
+    Y = sol.state * (1 + 1e-3 * np.sin(np.arange(sol.state.size)).reshape(sol.state.shape))
+    sy = rod_system(p, sol.mesh, scheme)
+    pa = p.as_array()
+    for i in range(5):  # chi, G, Gamma, rho, kappa_r
+        R = sy.linearize(Y, pa)[0]
+        d = 1e-6 * max(1.0, abs(pa[i]))
+        q = pa.copy()
+        q[i] += d
+        step = sy.parameter_step(Y, pa, q, R)
+        dd = 1e-4 * max(1.0, abs(pa[i]))
+        qp, qm = pa.copy(), pa.copy()
+        qp[i] += dd
+        qm[i] -= dd
+        ref = (sy.residual(Y, qp) - sy.residual(Y, qm)) / (2 * dd)
+        # Gamma enters as 1/Gamma: a forward difference's O(d) error, 1e-6
+        assert_close(step / d, ref, 2e-6 if i == 2 else 1e-8)
+    assert sy.parameter_step(Y, pa, q, R) is None  # a residual call came in between
+    sy.linearize(Y, pa)
+    moved = pa.copy()
+    moved[KINK0] += 1e-6  # the kink moves: so do the nodes
+    assert sy.parameter_step(Y, pa, moved, R) is None
+    fine = rod_mesh(p, 600)  # more than one chunk of intervals
+    big = rod_system(p, fine, scheme)
+    Yf = sol.mesh.transfer(sol.state, fine)
+    Rf = big.linearize(Yf, pa)[0]
+    assert big.parameter_step(Yf, pa, q, Rf) is None
