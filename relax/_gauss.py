@@ -247,13 +247,12 @@ def gauss_dp(h, active, F, Fq, J, A, b, Wlu, piv, widx, starts, E):
     from p to q at fixed node values, from the state a linearization at p
     left: F and J are f and df/dy at the converged stages, Fq is f at the
     same stages and q, and W is factored there.  The stages respond by
-    W dY = h (A x I)(Fq - F), and E_j = -h sum_i b_i (Fq_i - F_i + J_i dY_i)."""
+    W dY = h (A x I)(Fq - F), and E_j = -h sum_i b_i (Fq_i - F_i + J_i dY_i)
+    (active intervals only: the rows of doubled nodes are left as they are)."""
     M1, s, n = F.shape
     g = np.empty(s * n)
     for j in range(M1):
         if not active[j]:
-            for r in range(n):
-                E[j, r] = 0.0
             continue
         hj = h[j]
         for i in range(s):

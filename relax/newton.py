@@ -76,10 +76,16 @@ def _norm(dY, scale):
     return math.sqrt(float(np.dot(q, q)) / q.size)
 
 
+def _max_abs(R):
+    """max |R_i|: nan or inf where R is not finite, so that one call is
+    also the finiteness check."""
+    return float(np.abs(R).max())
+
+
 def _residual_small(R, Y, ftol):
     """The residual max-norm, and whether it is below ftol times the
     largest component scale (the residual half of convergence)."""
-    rn = float(np.abs(R).max())
+    rn = _max_abs(R)
     return rn, rn <= ftol * float(_scale(Y).max())
 
 
@@ -147,7 +153,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
     # system's own buffers and factors in place, so a large solve holds one
     # copy of the blocks (2 n^2 M doubles) and allocates nothing per iteration
     R, *blocks = system.linearize(Y, p, reuse=True)
-    res = [float(np.abs(R).max())]  # (nan or inf where R is not finite)
+    res = [_max_abs(R)]
     corr, damp = [], []
     lam = 1.0
     # the system's own factor arrays when it offers them (so repeated solves
@@ -155,7 +161,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
     ws = getattr(system, "workspace", None) or Workspace()
 
     def done(status):
-        rn = float(np.abs(R).max())
+        rn = _max_abs(R)
         return NewtonResult(Y, status == CONVERGED, status, MESSAGES[status], len(corr),
                             res, corr, damp, rn if math.isfinite(rn) else np.inf)
 
@@ -208,7 +214,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
             if _residual_converged(R, Y, ftol, res):
                 return done(CONVERGED)
         R, *blocks = system.linearize(Y, p, reuse=True)
-        res.append(float(np.abs(R).max()))
+        res.append(_max_abs(R))
         lam = min(1.0, 4.0 * lam)
     return done(MAX_ITERATIONS)
 
@@ -238,12 +244,11 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min, callback=
 
     def done(status):
         if R is not None:
-            ok = np.all(np.isfinite(R))
-            rn = float(np.max(np.abs(R))) if ok else np.inf
+            rn = _max_abs(R)
         else:  # the damping gave up: R at Y was let go, its norm kept
             rn = res[-1] if status == DAMPING_FAILED else np.inf
         return NewtonResult(Y, status == CONVERGED, status, MESSAGES[status], len(corr),
-                            res, corr, damp, rn)
+                            res, corr, damp, rn if math.isfinite(rn) else np.inf)
 
     def step(Y):
         try:
@@ -259,8 +264,8 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min, callback=
     if out is None:
         return done(why)
     (R, dY), out = out, None
-    res.append(float(np.max(np.abs(R))))
-    if not np.all(np.isfinite(R)):
+    res.append(_max_abs(R))
+    if not math.isfinite(res[-1]):
         return done(NOT_FINITE)
     lam = 1.0
     for _ in range(max_iter):
@@ -330,6 +335,6 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min, callback=
         # (and `out` lets them go too: holding the last pair through the
         # next solve cost 23 MB at the peak, at 1e5 nodes)
         (R, dY), out = out, None
-        res.append(float(np.max(np.abs(R))))
+        res.append(_max_abs(R))
         lam = min(1.0, 4.0 * lam)
     return done(MAX_ITERATIONS)
