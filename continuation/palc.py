@@ -44,6 +44,16 @@ def _vdot(x, y):
     return float(np.einsum("i,i->", x, y))
 
 
+def _correction_norm(dY, dl, Y, lam):
+    """RMS of dY scaled per component by max(1, max |Y_i|), and of dl by
+    max(1, |lam|), added in quadrature."""
+    # (array methods and _vdot: numpy's mean and function wrappers were a
+    # twentieth of a coarse trace)
+    q = (dY / np.maximum(np.abs(Y).max(axis=0), 1.0)).ravel()
+    r = dl / np.maximum(np.abs(lam), 1.0)
+    return math.sqrt(_vdot(q, q) / q.size + _vdot(r, r))
+
+
 def _dot(a, b, w):
     return w * _vdot(a[0].ravel(), b[0].ravel()) + _vdot(a[1], b[1])
 
@@ -114,9 +124,7 @@ def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
         d = lu.solve(rhs)
         dY = d[:N].reshape(shape)
         dl = d[N:]
-        scale = np.maximum(1.0, np.max(np.abs(Y), axis=0))
-        nrm = math.sqrt(float(np.mean((dY / scale) ** 2))
-                        + float(np.sum((dl / np.maximum(1.0, np.abs(lam))) ** 2)))
+        nrm = _correction_norm(dY, dl, Y, lam)
         if not math.isfinite(nrm):
             return None
         if it > 2 and nrm > 0.5 * prev:
@@ -130,10 +138,10 @@ def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
         fresh = nrm > opts.chord_below
         if nrm <= opts.xtol:
             R, g = cp.residual(Y, lam)
-            rn = max(float(np.max(np.abs(R))), float(np.max(np.abs(g), initial=0.0)))
+            rn = max(float(np.abs(R).max()), float(np.abs(g).max(initial=0.0)))
             if not math.isfinite(rn):
                 return None  # the residual cannot be made here: not a solution
-            if rn > opts.ftol * float(np.max(np.maximum(1.0, np.max(np.abs(Y), axis=0)))):
+            if rn > opts.ftol * max(1.0, float(np.abs(Y).max())):
                 continue
             if exact_tangent:
                 lu, _, _ = factor(Y, lam)
