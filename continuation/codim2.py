@@ -30,6 +30,18 @@ import numpy as np
 from relax import Workspace
 
 
+# Relative steps of the central differences (of the blocks along V, and of
+# [F; F_Y V] in each parameter).  Their round-off, eps_mach / step, is noise
+# in the tangent, and a cusp is located where a tangent component vanishes:
+# at 1e-6 that noise left the component between 8e-12 and 1.4e-10 over
+# gauss3/16..24 (fold_tol 1e-11: the locator's bracket collapsed first),
+# at 1e-5, near the optimal step eps_mach^(1/3), between 9e-13 and 6e-12,
+# with the cusp's alpha and chi the same to 1e-15 (the truncation error,
+# step^2, is smooth and moves no zero of the tangent that matters here)
+EPS_V = 1e-5
+EPS_LAM = 1e-5
+
+
 class FoldProblem:
     """The extended system of a relax system for fold-curve continuation.
 
@@ -173,7 +185,7 @@ class FoldProblem:
         R, Lb, S, T, Rb = self.system.linearize(Y, p)
         RV = self._apply((Lb, S, T, Rb), V)
         # directional derivative of the blocks along V
-        eps = 1e-6 * (1.0 + np.max(np.abs(Y))) / max(np.max(np.abs(V)), 1e-300)
+        eps = EPS_V * (1.0 + np.max(np.abs(Y))) / max(np.max(np.abs(V)), 1e-300)
         _, Lp, Sp, Tp, Rp = self.system.linearize(Y + eps * V, p)
         _, Lm, Sm, Tm, Rm = self.system.linearize(Y - eps * V, p)
         dL, dS, dT, dR = [(a - b) / (2 * eps) for a, b in ((Lp, Lm), (Sp, Sm), (Tp, Tm),
@@ -183,7 +195,7 @@ class FoldProblem:
         Rl = np.empty((self.size, 2))
         lam = np.asarray(lam, dtype=float)
         for c in range(2):
-            d = 1e-6 * max(1.0, abs(lam[c]))
+            d = EPS_LAM * max(1.0, abs(lam[c]))
             edges = self._edges_only(c)
             cols = []
             for sgn in (1.0, -1.0):

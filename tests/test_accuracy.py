@@ -465,13 +465,12 @@ def test_phase_locates_its_folds_to_the_tolerance_rtol_sets(monkeypatch):
     gauss3/20 to chi = 2000 the default (1e-9) leaves |dlam/ds| at 3.4e-11
     at the seed fold (so the seed fold's z_end was 1.4e-10 off at chi_max =
     1e4 on gauss4/44, and phase(rtol=1e-10) missed its target on every
-    mesh).  The cusp's turning component goes down from 1e-10..6e-10 to
-    the noise of the fold curve's tangent, whose second derivatives are
-    central differences at 1e-6 (about 1e-10 of round-off): over gauss3/16
-    to /24 it ends between 4e-12 and 1.4e-10 at fold_tol = 1e-11, changed
-    at random by any round-off change upstream (the forward difference's
-    step 1.1e-6 in place of 1e-6 moved gauss3/20's from 9e-12 to 5e-12,
-    gauss3/16's from 8e-12 to 1.4e-10)."""
+    mesh).  The cusp's turning component is located to that tolerance too:
+    at fold_tol = 1e-11 it ends between 9e-13 and 6e-12 over gauss3/16 to
+    /24, since the fold curve's second derivatives are central differences
+    at steps near the optimum (codim2.EPS_V, 1e-5); at 1e-6 their round-off
+    left it between 8e-12 and 1.4e-10, the locator's bracket collapsing
+    first."""
     import rodmodel.phase as P
     mesh = rod_mesh(ROD, 20)
     run = (ROD, math.radians(30), math.radians(150), PHASE_CHI_MAX, (), 1, math.pi / 2, 10.0,
@@ -481,10 +480,10 @@ def test_phase_locates_its_folds_to_the_tolerance_rtol_sets(monkeypatch):
         (cv,) = out.fold_curves
         (c,) = out.cusps
         return abs(cv.seed.tangent[1][0]), abs(c.tangent[1][c.component])
-    seed_default, cusp_default = turning(P._phase_on(run, mesh, "gauss3"))
+    seed_default, _ = turning(P._phase_on(run, mesh, "gauss3"))
     seed, cusp = turning(P._phase_on(run, mesh, "gauss3", 1e-11))
     assert seed_default > 1e-11 >= seed
-    assert cusp_default > 5e-11 and cusp <= 1e-10
+    assert cusp <= 1e-11
     given = []
 
     class Stop(Exception):
