@@ -31,15 +31,17 @@ from relax import Workspace
 
 
 # Relative steps of the central differences (of the blocks along V, and of
-# [F; F_Y V] in each parameter).  Their round-off, eps_mach / step, is noise
-# in the tangent, and a cusp is located where a tangent component vanishes:
-# at 1e-6 that noise left the component between 8e-12 and 1.4e-10 over
-# gauss3/16..24 (fold_tol 1e-11: the locator's bracket collapsed first),
-# at 1e-5, near the optimal step eps_mach^(1/3), between 9e-13 and 6e-12,
-# with the cusp's alpha and chi the same to 1e-15 (the truncation error,
-# step^2, is smooth and moves no zero of the tangent that matters here)
-EPS_V = 1e-5
-EPS_LAM = 1e-5
+# [F; F_Y V] in each parameter).  A cusp is located where a component of
+# the tangent vanishes, and the tangent carries their errors: round-off,
+# eps_mach / step, as noise, which sets the smallest component the locator
+# reaches before its bracket collapses (over gauss3/16..24: 1.3e-11 to
+# 2.1e-10 at step 1e-6, 8e-13 to 1.1e-11 at 1e-5, 5e-13 to 3.5e-12 at
+# 3e-5), and truncation, step^2, as a bias that moves the located cusp
+# along the curve (its z_end by 6e-12 at 3e-5, 8e-11 at 1e-4; alpha and
+# chi, stationary there, stay the same to 1e-15).  3e-5 balances the two,
+# far below the default mesh's own error (1e-10 in the cusp's z_end).
+EPS_V = 3e-5
+EPS_LAM = 3e-5
 
 
 class FoldProblem:

@@ -466,10 +466,10 @@ def test_phase_locates_its_folds_to_the_tolerance_rtol_sets(monkeypatch):
     at the seed fold (so the seed fold's z_end was 1.4e-10 off at chi_max =
     1e4 on gauss4/44, and phase(rtol=1e-10) missed its target on every
     mesh).  The cusp's turning component is located to that tolerance too:
-    at fold_tol = 1e-11 it ends between 9e-13 and 6e-12 over gauss3/16 to
-    /24, since the fold curve's second derivatives are central differences
-    at steps near the optimum (codim2.EPS_V, 1e-5); at 1e-6 their round-off
-    left it between 8e-12 and 1.4e-10, the locator's bracket collapsing
+    at fold_tol = 1e-11 it ends between 1.6e-12 (this mesh) and 8e-12 over
+    gauss3/16 to /24, the noise of the fold curve's central differences at
+    codim2.EPS_V = 3e-5 being below 3.5e-12 there; at steps of 1e-6 it was
+    1.3e-11 to 2.1e-10 (2.4e-11 here), the locator's bracket collapsing
     first."""
     import rodmodel.phase as P
     mesh = rod_mesh(ROD, 20)
