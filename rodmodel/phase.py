@@ -35,6 +35,12 @@ DEFAULT_SWEEPS = (500.0, 1500.0, 3000.0, 1e4)
 # the time of box on 200 nodes, which is off by 3e-4 and 9e-5 (README)
 DEFAULT_PHASE_NODES = 40
 DEFAULT_PHASE_SCHEME = "gauss3"
+# With error_estimate the folds and cusps are located to this (|dlam/ds| of
+# the turning component) rather than the default 1e-9, so that the halved
+# mesh's estimates measure the mesh, not where the locator stopped: at 1e-9
+# the cusp's z_end on gauss3/40 was estimated 1.2e-11 against a true
+# 9.2e-11 (gauss3/160), at 1e-11 9.4e-11; alpha and chi alike either way
+ESTIMATE_FOLD_TOL = 1e-11
 
 
 @dataclass
@@ -294,7 +300,8 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     default = nodes is None and mesh is None
     mesh = mesh if mesh is not None else rod_mesh(
         params, DEFAULT_PHASE_NODES if nodes is None else nodes)
-    out = _phase_on(run, mesh, scheme or DEFAULT_PHASE_SCHEME)
+    out = _phase_on(run, mesh, scheme or DEFAULT_PHASE_SCHEME,
+                    ESTIMATE_FOLD_TOL if error_estimate else None)
     if error_estimate:
         _estimate(out)
     elif default:

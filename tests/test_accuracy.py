@@ -335,13 +335,16 @@ def test_gauss3_phase_cusp_is_sixth_order_and_its_sweeps_agree(tmp_path):
     again on the halved mesh; the estimates fall by 2^6 (within 0.2 in the
     order), the 22-node estimate is its error against the 82-node cusp, and
     the hysteresis ends of a sweep (same scheme) lie on the fold curve to
-    far below box's error on 100 nodes (1e-4)."""
+    far below box's error on 100 nodes (1e-4).  z_end too, since
+    error_estimate locates to ESTIMATE_FOLD_TOL: at the default fold_tol the
+    42-node cusp found both ways differed by 1.3e-10 in z_end (where the
+    locator stopped), now by 1e-12."""
     from rodmodel.phase import point_on_curve
     r1 = phase(ROD, nodes=20, sweeps=(1500.0,), error_estimate=True, scheme="gauss3")
     r2 = phase(ROD, mesh=r1.mesh.refined(2), sweeps=(1500.0,), error_estimate=True,
                scheme="gauss3")
     (e1,), (e2,) = r1.cusp_estimates, r2.cusp_estimates
-    for k in ("alpha", "chi"):
+    for k in ("alpha", "chi", "z_end"):
         assert abs(e1.fine[k] - e2.coarse[k]) < 1e-10 * abs(e2.coarse[k])
         assert 2 ** 5.8 < e1.error[k] / e2.error[k] < 2 ** 6.2
         true = abs(e1.coarse[k] - e2.fine[k])
