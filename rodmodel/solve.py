@@ -625,8 +625,16 @@ def _solve_with_connected(params, nodes, branch, mesh, chi_start, scheme, newton
                               default_options(locate_folds=False), scheme=scheme,
                               progress=hook)
         if abs(br.last_lam - math.log(chi)) > 1e-12 * max(1.0, abs(math.log(chi))):
+            # where the branch turned back below chi, say so: the stop
+            # reason alone ("reached the lower bound") hides why
+            top = max(br.value) if br.value else None
+            turned = (f"it turns back near chi = {top:.3g} and " if br.folds and top < chi
+                      else "")
+            via = (" (the second state is sought from the connected one)"
+                   if branch == "second" else "")
             raise ConvergenceError(f"could not reach chi = {chi:g} on the connected branch: "
-                                   f"{br.stop_reason}", None, br.value[-1] if br.value else None)
+                                   f"{turned}{br.stop_reason}{via}", None,
+                                   br.value[-1] if br.value else None)
         guess = br.last_state
         path_folds = len(br.folds)
         if branch == "second":

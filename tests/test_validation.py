@@ -149,3 +149,25 @@ def test_cli_json_has_every_field(capsys):
     assert rec["converged"] is True and rec["parameters"]["alpha_deg"] == 87.0
     sol = solve(RodParameters(chi=100.0, alpha=np.radians(87), G=6.79), nodes=200)
     assert rec["z_end"] == sol.z_end
+
+
+def test_a_connected_branch_that_turns_back_below_chi_says_where(capsys):
+    """A rod standing against its weight (G = -50) folds back at chi of
+    about 7 and returns to chi_min: solve says where it turned, at the fold
+    that a trace locates, besides the stop reason; the CLI in one line with
+    exit code 1 (not converged, not bad input)."""
+    import re
+
+    from rodmodel.solve import ConvergenceError
+    from rodmodel.model import rod_mesh
+    from rodmodel.trace import connected_branch
+    p = RodParameters(chi=2000.0, alpha=math.pi / 2, l1=2 / 3, G=-50.0)
+    with pytest.raises(ConvergenceError, match="reached the lower bound") as e:
+        solve(p)
+    top = float(re.search(r"turns back near chi = ([0-9.e+-]+) and", str(e.value)).group(1))
+    br = connected_branch(p, rod_mesh(p, 40), 1e-2, 2000.0, scheme="gauss3")
+    (fold,) = br.folds
+    assert fold.located and abs(top / fold.value - 1) < 0.01
+    assert main(["solve", "--chi", "2000", "--gravity", "-50", "--branch", "second"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "sought from the connected one" in err
