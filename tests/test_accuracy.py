@@ -429,11 +429,13 @@ def test_phase_rtol_meets_its_target_and_is_written(reference_cusp, reference_fo
     res = phase(ROD, sweeps=(), chi_max=PHASE_CHI_MAX, rtol=1e-8)
     assert res.rtol == 1e-8 and res.scheme == "gauss3" and res.notes == []
     assert res.mesh.nodes < 80
-    # z_end at the cusp is then 1.1e-10 off (60x below the target), where
-    # its halved-mesh estimate is not yet its error (3.5e-11): the same cusp
-    # located on 49, 96 and 190 nodes gives z_end scattered by 1-2e-11, not
-    # converging at sixth order, as alpha and chi do
-    _assert_phase_within_rtol(res, reference_cusp, reference_fold, 1e-8, ("alpha", "chi"))
+    # z_end at the cusp is 5.9e-11 off on its 47 nodes and estimated at
+    # 6.1e-11, at the default fold_tol of 1e-9: the fold curve's differences
+    # at codim2.EPS_V = 3e-5 leave the locator's scatter in z_end far below
+    # that (at steps of 1e-6 the estimate was 5.8e-11 against 7.4e-11, and
+    # this check of z_end fails)
+    _assert_phase_within_rtol(res, reference_cusp, reference_fold, 1e-8,
+                              ("alpha", "chi", "z_end"))
     write_phase(tmp_path / "p.h5", res)
     with h5py.File(tmp_path / "p.h5", "r") as f:
         assert f.attrs["rtol"] == 1e-8 and f.attrs["scheme"] == "gauss3"
