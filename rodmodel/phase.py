@@ -256,7 +256,9 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     With `rtol` (instead of `nodes` or `mesh`) the scheme (unless given)
     and the mesh are chosen as for `trace(rtol=...)`, at chi_max and
     `seed_alpha` on the connected branch.  The diagram on it is
-    checked as with `error_estimate`: if the relative error estimated for a
+    checked as with `error_estimate` (its folds and cusps located to
+    rtol/10 or ESTIMATE_FOLD_TOL, whichever is tighter): if the relative
+    error estimated for a
     cusp (alpha, chi, z_end), a seed fold (chi, z_end), an end of the
     bistable range at chi_max or a fold of a sweep (alpha, z_end) is above
     rtol, the
@@ -315,8 +317,11 @@ def _phase_to_rtol(run, scheme, rtol):
     scheme, mesh = sol.scheme, sol.mesh
 
     # every fold and the cusp located to rtol/10 in the turning component
-    # of the tangent, as by trace(rtol=...)
-    fold_tol = fold_tol_for(rtol, default_options().fold_tol)
+    # of the tangent, as by trace(rtol=...), and at least to the tolerance
+    # of error_estimate: the diagram is estimated, and at 1e-9 the cusp's
+    # z_end estimate measures where the locator stopped (on the paper's
+    # range at rtol = 1e-8, 0.81 of its true error; 1.05 at 1e-11)
+    fold_tol = min(fold_tol_for(rtol, default_options().fold_tol), ESTIMATE_FOLD_TOL)
 
     def checked(mesh):
         out = _phase_on(run, mesh, scheme, fold_tol)

@@ -466,7 +466,8 @@ def test_phase_rtol_refines_a_mesh_that_misses_it(reference_cusp, reference_fold
 
 def test_phase_locates_its_folds_to_the_tolerance_rtol_sets(monkeypatch):
     """phase(rtol=...) hands its runs fold_tol = min(1e-9, rtol/10), as
-    trace(rtol=...) does, and the seed fold is then located to it: on
+    trace(rtol=...) does, or ESTIMATE_FOLD_TOL where that is tighter (the
+    diagram is estimated), and the seed fold is then located to it: on
     gauss3/20 to chi = 2000 the default (1e-9) leaves |dlam/ds| at 3.4e-11
     at the seed fold (so the seed fold's z_end was 1.4e-10 off at chi_max =
     1e4 on gauss4/44, and phase(rtol=1e-10) missed its target on every
@@ -500,7 +501,7 @@ def test_phase_locates_its_folds_to_the_tolerance_rtol_sets(monkeypatch):
     monkeypatch.setattr(P, "_rtol_solution", lambda params, chi_max, scheme, rtol, *_:
                         solve(params.replace(chi=chi_max), mesh=mesh, scheme="gauss3"))
     monkeypatch.setattr(P, "_phase_on", record)
-    for rtol in (1e-10, 1e-6):
+    for rtol in (1e-11, 1e-6):
         with pytest.raises(Stop):
             P.phase(ROD, sweeps=(), chi_max=PHASE_CHI_MAX, rtol=rtol)
-    assert given == [pytest.approx(1e-11), 1e-9]
+    assert given == [pytest.approx(1e-12), P.ESTIMATE_FOLD_TOL]
