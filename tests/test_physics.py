@@ -126,3 +126,47 @@ def test_twist_sign_and_linear_scaling():
     a = solve(LINEAR.replace(chi=1e-3), nodes=200, scheme="box").twist_held
     b = solve(LINEAR.replace(chi=2e-3), nodes=200, scheme="box").twist_held
     assert a < 0 and abs(b / a - 2) < 1e-5
+
+
+ONE_KINK = RodParameters(chi=300.0, alpha=math.radians(70), l1=0.45, G=3.0, rho=0.6,
+                         kappa_r=0.05)
+
+
+@pytest.mark.parametrize("scheme", ["box", "gauss2", "gauss3", "gauss4"])
+def test_gamma_only_turns_a_one_kink_rod_about_the_axis(scheme):
+    """Gamma enters only d1' (MODEL.md), and d1 only the kink condition:
+    another Gamma turns d1 at the kink about d3, which the drag, gravity
+    and the clamp's position cannot tell from the whole rod turned about z.
+    So z_end, r_perp_max, |r_end x zhat| and the torsional moment are those
+    of Gamma = 1 to round-off on every scheme (measured 1e-16 .. 3e-15),
+    and twist_held scales as 1/Gamma; with two kinks they are not (z_end
+    moves by 9e-3 at Gamma 0.5)."""
+    a = solve(ONE_KINK, nodes=40, scheme=scheme)
+    b = solve(ONE_KINK.replace(Gamma=0.4), nodes=40, scheme=scheme)
+    assert abs(b.z_end - a.z_end) < 1e-13
+    assert abs(b.r_perp_max - a.r_perp_max) < 1e-13
+    assert abs(math.hypot(b.x_end, b.y_end) - math.hypot(a.x_end, a.y_end)) < 1e-13
+    assert abs(b.moment_held - a.moment_held) < 1e-13 * abs(a.moment_held)
+    assert abs(0.4 * b.twist_held - a.twist_held) < 1e-13 * abs(a.twist_held)
+    assert abs(math.atan2(b.y_end, b.x_end) - math.atan2(a.y_end, a.x_end)) > 0.1
+    if scheme == "box":
+        two = RodParameters(chi=300.0, kinks=((0.4, math.radians(60)), (0.7, math.radians(50))))
+        assert abs(solve(two.replace(Gamma=0.5), nodes=40, scheme="gauss3").z_end -
+                   solve(two, nodes=40, scheme="gauss3").z_end) > 1e-3
+
+
+def test_the_turn_by_gamma_is_l1_times_the_change_of_twist(paper_rod):
+    """Without rotational drag M.d3 is constant along the held leg, so d1
+    at the kink, and with it the whole rod, turns by l1 M.d3 (1/Gamma - 1)
+    about z: on the box scheme to second order (5.3e-3, 1.4e-3 on 40, 80
+    nodes at Gamma 0.5), on gauss3/40 to 5e-10."""
+    def turn(nodes, scheme, g):
+        a = solve(paper_rod, nodes=nodes, scheme=scheme)
+        b = solve(paper_rod.replace(Gamma=g), nodes=nodes, scheme=scheme)
+        want = paper_rod.l1 * a.moment_held * (1 / g - 1)
+        got = math.atan2(b.y_end, b.x_end) - math.atan2(a.y_end, a.x_end)
+        return (got - want + math.pi) % (2 * math.pi) - math.pi
+    errs = [abs(turn(n, "box", 0.5)) for n in (40, 80, 160)]
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(np.abs(orders - 2) < 0.2), (errs, orders)
+    assert abs(turn(40, "gauss3", 0.5)) < 2e-9
