@@ -276,6 +276,9 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     -------
     PhaseResult
     """
+    if len(params.kinks) != 1:
+        raise ValueError("phase needs a rod with one kink (its fold curves are continued in "
+                         "the kink's angle alpha)")
     if not 0 <= alpha_min < alpha_max <= math.pi:
         raise ValueError("alpha_min, alpha_max out of range: allowed 0 <= alpha_min < "
                          "alpha_max <= 180 deg")

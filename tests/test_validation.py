@@ -171,3 +171,16 @@ def test_a_connected_branch_that_turns_back_below_chi_says_where(capsys):
     assert main(["solve", "--chi", "2000", "--gravity", "-50", "--branch", "second"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "sought from the connected one" in err
+
+
+def test_trace_and_phase_say_that_they_need_one_kink():
+    # both continue in the kink's angle; a rod of two kinks used to reach
+    # phase's first replace(alpha=...) and fail with "alpha and l1 name the
+    # single kink", which does not say what the caller did wrong
+    from rodmodel.phase import phase
+    from rodmodel.trace import trace
+    two = RodParameters(chi=0.0, kinks=((0.4, math.radians(60)), (0.7, math.radians(50))))
+    with pytest.raises(ValueError, match="trace needs a rod with one kink"):
+        trace(two, 1e4)
+    with pytest.raises(ValueError, match="phase needs a rod with one kink"):
+        phase(two, sweeps=())
