@@ -135,7 +135,11 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
     ax1.set_xlabel(r"kink angle $\alpha$ (deg)")
     ax1.set_ylabel(r"$\chi$")
     ax1.set_title("(a) phase diagram")
-    ax1.legend(fontsize=8, loc="lower right")
+    if curves or cusp:
+        ax1.legend(fontsize=8, loc="lower right")
+    else:
+        ax1.text(0.5, 0.5, f"no fold curve up to chi = {chi_max:g}", transform=ax1.transAxes,
+                 ha="center", fontsize=10, color="0.3")
     for i, (chi, bs) in enumerate(sorted(sweeps.items())):
         for j, (b, d) in enumerate(sorted(bs.items())):
             ax2.plot(d["alpha_deg"], d["z_end"], "-" if j == 0 else ":", color=f"C{i}",
@@ -148,7 +152,12 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
     ax2.set_xlabel(r"kink angle $\alpha$ (deg)")
     ax2.set_ylabel(r"$z_{end}$")
     ax2.set_title("(b) sweeps in alpha at fixed chi (hysteresis)")
-    ax2.legend(fontsize=8, loc="center left")
+    if sweeps:
+        ax2.legend(fontsize=8, loc="center left")
+    else:
+        ax2.set_xlim(amin, amax)
+        ax2.text(0.5, 0.5, "no sweeps", transform=ax2.transAxes, ha="center", fontsize=10,
+                 color="0.3")
     fig.suptitle(title or (f"l1 = {l1:.4g}, G = {float(attrs.get('gravity', 0)):.4g}, "
                            f"N = {int(attrs.get('nodes', 0))}, {attrs.get('scheme', 'box')}"), fontsize=10)
     _layout(fig, attrs)

@@ -180,3 +180,20 @@ def test_every_cusp_is_written_and_read(tmp_path):
         assert "chi_error_estimate" not in f["cusps"]  # none made: none written
     cusp = read_phase(tmp_path / "p.h5")[2]
     assert list(cusp["all"]["chi"]) == [c.point[1] for c in r.cusps]
+
+
+def test_a_diagram_with_nothing_in_it_is_plotted_and_says_so(tmp_path):
+    # below the seed fold (chi = 1677 at 90 deg) there is no fold curve;
+    # the figure used to call legend() on empty axes (two matplotlib
+    # warnings, an empty box) and now says what is missing
+    pytest.importorskip("matplotlib")
+    import warnings
+    from rodmodel.io import read_phase, write_phase
+    from rodmodel.plots import plot_phase
+    res = phase(RodParameters(chi=0.0), chi_max=500.0, sweeps=())
+    assert res.fold_curves == [] and res.cusps == []
+    write_phase(tmp_path / "p.h5", res)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plot_phase(*read_phase(tmp_path / "p.h5"), tmp_path / "p.png")
+    assert (tmp_path / "p.png").stat().st_size > 10_000
