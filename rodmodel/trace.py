@@ -157,6 +157,8 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None, sch
     # only the end state of the search is kept, so it need not resolve the
     # parameter finely nor locate its folds (a rod with rotational drag can
     # fold tens of times on the way: 20 folds at 30 deg, kappa_r 0.3)
+    if not chi > 0:
+        return None, "the search runs in log chi, which chi = 0 is not on"
     opts = replace(opts or default_options(), dlam_max=float("inf"), locate_folds=False)
     hook = hook or (lambda phase: None)
     alpha_far = ALPHA_FOLDS if want == "folded" else ALPHA_EXTENDS

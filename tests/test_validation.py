@@ -184,3 +184,18 @@ def test_trace_and_phase_say_that_they_need_one_kink():
         trace(two, 1e4)
     with pytest.raises(ValueError, match="phase needs a rod with one kink"):
         phase(two, sweeps=())
+
+
+def test_no_second_state_at_rest_says_why(capsys):
+    # chi = 0 used to reach math.log(0) in the search ("math domain error",
+    # exit 2 as if the input were bad). Unloaded, F = M = 0 from the free
+    # end, so the rest state is the only one; under weight the search in
+    # log chi cannot start there, and says to ask for a small chi
+    from rodmodel.solve import BranchNotFound
+    with pytest.raises(BranchNotFound, match="one state, the rest state"):
+        solve(RodParameters(chi=0.0), branch="second")
+    with pytest.raises(BranchNotFound, match="log chi"):
+        solve(RodParameters(chi=0.0, G=3.0), branch="second", rtol=1e-8)
+    assert main(["solve", "--chi", "0", "--branch", "second"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no second state at chi = 0" in err
