@@ -27,7 +27,10 @@ modes of phase (no cold run), scaling (no Gauss memory=stream runs below
 check, peer tolerances to 1e-6) then brought it to 533 s at 2590ede
 (linear_solve 16, terms 13, trace 39, phase 74, work_precision 87,
 trace_accuracy 68, scaling 119, rtol 69, grading 11, fine_solve 37 s;
-load about 1).
+load about 1).  On 2026-12-20 (at 7c7befa, a host about 1.4x faster,
+load 0.7-1.0): 327 s (linear_solve 25, terms 6, trace 20, phase 37,
+work_precision 53, trace_accuracy 45, scaling 78, rtol 35, grading 6,
+fine_solve 22 s).
 --full runs them all in full mode.  Results go to benchmarks/results/ as usual (quick
 results overwrite full ones).
 """
