@@ -180,14 +180,9 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None, sch
                             direction=1 if params.alpha > alpha_far else -1,
                             progress=hook("search alpha"), name="search")
     if not _reached(alpha_br, params.alpha):
-        # past its fold in alpha the search follows the other sheets back
-        # round, which can take more than the budget (Gamma = 0.1, alpha =
-        # 1 deg, chi = 1e4: 2000 steps end at 107 deg; 8000 arrive)
-        more = ("; a larger max_steps (twirl trace --max-steps) may get there"
-                if alpha_br.stop_reason.startswith("step budget") else "")
         return None, (f"the {want} state does not reach alpha = "
                       f"{math.degrees(params.alpha):g} deg at chi = {chi:g} "
-                      f"({alpha_br.stop_reason}{more})")
+                      f"({alpha_br.stop_reason})")
     return alpha_br.last_state, None
 
 
@@ -526,7 +521,13 @@ def _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride
     if state is None:
         state, why = other_state(params, mesh, chi_max, want, chi_min, opts, hook, scheme)
     if state is None:
-        out.notes.append(f"no second branch: {why}")
+        # past its fold in alpha the search follows the other sheets back
+        # round, which can take more than the budget (Gamma = 0.1, alpha =
+        # 1 deg, chi = 1e4: 2000 steps end at 107 deg; 8000 arrive); trace
+        # is where the budget can be raised
+        more = ("; a larger max_steps (twirl trace --max-steps) may get there"
+                if "step budget" in why else "")
+        out.notes.append(f"no second branch: {why}{more}")
         return out
     if same_state(state, conn.last_state):
         out.notes.append(f"no second branch at chi = {chi_max:g}: the continuation in alpha "

@@ -308,11 +308,11 @@ def test_a_search_in_alpha_that_runs_out_of_steps_says_what_would_help():
     # the folded state sought at 1 deg from 150 deg passes its fold near
     # 60 deg and follows the other sheets back round: 100 steps end it on
     # the way (the default 2000 arrive at the connected branch's end), and
-    # the reason says so and names the budget to raise
-    from rodmodel.trace import other_state
+    # the trace's note says so and names the budget to raise
     p = RodParameters(chi=0.0, alpha=math.radians(1))
-    state, why = other_state(p, rod_mesh(p, 40), 1e4, "folded",
-                             opts=default_options(max_steps=100), scheme="gauss3")
-    assert state is None
-    assert why.startswith("the folded state does not reach alpha = 1 deg at chi = 10000")
-    assert "step budget (100 steps) used; a larger max_steps (twirl trace --max-steps)" in why
+    res = trace(p, 1e4, nodes=40, scheme="gauss3", options=default_options(max_steps=100))
+    (note,) = [n for n in res.notes if n.startswith("no second branch")]
+    assert note.startswith("no second branch: the folded state does not reach alpha = 1 deg "
+                           "at chi = 10000")
+    assert note.endswith("(step budget (100 steps) used); a larger max_steps "
+                         "(twirl trace --max-steps) may get there")
