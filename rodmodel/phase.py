@@ -321,10 +321,11 @@ def _phase_to_rtol(run, scheme, rtol):
 
     # every fold and the cusp located to rtol/10 in the turning component
     # of the tangent, as by trace(rtol=...), and at least to the tolerance
-    # of error_estimate: the diagram is estimated, and at 1e-9 the cusp's
-    # z_end estimate measures where the locator stopped (on the paper's
-    # range at rtol = 1e-8, 0.81 of its true error; 1.05 at 1e-11)
-    fold_tol = min(fold_tol_for(rtol, default_options().fold_tol), ESTIMATE_FOLD_TOL)
+    # of error_estimate (not the default 1e-9): the diagram is estimated,
+    # and at 1e-9 the cusp's z_end estimate measures where the locator
+    # stopped (on the paper's range at rtol = 1e-8, 0.81 of its true error;
+    # 1.05 at 1e-11)
+    fold_tol = fold_tol_for(rtol, ESTIMATE_FOLD_TOL)
 
     def checked(mesh):
         out = _phase_on(run, mesh, scheme, fold_tol)
