@@ -108,8 +108,6 @@ class BranchNotFound(RuntimeError):
 
 
 BRANCHES = ("connected", "second")
-NO_SECOND_AT_REST = ("no second state at chi = 0: with no weight the rod at rest has one "
-                     "state, the rest state")
 
 
 ORDERS = {"box": 2, "gauss2": 4, "gauss3": 6, "gauss4": 8}
@@ -247,7 +245,8 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
         # with no load the rod is unloaded everywhere (F = M = 0 from the
         # free end), so unique; under its weight there may be another
         # state, but the search for it runs in log chi
-        raise BranchNotFound(NO_SECOND_AT_REST if params.G == 0 else
+        raise BranchNotFound("no second state at chi = 0: with no weight the rod at rest has "
+                             "one state, the rest state" if params.G == 0 else
                              "the second state is sought by continuation in log chi, which "
                              "chi = 0 is not on: ask for a small chi > 0 (say 1e-3)")
     if rtol is not None:

@@ -149,10 +149,14 @@ def test_gamma_only_turns_a_one_kink_rod_about_the_axis(scheme):
     assert abs(b.moment_held - a.moment_held) < 1e-13 * abs(a.moment_held)
     assert abs(0.4 * b.twist_held - a.twist_held) < 1e-13 * abs(a.twist_held)
     assert abs(math.atan2(b.y_end, b.x_end) - math.atan2(a.y_end, a.x_end)) > 0.1
-    if scheme == "box":
-        two = RodParameters(chi=300.0, kinks=((0.4, math.radians(60)), (0.7, math.radians(50))))
-        assert abs(solve(two.replace(Gamma=0.5), nodes=40, scheme="gauss3").z_end -
-                   solve(two, nodes=40, scheme="gauss3").z_end) > 1e-3
+
+
+def test_gamma_changes_the_shape_of_a_two_kink_rod():
+    # the second kink's d1 has been twisted along a leg that is not the z
+    # axis, so no turn about z makes up for it
+    two = RodParameters(chi=300.0, kinks=((0.4, math.radians(60)), (0.7, math.radians(50))))
+    assert abs(solve(two.replace(Gamma=0.5), nodes=40, scheme="gauss3").z_end -
+               solve(two, nodes=40, scheme="gauss3").z_end) > 1e-3
 
 
 def test_the_turn_by_gamma_is_l1_times_the_change_of_twist(paper_rod):
