@@ -480,6 +480,9 @@ def build_parser():
     from .solve import DEFAULT_NODES, DEFAULT_SCHEME
     parser = _Parser(prog="twirl", description="Steady states of a twirled kinked rod "
                      "(Koehler & Powers, PRL 85, 4827 (2000)).")
+    from . import __version__
+    # (the version HDF5 output records as well)
+    parser.add_argument("--version", action="version", version=f"twirl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     p = sub.add_parser("solve", help="one steady state and its observables")

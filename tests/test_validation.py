@@ -130,6 +130,18 @@ def test_cli_bad_arguments(argv, name, capsys):
     assert err.count("\n") == 1 and name in err and "Traceback" not in err
 
 
+def test_cli_version_is_the_installed_one(capsys):
+    from importlib.metadata import version
+
+    import rodmodel
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0
+    # the package metadata pip installed and what the code reports are one
+    assert capsys.readouterr().out == f"twirl {version('twirl')}\n"
+    assert version("twirl") == rodmodel.__version__
+
+
 def test_cli_subprocess_one_line():
     r = subprocess.run([sys.executable, "-m", "rodmodel.cli", "solve", "--chi", "1",
                         "--l1", "2"], capture_output=True, text=True)
