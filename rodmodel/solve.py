@@ -136,10 +136,28 @@ def same_state(Y1, Y2):
 def scaled_for(mesh, rel, rtol, scheme):
     """The factor that brings an estimated relative error `rel` of `scheme`
     to half of rtol (half: the estimate is itself only accurate to O(h)),
-    and `mesh` with its intervals scaled by it (rounded up)."""
+    and `mesh` with its intervals scaled by it (rounded up, and at least one
+    a segment: a rod that the scheme represents exactly, straight or at
+    rest, estimates rel = 0)."""
     from relax import Mesh
     shrink = (rel / (0.5 * rtol)) ** (1.0 / ORDERS[scheme])
-    return shrink, Mesh(mesh.breaks, [int(math.ceil(m * shrink)) for m in mesh.intervals])
+    return shrink, Mesh(mesh.breaks, [max(1, int(math.ceil(m * shrink))) for m in mesh.intervals])
+
+
+MAX_NODES = 10**7
+
+
+def check_nodes(nodes):
+    """ValueError unless nodes is None or an integer in [8, MAX_NODES]."""
+    if nodes is not None and (isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer))
+                              or not 8 <= nodes <= MAX_NODES):
+        raise ValueError(f"nodes = {nodes!r} is out of range: allowed an integer 8 <= nodes <= 1e7")
+
+
+def check_scheme(scheme):
+    """ValueError unless scheme is None or one of ORDERS."""
+    if scheme is not None and scheme not in ORDERS:
+        raise ValueError(f"scheme = {scheme!r} is not one of {tuple(ORDERS)}")
 
 
 def check_rtol(rtol):
@@ -234,13 +252,14 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
     if not isinstance(params, RodParameters):
         raise ValueError("params must be a RodParameters")
     default = nodes is None and mesh is None
+    check_nodes(nodes)
     nodes = DEFAULT_NODES if nodes is None else nodes
-    if isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer)) or not 8 <= nodes <= 10**7:
-        raise ValueError(f"nodes = {nodes!r} is out of range: allowed an integer 8 <= nodes <= 1e7")
     if branch not in BRANCHES:
         raise ValueError(f"branch = {branch!r} is not one of {BRANCHES}")
-    if scheme is not None and scheme not in ORDERS:
-        raise ValueError(f"scheme = {scheme!r} is not one of {tuple(ORDERS)}")
+    check_scheme(scheme)
+    if branch == "second" and len(params.kinks) != 1:
+        raise ValueError("branch = 'second' needs a rod with one kink (the second state is "
+                         "found by continuation in its angle)")
     if branch == "second" and params.chi == 0:
         # with no load the rod is unloaded everywhere (F = M = 0 from the
         # free end), so unique; under its weight there may be another

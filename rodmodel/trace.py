@@ -26,8 +26,9 @@ from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
 from .solve import (CHI_START, DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, ConvergenceError,
-                    check_rtol, halved_mesh_estimate, relative, same_state, scaled_for,
-                    scheme_for, solve, solve_at, solve_to_rtol, unresolved)
+                    check_nodes, check_rtol, check_scheme, halved_mesh_estimate, relative,
+                    same_state, scaled_for, scheme_for, solve, solve_at, solve_to_rtol,
+                    unresolved)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -259,6 +260,12 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
         raise ValueError(f"chi_min = {chi_min} is out of range: allowed chi_min > 0")
     if not (math.isfinite(chi_max) and chi_max > chi_min):
         raise ValueError(f"chi_max = {chi_max} is out of range: allowed chi_min < chi_max < inf")
+    check_nodes(nodes)
+    check_scheme(scheme)
+    if isinstance(profile_stride, bool) or not isinstance(profile_stride, (int, np.integer)) \
+            or profile_stride < 0:
+        raise ValueError(f"profile_stride = {profile_stride!r} is out of range: allowed an "
+                         "integer >= 0")
     opts = options or default_options()
     if rtol is not None:
         check_rtol(rtol)

@@ -198,6 +198,52 @@ def test_trace_and_phase_say_that_they_need_one_kink():
         phase(two, sweeps=())
 
 
+def test_solve_says_that_the_second_state_needs_one_kink():
+    # it is sought by continuation in the kink's angle; this used to fail in
+    # replace(alpha=...) with "alpha and l1 name the single kink", which the
+    # caller, who passed neither, could not act on
+    two = RodParameters(chi=500.0, kinks=((0.4, math.radians(60)), (0.7, math.radians(50))))
+    with pytest.raises(ValueError, match="branch = 'second' needs a rod with one kink"):
+        solve(two, branch="second")
+
+
+@pytest.mark.parametrize("kwargs,name", [
+    (dict(nodes=bad), "nodes") for bad in (7, 0, -5, 40.5, "100", True, 10**8)] + [
+    (dict(scheme="gauss9"), "scheme"), (dict(profile_stride=-1), "profile_stride"),
+    (dict(profile_stride=2.5), "profile_stride")])
+def test_trace_checks_its_arguments_as_solve_does(kwargs, name):
+    # trace used to run nodes = -5 or 40.5 silently on another mesh, and
+    # nodes = 1e9 to a MemoryError
+    from rodmodel.trace import trace
+    with pytest.raises(ValueError, match=name):
+        trace(RodParameters(chi=0.0), 1e4, **kwargs)
+
+
+@pytest.mark.parametrize("kwargs,name", [
+    (dict(nodes=3), "nodes"), (dict(nodes=10**8), "nodes"), (dict(scheme="rk4"), "scheme"),
+    (dict(jobs=0), "jobs"), (dict(jobs=1.5), "jobs"),
+    (dict(sweeps=(500.0, 500.0)), "given twice"),
+    (dict(sweeps=(500.0, 500.0000000001)), "given twice")])
+def test_phase_checks_its_arguments_before_any_work(kwargs, name):
+    # two sweeps that print alike to 6 digits (the names of their HDF5
+    # groups) used to run the whole diagram and then fail in h5py
+    from rodmodel.phase import phase
+    with pytest.raises(ValueError, match=name):
+        phase(RodParameters(chi=0.0), **kwargs)
+
+
+@pytest.mark.parametrize("params,z_end", [
+    (RodParameters(chi=100.0, alpha=0.0), 1.0),          # straight: stays on the axis
+    (RodParameters(chi=0.0), RodParameters(chi=0.0).rest_z_end())])   # at rest
+def test_rtol_on_a_rod_the_scheme_represents_exactly(params, z_end):
+    # the pilots' error estimate is 0 there, which used to scale the mesh to
+    # no intervals at all and end in a ValueError from Mesh (exit 2 from the
+    # CLI, as if the input were bad)
+    sol = solve(params, rtol=1e-9)
+    assert abs(sol.z_end - z_end) < 1e-13
+    assert all(e < 1e-13 for e in sol.error_estimate.values())
+
+
 def test_no_second_state_at_rest_says_why(capsys):
     # chi = 0 used to reach math.log(0) in the search ("math domain error",
     # exit 2 as if the input were bad). Unloaded, F = M = 0 from the free
