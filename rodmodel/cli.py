@@ -3,6 +3,7 @@ import argparse
 import json
 import math
 import os
+import re
 import signal
 import sys
 
@@ -17,13 +18,21 @@ from .model import OBSERVABLES
 class _Parser(argparse.ArgumentParser):
     """Errors as one line on stderr and exit code 2, never a traceback."""
 
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # what argparse takes for a negative number, not an option: its own
+        # pattern misses exponents (--gravity -1e3 was "expected one
+        # argument"); no option here looks like a number
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
     def error(self, message):
         sys.stderr.write(f"{self.prog}: error: {message}\n")
         sys.exit(2)
 
 
-def _int_at_least(low):
-    """An argparse type: an integer >= low."""
+def _int_at_least(low, high=None):
+    """An argparse type: an integer >= low (and <= high)."""
     def parse(text):
         try:
             v = int(text)
@@ -31,11 +40,17 @@ def _int_at_least(low):
             raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
         if v < low:
             raise argparse.ArgumentTypeError(f"must be at least {low}, got {v}")
+        if high is not None and v > high:
+            raise argparse.ArgumentTypeError(f"must be at most {high:.0e}, got {v}")
         return v
     return parse
 
 
-_positive_int = _int_at_least(8)  # mesh points
+def _mesh_points():
+    from .solve import MAX_NODES
+    return _int_at_least(8, MAX_NODES)
+
+
 _steps = _int_at_least(1)
 
 
@@ -150,13 +165,20 @@ def _cmd_solve(args):
 
 def _check_output(path, flag):
     """Fail before any work if `path` cannot be written."""
+    if not path:
+        raise ValueError(f"{flag}: the file name is empty")
+    if os.path.isdir(path) or path.endswith(os.sep):
+        raise ValueError(f"{flag} {path!r} is a directory")
     d = os.path.dirname(os.path.abspath(path)) or "."
     if not os.path.isdir(d):
         raise ValueError(f"{flag} {path!r}: directory {d!r} does not exist")
     if not os.access(d, os.W_OK):
         raise ValueError(f"{flag} {path!r}: directory {d!r} is not writable")
-    if os.path.isdir(path):
-        raise ValueError(f"{flag} {path!r} is a directory")
+    # the file is written under a temporary name beside it (atomic_h5), a
+    # few characters longer
+    longest = os.pathconf(d, "PC_NAME_MAX") - len(".tmp") - 9
+    if len(os.fsencode(os.path.basename(path))) > longest:
+        raise ValueError(f"{flag} {path!r}: file name too long (at most {longest} bytes here)")
 
 
 def _progress(args):
@@ -222,13 +244,28 @@ def run_trace(params, args, out, plot=None, quiet=False):
     return result
 
 
+def _check_plot(path, flag="--plot"):
+    """A figure's file writable, matplotlib there, and a format it writes
+    named by the extension (without one it would write path + '.png')."""
+    _check_output(path, flag)
+    from .plots import _pyplot
+    _pyplot()
+    from matplotlib.backend_bases import FigureCanvasBase
+    formats = FigureCanvasBase.get_supported_filetypes()
+    ext = os.path.splitext(path)[1][1:].lower()
+    if ext not in formats:
+        raise ValueError(f"{flag} {path!r}: the extension names no format matplotlib writes "
+                         f"(allowed {', '.join(sorted(formats))})")
+
+
 def _check_outputs(args):
-    """-o and --plot writable, and matplotlib there when a plot is asked for."""
+    """-o and --plot writable, two files, and what a plot needs."""
     _check_output(args.output, "-o")
     if args.plot:
-        _check_output(args.plot, "--plot")
-        from .plots import _pyplot
-        _pyplot()
+        _check_plot(args.plot)
+        if os.path.abspath(args.plot) == os.path.abspath(args.output):
+            raise ValueError(f"--plot {args.plot!r} is the -o file: the figure would replace "
+                             "the HDF5 output")
 
 
 def _cmd_trace(args):
@@ -254,7 +291,9 @@ def _cmd_plot(args):
     import h5py
     from .io import read_phase, read_trace
     from .plots import plot_phase, plot_trace
-    _check_output(args.output, "-o")
+    _check_plot(args.output, "-o")
+    if os.path.abspath(args.output) == os.path.abspath(args.input):
+        raise ValueError(f"-o {args.output!r} is the input file: the figure would replace it")
     try:
         with h5py.File(args.input, "r") as f:
             kind = f.attrs.get("kind", "")
@@ -370,7 +409,6 @@ def _cmd_phase(args):
 def _ends(reasons):
     """Why a fold curve, followed both ways from its seed, stopped at each
     end (a bound in alpha, radians to the library, in degrees)."""
-    import re
     reasons = [re.sub(r"bound alpha = ([-+.e0-9]+)",
                       lambda m: f"bound alpha = {math.degrees(float(m.group(1))):.6g} deg", r)
                for r in reasons]
@@ -394,7 +432,12 @@ def _cmd_paper(args):
         args.jobs = min(2, len(os.sched_getaffinity(0)))
     if args.jobs < 1:
         raise ValueError(f"--jobs = {args.jobs} is out of range: allowed >= 1")
-    os.makedirs(args.output, exist_ok=True)
+    if os.path.exists(args.output) and not os.path.isdir(args.output):
+        raise ValueError(f"-o {args.output!r} is a file: twirl paper writes into a directory")
+    try:
+        os.makedirs(args.output, exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"-o {args.output!r}: cannot make the directory ({e.strerror})") from None
     _check_output(os.path.join(args.output, "fig3.h5"), "-o")
     from .plots import _pyplot
     _pyplot()
@@ -458,7 +501,7 @@ def _phase_report(params, args, out, plot):
 
 def _add_trace_arguments(p):
     from .trace import DEFAULT_TRACE_NODES, DEFAULT_TRACE_SCHEME
-    p.add_argument("--nodes", type=_positive_int, default=None,
+    p.add_argument("--nodes", type=_mesh_points(), default=None,
                    help=f"mesh points in all (default {DEFAULT_TRACE_NODES}, and a check of "
                    "the branch ends on the halved mesh that says when it does not resolve "
                    "the rod)")
@@ -487,7 +530,7 @@ def build_parser():
     sub.required = True
     p = sub.add_parser("solve", help="one steady state and its observables")
     _add_rod_arguments(p)
-    p.add_argument("--nodes", type=_positive_int, default=None,
+    p.add_argument("--nodes", type=_mesh_points(), default=None,
                    help=f"mesh points in all, spacing about 1/N (default {DEFAULT_NODES}, and "
                    "a check on the halved mesh that warns when it does not resolve the rod)")
     p.add_argument("--branch", choices=("connected", "second"), default="connected",
@@ -539,7 +582,7 @@ def build_parser():
     p.add_argument("--seed-alpha", type=_real, default=None,
                    help="degrees: the angle of the trace in chi whose folds start the fold "
                    "curves (default 90, or the middle of the range when 90 is outside)")
-    p.add_argument("--nodes", type=_positive_int, default=None,
+    p.add_argument("--nodes", type=_mesh_points(), default=None,
                    help=f"mesh points (default {DEFAULT_PHASE_NODES}, and a check of the seed "
                    "folds and the bistable range at chi_max on the halved mesh that says when "
                    "it does not resolve the rod)")
@@ -606,6 +649,18 @@ def main(argv=None):
         # one line, whatever the library's message held
         sys.stderr.write(f"twirl {args.command}: error: {' '.join(str(e).split())[:400]}\n")
         return 2
+    except MemoryError:
+        sys.stderr.write(f"twirl {args.command}: error: out of memory (fewer --nodes need "
+                         "less)\n")
+        return 1
+    except OSError as e:
+        # a file or stdout that cannot be written (a full disk, /dev/full)
+        sys.stderr.write(f"twirl {args.command}: error: {' '.join(str(e).split())[:400]}\n")
+        try:
+            sys.stdout.flush()
+        except OSError:  # else the flush at exit fails again, with a traceback
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except KeyboardInterrupt:
         # (twirl paper keeps the figures it finished before the signal)
         kept = "; files finished before it are kept" if args.command == "paper" else ""

@@ -257,6 +257,10 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
     if branch not in BRANCHES:
         raise ValueError(f"branch = {branch!r} is not one of {BRANCHES}")
     check_scheme(scheme)
+    check_mesh(mesh, params)
+    if isinstance(chi_start, bool) or not isinstance(chi_start, (int, float)) or \
+            not 0 < chi_start < math.inf:
+        raise ValueError(f"chi_start = {chi_start!r} is out of range: allowed 0 < chi_start < inf")
     if branch == "second" and len(params.kinks) != 1:
         raise ValueError("branch = 'second' needs a rod with one kink (the second state is "
                          "found by continuation in its angle)")
@@ -557,7 +561,7 @@ def _sequenced(params, nodes, branch, mesh, chi_start, scheme, newton_options, p
     from_rest = branch == "connected" and params.chi <= chi_start and not params.G
     if target.nodes <= 2 * SEQUENCE_PILOT or from_rest:  # (no path to follow)
         return on(None, target)
-    _check_breaks(target, params)
+    check_mesh(target, params)
     try:
         pilot, conn_end = _solve_with_connected(params, SEQUENCE_PILOT, branch, None, chi_start,
                                                 scheme, newton_options, progress)
@@ -608,8 +612,16 @@ def _carried_up(sol, target, newton_options):
     return sol
 
 
-def _check_breaks(mesh, params):
-    if not np.allclose(mesh.breaks, params.breaks, rtol=0, atol=1e-15):
+def check_mesh(mesh, params):
+    """ValueError unless mesh is None or a relax.Mesh with the rod's breaks."""
+    from relax import Mesh
+    if mesh is None:
+        return
+    if not isinstance(mesh, Mesh):
+        raise ValueError(f"mesh must be a relax.Mesh (rodmodel.rod_mesh(params, nodes) makes "
+                         f"one), got {type(mesh).__name__}")
+    if len(mesh.breaks) != len(params.breaks) or \
+            not np.allclose(mesh.breaks, params.breaks, rtol=0, atol=1e-15):
         raise ValueError(f"mesh breaks {mesh.breaks.tolist()} are not the kinks {params.breaks}")
 
 
@@ -636,7 +648,7 @@ def _solve_with_connected(params, nodes, branch, mesh, chi_start, scheme, newton
     if mesh is None:
         mesh = rod_mesh(params, int(nodes))
     else:
-        _check_breaks(mesh, params)
+        check_mesh(mesh, params)
     chi = params.chi
     path_folds = 0
     if branch == "connected" and chi <= chi_start:

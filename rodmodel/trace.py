@@ -26,9 +26,9 @@ from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
 from .solve import (CHI_START, DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, ConvergenceError,
-                    check_nodes, check_rtol, check_scheme, halved_mesh_estimate, relative,
-                    same_state, scaled_for, scheme_for, solve, solve_at, solve_to_rtol,
-                    unresolved)
+                    check_mesh, check_nodes, check_rtol, check_scheme, halved_mesh_estimate,
+                    relative, same_state, scaled_for, scheme_for, solve, solve_at,
+                    solve_to_rtol, unresolved)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -169,8 +169,10 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None, sch
                                   hook("search chi"), "search", scheme)
     except ConvergenceError as e:
         return None, f"the reference rod did not converge ({e})"
-    if not _reached(far_br, math.log(chi)) or \
-            label_of(far_br.last_state[-1, 2], params) != want:
+    if not _reached(far_br, math.log(chi)):
+        return None, (f"the reference rod at {math.degrees(alpha_far):g} deg did not reach "
+                      f"chi = {chi:g}: {far_br.stop_reason}")
+    if label_of(far_br.last_state[-1, 2], params) != want:
         return None, (f"the reference rod at {math.degrees(alpha_far):g} deg did not end "
                       f"{want} at chi = {chi:g}")
     pa = far.replace(chi=chi)
@@ -262,6 +264,7 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
         raise ValueError(f"chi_max = {chi_max} is out of range: allowed chi_min < chi_max < inf")
     check_nodes(nodes)
     check_scheme(scheme)
+    check_mesh(mesh, params)
     if isinstance(profile_stride, bool) or not isinstance(profile_stride, (int, np.integer)) \
             or profile_stride < 0:
         raise ValueError(f"profile_stride = {profile_stride!r} is out of range: allowed an "

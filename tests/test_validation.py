@@ -115,6 +115,18 @@ CLI_BAD = [
     (["solve", "--chi", "1", "--bogus"], "--bogus"),
     (["solve", "--chi", "1", "--rtol", "0"], "--rtol"),
     (["trace", "-o", "never.h5", "--rtol", "1"], "--rtol"),
+    (["solve", "--chi", "1", "--gravity", "-inf"], "--gravity"),   # (a value, not an option)
+    (["solve", "--chi", "1", "--nodes", "20000000"], "--nodes"),
+    (["trace", "--nodes", "20000000", "-o", "never.h5"], "--nodes"),
+    (["trace", "-o", ""], "-o"),
+    (["trace", "-o", "no_such_dir/"], "-o"),
+    (["trace", "-o", "a" * 251 + ".h5"], "-o"),     # its temporary name would be too long
+    (["trace", "-o", "never.h5", "--plot", "fig"], "--plot"),    # no format named
+    (["trace", "-o", "never.h5", "--plot", "fig.txt"], "--plot"),
+    (["trace", "-o", "same.png", "--plot", "same.png"], "--plot"),
+    (["phase", "-o", "never.h5", "--sweeps", "500", "500.0000001"], "twice"),
+    (["plot", "f.png", "-o", "f.png"], "is the input file"),
+    (["paper", "-o", "/proc/no_such_dir"], "-o"),
     (["frobnicate"], "frobnicate"),
     ([], "COMMAND"),
 ]
@@ -140,6 +152,51 @@ def test_cli_version_is_the_installed_one(capsys):
     # the package metadata pip installed and what the code reports are one
     assert capsys.readouterr().out == f"twirl {version('twirl')}\n"
     assert version("twirl") == rodmodel.__version__
+
+
+def test_cli_negative_numbers_in_exponent_form_are_values(capsys):
+    # argparse's own pattern took -5e-1 for an option ("expected one argument")
+    assert main(["solve", "--chi", "1", "--gravity", "-5e-1", "--json"]) == 0
+    import json
+    assert json.loads(capsys.readouterr().out)["parameters"]["gravity"] == -0.5
+
+
+def test_cli_paper_into_a_file_is_refused_before_any_work(tmp_path, capsys):
+    f = tmp_path / "plainfile"
+    f.write_text("")
+    assert main(["paper", "-o", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "-o" in err and "is a file" in err
+
+
+def test_cli_a_stdout_that_cannot_be_written_is_one_line():
+    with open("/dev/full", "w") as full:
+        r = subprocess.run([sys.executable, "-m", "rodmodel.cli", "solve", "--chi", "1"],
+                           stdout=full, stderr=subprocess.PIPE, text=True)
+    assert r.returncode == 1
+    assert r.stderr.count("\n") == 1 and "No space left" in r.stderr
+
+
+@pytest.mark.parametrize("kwargs,name", [
+    (dict(mesh=[0.0, 0.5, 1.0]), "relax.Mesh"),
+    (dict(mesh="two-kink"), "relax.Mesh"),
+    (dict(chi_start=0.0), "chi_start"), (dict(chi_start=-1.0), "chi_start"),
+    (dict(chi_start=math.nan), "chi_start")])
+def test_solve_checks_mesh_and_chi_start(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        solve(RodParameters(chi=10.0), **kwargs)
+
+
+def test_a_mesh_of_other_kinks_is_refused_by_solve_trace_and_phase():
+    from rodmodel.model import rod_mesh
+    from rodmodel.phase import phase
+    from rodmodel.trace import trace
+    rod = RodParameters(chi=10.0)
+    other = rod_mesh(RodParameters(chi=1.0, kinks=((0.3, 1.0), (0.6, 1.0))), 40)
+    for run in (lambda: solve(rod, mesh=other), lambda: trace(rod, 1e3, mesh=other),
+                lambda: phase(rod, mesh=other)):
+        with pytest.raises(ValueError, match="are not the kinks"):
+            run()
 
 
 def test_cli_subprocess_one_line():
