@@ -539,8 +539,9 @@ def build_parser():
                    help=f"box (order 2), gauss2 (4), gauss3 (6) or gauss4 (8); default "
                    f"{DEFAULT_SCHEME}, or the choice of --rtol")
     p.add_argument("--rtol", type=_real, default=None,
-                   help="relative accuracy target for z_end and twist_held: picks scheme and "
-                   "mesh (overrides --nodes)")
+                   help="relative accuracy target for z_end and twist_held (and x_end, "
+                   "y_end relative to the rod's length): picks scheme and mesh (overrides "
+                   "--nodes)")
     p.add_argument("--error-estimate", action="store_true",
                    help="estimate the error of every observable from the halved mesh")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -114,7 +114,20 @@ ORDERS = {"box": 2, "gauss2": 4, "gauss3": 6, "gauss4": 8}
 # pilot meshes of the accuracy-driven solve, and the scheme for a tolerance
 # (from benchmarks/bench_work_precision.py: the cheapest scheme at each error)
 PILOT_NODES = {"box": 100, "gauss2": 24, "gauss3": 16, "gauss4": 12}
-TARGETED = ("z_end", "twist_held")
+# what rtol and the default's check hold to the target: z_end and
+# twist_held relative to themselves, and the end's (x, y) relative to the
+# rod's length (they pass through 0 as the rod turns about z). The (x, y)
+# are what a mesh fails first at small Gamma, where d1 turns l1 M.d3 /
+# Gamma about the held leg (Gamma 0.03, chi 1e3, gauss3/40: z_end to 5e-11,
+# x_end 1.7e-2 off)
+TARGETED = ("z_end", "twist_held", "x_end", "y_end")
+FLOORS = {"x_end": 1.0, "y_end": 1.0}
+
+
+def target_relative(err, sol):
+    """The largest of the errors `err` (of TARGETED) relative to sol's
+    values, as rtol measures them (FLOORS)."""
+    return max(relative(err[k], getattr(sol, k), FLOORS.get(k, 0.0)) for k in TARGETED)
 
 
 def relative(err, value, floor=0.0):
@@ -197,8 +210,9 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
         Mesh points in all (spacing about 1/nodes), 8 <= nodes <= 1e7.
         Without `nodes`, `mesh`, `rtol` and `error_estimate`, DEFAULT_NODES,
         and the solve checks itself: a RuntimeWarning when the result
-        carried to the halved mesh by Newton moves z_end or twist_held by
-        more than DEFAULT_CHECK_RTOL (relative, as estimated error), or
+        carried to the halved mesh by Newton moves z_end, twist_held or the
+        end's (x, y) by more than DEFAULT_CHECK_RTOL (relative, as
+        estimated error, to max(|q|, 1)), or
         cannot be carried there: a rod this mesh does not resolve.  Where
         the path to chi did not turn (`path_folds` 0), that carry is the
         one `error_estimate` makes, and the result keeps its estimates.
@@ -221,7 +235,8 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
     rtol : float, optional
         Accuracy target instead of a mesh: the scheme (`scheme_for`) and
         the mesh are chosen so that the estimated relative error of
-        `z_end` and `twist_held` is below rtol, from a pilot pair of small
+        `z_end` and `twist_held`, and that of `x_end` and `y_end` relative
+        to the rod's length, is below rtol, from a pilot pair of small
         meshes (checked on a halved mesh when the pair is not yet in its
         asymptotic range; a RuntimeWarning if the target is still missed
         after RTOL_ROUNDS); `nodes` is then ignored.
@@ -443,9 +458,9 @@ class _RtolRun:
         """The pair's relative difference, and the estimated errors of b
         (absolute, per observable) and their largest relative value."""
         p = ORDERS[b.scheme]
-        diff = max(relative(abs(getattr(b, k) - getattr(a, k)), getattr(b, k)) for k in TARGETED)
-        err = {k: abs(getattr(b, k) - getattr(a, k)) / (2.0 ** p - 1.0) for k in TARGETED}
-        return diff, err, max(relative(err[k], getattr(b, k)) for k in TARGETED)
+        step = {k: abs(getattr(b, k) - getattr(a, k)) for k in TARGETED}
+        err = {k: d / (2.0 ** p - 1.0) for k, d in step.items()}
+        return (target_relative(step, b), err, target_relative(err, b))
 
     def pilot(self, scheme):
         """The pilot pair (a, b) of `scheme`.

@@ -178,6 +178,26 @@ def test_default_solve_warns_where_its_mesh_does_not_resolve_the_rod(kappa_r_100
     assert resolved.path_folds == 0 and resolved.error_estimate == asked.error_estimate
 
 
+def test_the_end_position_is_held_to_the_target_at_small_gamma():
+    """At small Gamma d1 turns l1 M.d3 / Gamma about the held leg, and the
+    end's (x, y) is what a mesh fails first (z_end and twist_held are those
+    of Gamma = 1, to 5e-11 here): the default's check and rtol hold x_end
+    and y_end to the target too, relative to the rod's length. Before, the
+    default mesh was silent with x_end 4.8e-6 off, and rtol = 1e-8 chose
+    gauss3/34, on which it is further off still."""
+    rod = RodParameters(chi=1000.0, Gamma=0.1)
+    with pytest.warns(RuntimeWarning, match=f"{UNRESOLVED} at chi = 1000: estimated relative "
+                      "error 4.8e-06 of x_end"):
+        solve(rod)
+    fine = solve(rod, nodes=240, scheme="gauss4", error_estimate=True)
+    assert max(fine.error_estimate[k] for k in ("x_end", "y_end")) < 1e-12
+    sol = solve(rod, rtol=1e-8)
+    for k in ("x_end", "y_end"):
+        true = abs(getattr(sol, k) - getattr(fine, k))
+        assert true < 1e-8, (k, true)
+        assert 0.5 < sol.error_estimate[k] / true < 2.0, (k, sol.error_estimate[k], true)
+
+
 def test_default_phase_checks_its_seed_fold_and_range(reference_fold, monkeypatch):
     import rodmodel.phase as P
     res = phase(ROD, chi_max=2000.0, sweeps=[])  # the default mesh checks itself: quiet here
