@@ -334,6 +334,10 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
                     landed = (i, bound) if new is not None else None
                     break
         ok = new is not None and _dot(pt.t, new.t, w) >= opts.min_cos
+        turns = {}
+        if ok and landed is None:
+            new, landed, turns = _turn_past_bound(cp, pt, new, ds_try, lo, hi, opts)
+            ok = new is not None
         if not ok:
             br.steps_rejected += 1
             if ds_try <= opts.ds_min:
@@ -350,7 +354,7 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
             new.t = _normalize((tY, new.t[1]), w)
         turned = [i for i in range(k) if new.t[1][i] * pt.t[1][i] < 0]
         for i in turned:
-            _fold(br, cp, pt, new, opts, observe, i)
+            _fold(br, cp, pt, new, opts, observe, i, turns.get(i))
         if not turned and new.det_sign != pt.det_sign:
             br.indicator_mismatches.append(len(br.lam) - 1)
         _record(br, cp, new, s_total, observe, False, profile_stride)
@@ -417,9 +421,57 @@ def _record(br, cp, pt, s, observe, first, stride=0):
         br.state_index.append(i)
 
 
-def _fold(br, cp, a, b, opts, observe, i):
+def _turn_past_bound(cp, pt, new, ds, lo, hi, opts):
+    """A step that turns in lam_i just past a bound can come back short of
+    it: neither point is past the bound, though the curve between them
+    crossed it (a search in alpha at chi 7e-5 above a fold went round the
+    fold 0.006 deg past its target and on to the other sheet, which it
+    then took for the solution there).  Where the turn may reach the bound
+    it is located, and where it lies past the bound the branch lands on
+    the bound from pt instead.  A step that turns and ends past the other
+    bound lands on that one, after the turn.
+
+    Returns ``(point, landed, turns)``: `point` is None where the landing
+    failed (the caller shrinks the step), `landed` is ``(i, bound)`` or
+    None, and `turns` maps i to the ``(point, located)`` of a turn located
+    here that the branch keeps (for `_fold`).
+    """
+    turns = {}
+    for i in range(cp.k):
+        ta, tb = pt.t[1][i], new.t[1][i]
+        if ta * tb >= 0:
+            continue
+        behind = hi[i] if tb > 0 else lo[i]
+        if math.isfinite(behind) and (new.lam[i] - behind) * tb > 0:
+            # round the turn and back out past the bound it came from (a
+            # second branch traced down from chi_max, 0.14 above its fold)
+            landing = _land(cp, new, i, behind, opts)
+            if landing is None or landing.t[1][i] * tb <= 0:
+                return None, None, {}
+            return landing, (i, behind), {}
+        bound = hi[i] if ta > 0 else lo[i]
+        if not math.isfinite(bound):
+            continue
+        # the turn's lam_i with dlam_i/ds linear between the two points,
+        # twice over: short of the bound even so, it is a fold of the branch
+        reach = ds * ta * ta / (2.0 * (ta - tb))
+        if (pt.lam[i] + 2.0 * reach - bound) * ta < 0:
+            continue
+        f, located = turns[i] = locate_turn(cp, pt, new, opts, i)
+        if (f.lam[i] - bound) * ta < 0:
+            continue
+        landing = _land(cp, pt, i, bound, opts)
+        if landing is None or landing.t[1][i] * ta <= 0:
+            return None, None, {}
+        return landing, (i, bound), {}
+    return new, None, turns
+
+
+def _fold(br, cp, a, b, opts, observe, i, turn=None):
     det_changed = a.det_sign != b.det_sign
-    if opts.locate_folds:
+    if turn is not None:  # located already (`_turn_past_bound`)
+        f, located = turn
+    elif opts.locate_folds:
         f, located = locate_turn(cp, a, b, opts, i)
     else:
         f, located = (a if abs(a.t[1][i]) < abs(b.t[1][i]) else b), False

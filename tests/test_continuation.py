@@ -291,6 +291,43 @@ def test_a_closed_curve_stops_where_it_closes():
         assert abs(Y[0, 0] ** 2 + lam ** 2 - 1) < 1e-12
 
 
+def test_a_turn_just_past_a_bound_stops_at_the_bound_on_the_same_sheet():
+    """A step that goes round a fold lying just past the bound comes back
+    short of it on the other sheet, and neither point is past the bound: it
+    used to carry on there (a search in alpha at chi 7e-5 above a fold took
+    the other state for the one sought). On the circle, the bound 1e-4
+    short of the fold at lam = 1: the branch stops on the bound, on y > 0."""
+    from continuation import ContinuationOptions
+    cp, mesh = _circle_problem()
+    bound = 1.0 - 1e-4
+    for locate in (True, False):
+        opts = ContinuationOptions(ds=0.3, ds_max=0.3, max_steps=50, lam_max=bound,
+                                   locate_folds=locate)
+        br = continuation(cp, np.ones((mesh.nodes, 1)), 0.0, opts, direction=1)
+        assert br.stop_reason.startswith("reached the upper bound"), br.stop_reason
+        assert br.lam[-1] == bound and max(br.lam) <= bound
+        y = br.last_state[0, 0]
+        assert y > 0 and abs(y - math.sqrt(1 - bound ** 2)) < 1e-12
+        assert br.folds == []
+
+
+def test_a_turn_back_out_past_the_bound_it_came_from_lands_there():
+    """From a point on the upper bound heading down to a fold just below
+    it, a step round the fold ends above the bound: it lands on the bound
+    after the turn, with the fold, rather than keep a point out of range
+    (a second branch traced down from chi_max, 0.14 above its fold)."""
+    from continuation import ContinuationOptions
+    cp, mesh = _circle_problem()
+    top = -0.99
+    y0 = math.sqrt(1 - top ** 2)
+    opts = ContinuationOptions(ds=0.3, ds_max=0.3, max_steps=50, lam_min=-2.0, lam_max=top)
+    br = continuation(cp, np.full((mesh.nodes, 1), y0), top, opts, direction=-1)
+    assert br.stop_reason.startswith("reached the upper bound"), br.stop_reason
+    assert max(br.lam) <= top and br.lam[-1] == top
+    assert abs(br.last_state[0, 0] + y0) < 1e-12   # the other sheet, y < 0
+    assert [round(f.value, 12) for f in br.folds] == [-1.0]
+
+
 def test_two_states_at_chi_max_get_two_labels_by_which_is_more_extended():
     # with rotational drag both states at chi_max are nearer the folded
     # z_end (2 l1 - 1) than 1 by label_of's absolute test; the branches
