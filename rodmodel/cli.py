@@ -383,6 +383,11 @@ def _cmd_phase(args):
     if not 0 <= args.alpha_min < args.alpha_max <= 180:
         raise ValueError(f"--alpha-min {args.alpha_min:g}, --alpha-max {args.alpha_max:g}: "
                          "allowed 0 <= alpha-min < alpha-max <= 180 degrees")
+    from .phase import CHI_FLOOR
+    if not args.chi_max > CHI_FLOOR:
+        raise ValueError(f"--chi-max = {args.chi_max:g} is out of range: allowed > "
+                         f"{CHI_FLOOR:g} (the fold curves are followed down to chi = "
+                         f"{CHI_FLOOR:g})")
     for c in args.sweeps or ():
         if not 0 < c <= args.chi_max:
             raise ValueError(f"--sweeps: chi = {c:g} is out of range: allowed 0 < chi <= "
@@ -553,7 +558,7 @@ def build_parser():
     p.add_argument("--chi-min", type=_real, default=1e-2, help="smallest chi (default 1e-2)")
     p.add_argument("-o", "--output", required=True, help="HDF5 file to write")
     p.add_argument("--plot", help="also write this PNG")
-    p.add_argument("--profile-stride", type=int, default=0,
+    p.add_argument("--profile-stride", type=_int_at_least(0), default=0,
                    help="store the whole state of every k-th point (default: first and last)")
     p.add_argument("--max-steps", type=_steps, default=None,
                    help=f"continuation steps per branch, rejected ones included (default "
@@ -618,8 +623,6 @@ def build_parser():
 def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.command == "trace" and args.profile_stride < 0:
-        parser.error("argument --profile-stride: must be >= 0")
     # a library warning (an accuracy target missed, a branch not followed
     # alike) is one line on stderr, as errors are
     import warnings

@@ -71,6 +71,8 @@ def read_trace(path):
             b["label"] = str(g.attrs.get("label", ""))
             b["contains_rest"] = bool(g.attrs.get("contains_rest", False))
             branches[name] = b
+    if not branches:  # (a trace writes its connected branch, from rest, at least)
+        raise TraceFileError(f"{path!r}: its /branches group is empty")
     return attrs, branches
 
 

@@ -28,6 +28,8 @@ from .solve import (DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, check_mesh, check_n
 from .trace import (_rtol_solution, _trace_from_rest, default_options, fold_tol_for, label_of,
                     run_to_rtol, trace)
 
+# where the fold curves stop in chi, below the cusp (by default)
+CHI_FLOOR = 10.0
 PARAMETERS = {"alpha": (KINK0 + 1, False), "l1": (KINK0, False), "chi": (CHI, True)}
 CUSP_TOL = 1e-6
 DEFAULT_SWEEPS = (500.0, 1500.0, 3000.0, 1e4)
@@ -232,7 +234,7 @@ class PhaseResult:
 
 def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_max=1e4,
           nodes=None, sweeps=None, jobs=1, seed_alpha=math.pi / 2,
-          chi_floor=10.0, mesh=None, progress=None, error_estimate=False, scheme=None,
+          chi_floor=CHI_FLOOR, mesh=None, progress=None, error_estimate=False, scheme=None,
           rtol=None):
     """Fold curves, cusp and alpha sweeps of the rod `params` (its alpha and
     chi are ignored).
@@ -282,7 +284,7 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
                          "the kink's angle alpha)")
     if not 0 <= alpha_min < alpha_max <= math.pi:
         raise ValueError("alpha_min, alpha_max out of range: allowed 0 <= alpha_min < "
-                         "alpha_max <= 180 deg")
+                         "alpha_max <= pi (radians)")
     if not alpha_min <= seed_alpha <= alpha_max:
         raise ValueError(f"seed_alpha = {math.degrees(seed_alpha):g} deg is out of range: "
                          f"allowed alpha_min <= seed_alpha <= alpha_max "

@@ -304,9 +304,10 @@ UNRESOLVED = "does not resolve this rod"
 
 
 def unresolved(mesh, scheme, why, where=""):
-    """What a default mesh's check of itself says when it fails."""
-    return (f"the default mesh ({mesh.nodes} nodes, {scheme}), meant for about 1e-8, "
-            f"{UNRESOLVED}{where}: {why}")
+    """What a default mesh's check of itself says when it fails (the
+    default scheme on it is meant for about 1e-8; another, asked for, not)."""
+    meant = ", meant for about 1e-8," if scheme == DEFAULT_SCHEME else ""
+    return f"the default mesh ({mesh.nodes} nodes, {scheme}){meant} {UNRESOLVED}{where}: {why}"
 
 
 def _check_default(sol, newton_options):

@@ -39,8 +39,11 @@ DEFAULT_TRACE_SCHEME = "gauss3"
 # With rtol, folds are located until |dlam/ds| <= FOLD_TOL_PER_RTOL rtol
 # (when that is below options.fold_tol): z_end at a fold is off by about
 # |dlam/ds| dz/ds / (d2lam/ds2), so the default 1e-9 alone left the
-# paper rod's fold z_end 4e-11 off and made rtol = 1e-11 unreachable on
-# any mesh (the halved-mesh estimates were that noise); at 1e-12 the trace
+# paper rod's fold z_end 4e-11 to 3e-10 off (as far below 1e-9 as the
+# locator happens to stop; the halved-mesh estimate, solved there exactly,
+# includes it: 3.08e-10 for a true 3.09e-10 on gauss3/42) and made rtol =
+# 1e-11 unreachable on any mesh (the halved-mesh estimates were that
+# noise); at 1e-12 the trace
 # meets 1e-11 on gauss4/43 with a fold estimate of 3e-13
 FOLD_TOL_PER_RTOL = 0.1
 

@@ -78,12 +78,14 @@ def test_plot_writes_png(trace_file, tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.mark.parametrize("content", [b"", b"not hdf5 at all", None])
+@pytest.mark.parametrize("content", [b"", b"not hdf5 at all", "something_else", "branches"])
 def test_plot_rejects_bad_files(tmp_path, capsys, content):
     path = tmp_path / "bad.h5"
-    if content is None:
+    if isinstance(content, str):
+        # (an empty /branches group used to reach the plot: a matplotlib
+        # warning and a numpy error, two lines)
         with h5py.File(path, "w") as f:
-            f.create_group("something_else")
+            f.create_group(content)
     else:
         path.write_bytes(content)
     assert main(["plot", str(path), "-o", str(tmp_path / "x.png")]) == 2
@@ -213,7 +215,7 @@ PHASE = ["phase", "--nodes", "60"]
     (["--alpha-min", "100", "--alpha-max", "90"], "--alpha-min"),
     (["--alpha-max", "200"], "--alpha-max"),
     (["--jobs", "0"], "--jobs"),
-    (["--chi-max", "5"], "chi_max"),
+    (["--chi-max", "5"], "--chi-max = 5 is out of range"),
     (["--l1", "1.5"], "--l1"),
     (["--gravity", "nan"], "--gravity"),
     (["--nodes", "two"], "--nodes"),
