@@ -23,8 +23,8 @@ from continuation.palc import _fix, correct
 
 from .model import observables, rod_mesh, rod_system
 from .parameters import CHI, KINK0
-from .solve import (DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, check_mesh, check_nodes,
-                    check_rtol, check_scheme, relative, unresolved)
+from .solve import (DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, check_int, check_mesh,
+                    check_nodes, check_rtol, check_scheme, relative, unresolved)
 from .trace import (_rtol_solution, _trace_from_rest, default_options, fold_tol_for, label_of,
                     run_to_rtol, trace)
 
@@ -308,8 +308,7 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     check_nodes(nodes)
     check_scheme(scheme)
     check_mesh(mesh, params)
-    if isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs < 1:
-        raise ValueError(f"jobs = {jobs!r} is out of range: allowed an integer >= 1")
+    check_int("jobs", jobs, 1)
     run = (params, alpha_min, alpha_max, chi_max, sweeps, jobs, seed_alpha, chi_floor, progress)
     if rtol is not None:
         check_rtol(rtol)

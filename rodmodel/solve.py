@@ -160,11 +160,19 @@ def scaled_for(mesh, rel, rtol, scheme):
 MAX_NODES = 10**7
 
 
+def check_int(name, value, low, high=None):
+    """ValueError unless value is an integer >= low (and <= high)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low or \
+            (high is not None and value > high):
+        allowed = (f"{low} <= {name} <= {high:.0g}" if high is not None
+                   else f"{name} >= {low}")
+        raise ValueError(f"{name} = {value!r} is out of range: allowed an integer {allowed}")
+
+
 def check_nodes(nodes):
     """ValueError unless nodes is None or an integer in [8, MAX_NODES]."""
-    if nodes is not None and (isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer))
-                              or not 8 <= nodes <= MAX_NODES):
-        raise ValueError(f"nodes = {nodes!r} is out of range: allowed an integer 8 <= nodes <= 1e7")
+    if nodes is not None:
+        check_int("nodes", nodes, 8, MAX_NODES)
 
 
 def check_scheme(scheme):

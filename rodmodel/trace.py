@@ -26,9 +26,9 @@ from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
 from .solve import (CHI_START, DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, ConvergenceError,
-                    check_mesh, check_nodes, check_rtol, check_scheme, halved_mesh_estimate,
-                    relative, same_state, scaled_for, scheme_for, solve, solve_at,
-                    solve_to_rtol, unresolved)
+                    check_int, check_mesh, check_nodes, check_rtol, check_scheme,
+                    halved_mesh_estimate, relative, same_state, scaled_for, scheme_for, solve,
+                    solve_at, solve_to_rtol, unresolved)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -268,10 +268,7 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
     check_nodes(nodes)
     check_scheme(scheme)
     check_mesh(mesh, params)
-    if isinstance(profile_stride, bool) or not isinstance(profile_stride, (int, np.integer)) \
-            or profile_stride < 0:
-        raise ValueError(f"profile_stride = {profile_stride!r} is out of range: allowed an "
-                         "integer >= 0")
+    check_int("profile_stride", profile_stride, 0)
     opts = options or default_options()
     if rtol is not None:
         check_rtol(rtol)
