@@ -25,8 +25,8 @@ from continuation import ContinuationOptions, ContinuationProblem, continuation
 from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
-from .solve import (CHI_START, DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, ConvergenceError,
-                    check_int, check_mesh, check_nodes, check_rtol, check_scheme,
+from .solve import (CHI_START, DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, FLOORS, TARGETED,
+                    ConvergenceError, check_int, check_mesh, check_nodes, check_rtol, check_scheme,
                     halved_mesh_estimate, relative, same_state, scaled_for, scheme_for, solve,
                     solve_at, solve_to_rtol, unresolved)
 
@@ -78,9 +78,9 @@ class RodBranch:
         Points (chi in `value`), observables, folds, stop reason.
     end_error_estimate : dict, optional
         With `rtol`, `error_estimate` or the default mesh (see `trace`):
-        estimated absolute errors of z_end and twist_held at the branch's
-        stable end at chi_max (from the halved mesh), and `end_values`
-        their values there.
+        estimated absolute errors of z_end, twist_held, x_end and y_end
+        (`solve.TARGETED`) at the branch's stable end at chi_max (from the
+        halved mesh), and `end_values` their values there.
     """
     name: str
     label: str
@@ -234,8 +234,9 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
         Locate every fold again on the mesh with every interval halved and
         set its `error_estimate` (absolute errors of chi and z_end, see
         `rodmodel.accuracy`); a fold not found there gets a note instead.
-        z_end and twist_held at every branch's stable end at chi_max are
-        estimated there too (`end_error_estimate`).
+        z_end, twist_held and the end's (x, y) at every branch's stable end
+        at chi_max are estimated there too (`end_error_estimate`; x and y
+        relative to the rod's length).
         Where the connected branch folds, it is also traced on that mesh,
         and a note says so if it folds another number of times or ends on
         another state there (the estimates cannot see that; `_check_path`).
@@ -244,8 +245,9 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
         mesh is the one `solve(..., rtol=rtol)` picks at chi_max on the
         connected branch, where the boundary layer at the kink is
         narrowest.  The trace on it is then checked: every fold is
-        estimated as with `error_estimate`, and so are z_end and twist_held
-        at every branch's stable end at chi_max (`end_error_estimate`).  If
+        estimated as with `error_estimate`, and so are z_end, twist_held and
+        the end's (x, y) at every branch's stable end at chi_max
+        (`end_error_estimate`).  If
         a relative estimate is above rtol, the mesh is refined by the
         factor that the scheme's order predicts and the trace run once
         more; an estimate still above rtol is reported in `notes`.  Folds
@@ -461,10 +463,10 @@ def _estimate_ends(out):
                              f"mesh: {r.message}")
             continue
         coarse, fin = _observables(p, out.mesh, Y), _observables(p, fine, r.y)
-        keys = ("z_end", "twist_held")
-        rb.end_error_estimate = halved_mesh_estimate({k: coarse[k] for k in keys},
-                                                     {k: fin[k] for k in keys}, out.scheme)[0]
-        rb.end_values = {k: coarse[k] for k in keys}
+        rb.end_error_estimate = halved_mesh_estimate({k: coarse[k] for k in TARGETED},
+                                                     {k: fin[k] for k in TARGETED},
+                                                     out.scheme)[0]
+        rb.end_values = {k: coarse[k] for k in TARGETED}
 
 
 def _worst_relative(out, floor=0.0):
@@ -472,9 +474,9 @@ def _worst_relative(out, floor=0.0):
     (relative to max(|value|, floor))."""
     worst, where = 0.0, "none estimated"
 
-    def see(err, value, what):
+    def see(err, value, what, key=None):
         nonlocal worst, where
-        rel = relative(err, value, floor)
+        rel = relative(err, value, max(floor, FLOORS.get(key, 0.0)))
         if rel > worst:
             worst, where = rel, what
     for rb in out.branches:
@@ -485,7 +487,7 @@ def _worst_relative(out, floor=0.0):
                     f"z_end at the fold on {rb.name}")
         if rb.end_error_estimate:
             for k, e in rb.end_error_estimate.items():
-                see(e, rb.end_values[k], f"{k} at the end of {rb.name}")
+                see(e, rb.end_values[k], f"{k} at the end of {rb.name}", k)
     return worst, where
 
 

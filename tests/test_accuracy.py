@@ -114,7 +114,7 @@ def test_default_trace_checks_its_ends_and_the_estimates_hold(reference):
     given = trace(ROD, 1e4, nodes=40)
     assert given.branches[0].end_error_estimate is None and fold_of(given).error_estimate is None
     asked = trace(ROD, 100.0, nodes=40, error_estimate=True).branches[0]
-    assert set(asked.end_error_estimate) == {"z_end", "twist_held"}
+    assert set(asked.end_error_estimate) == {"z_end", "twist_held", "x_end", "y_end"}
 
 
 def test_default_trace_says_when_a_fold_cannot_be_estimated(monkeypatch):
@@ -196,6 +196,9 @@ def test_the_end_position_is_held_to_the_target_at_small_gamma():
         true = abs(getattr(sol, k) - getattr(fine, k))
         assert true < 1e-8, (k, true)
         assert 0.5 < sol.error_estimate[k] / true < 2.0, (k, sol.error_estimate[k], true)
+    # a trace's default check of its ends, the same way
+    (note,) = [n for n in trace(rod, 1e3).notes if UNRESOLVED in n]
+    assert "4.8e-06 (x_end at the end of connected)" in note
 
 
 def test_default_phase_checks_its_seed_fold_and_range(reference_fold, monkeypatch):
