@@ -11,13 +11,20 @@ import h5py
 import numpy as np
 
 
+def temporary_path(path, pid=None):
+    """Where `atomic_h5` writes before the rename: beside `path`, hidden,
+    with the writing process's id (`pid`, default this one's)."""
+    path = os.fspath(path)
+    d = os.path.dirname(os.path.abspath(path))
+    return os.path.join(d, f".{os.path.basename(path)}.tmp{os.getpid() if pid is None else pid}")
+
+
 @contextlib.contextmanager
 def atomic_h5(path):
     """``with atomic_h5(path) as f:`` an h5py.File that appears at `path` only
     when the block finishes."""
     path = os.fspath(path)
-    d = os.path.dirname(os.path.abspath(path))
-    tmp = os.path.join(d, f".{os.path.basename(path)}.tmp{os.getpid()}")
+    tmp = temporary_path(path)
     try:
         with h5py.File(tmp, "w") as f:
             yield f

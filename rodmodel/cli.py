@@ -174,11 +174,15 @@ def _check_output(path, flag):
         raise ValueError(f"{flag} {path!r}: directory {d!r} does not exist")
     if not os.access(d, os.W_OK):
         raise ValueError(f"{flag} {path!r}: directory {d!r} is not writable")
-    # the file is written under a temporary name beside it (atomic_h5), a
-    # few characters longer
-    longest = os.pathconf(d, "PC_NAME_MAX") - len(".tmp") - 9
-    if len(os.fsencode(os.path.basename(path))) > longest:
-        raise ValueError(f"{flag} {path!r}: file name too long (at most {longest} bytes here)")
+    # the file is first written under a longer name beside it (a child of
+    # twirl paper writes with its own pid: the longest a pid can be here)
+    from continuation.storage import temporary_path
+    most = os.pathconf(d, "PC_NAME_MAX")
+    pid_max = 4194304  # (Linux's limit, /proc/sys/kernel/pid_max)
+    extra = len(os.path.basename(temporary_path(path, pid_max))) - len(os.path.basename(path))
+    if len(os.fsencode(os.path.basename(path))) + extra > most:
+        raise ValueError(f"{flag} {path!r}: file name too long (at most {most - extra} bytes "
+                         "here)")
 
 
 def _progress(args):
