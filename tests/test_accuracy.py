@@ -8,7 +8,7 @@ from conftest import finer_gauss3
 from rodmodel import RodParameters, solve
 from rodmodel.model import observables, rod_mesh
 from rodmodel.phase import phase
-from rodmodel.solve import DEFAULT_CHECK_RTOL, ConvergenceError
+from rodmodel.solve import DEFAULT_CHECK_RTOL, FLOORS, ConvergenceError
 from rodmodel.trace import _stable_end, trace
 
 ROD = RodParameters(chi=1.0, alpha=math.pi / 2, l1=2 / 3, G=0.0)
@@ -58,7 +58,8 @@ def test_fold_estimate_written_and_richardson_improves(reference_fold, tmp_path)
 
 def _assert_within_rtol(res, reference, rtol):
     """Every fold and every branch's stable end at chi_max of `res` within
-    rtol (relative) of the reference trace; the end estimates predict the
+    rtol (relative, as rtol measures it: the end's x and y relative to the
+    rod's length) of the reference trace; the end estimates predict the
     true errors."""
     assert [rb.name for rb in res.branches] == [rb.name for rb in reference.branches]
     at = ROD.replace(chi=res.chi_max)
@@ -66,7 +67,7 @@ def _assert_within_rtol(res, reference, rtol):
         ref = observables(at, reference.mesh, _stable_end(rr, res.chi_max))
         for k, est in rb.end_error_estimate.items():
             true = abs(rb.end_values[k] - ref[k])
-            assert true < rtol * abs(ref[k]), (rb.name, k, true)
+            assert true < rtol * max(abs(ref[k]), FLOORS.get(k, 0.0)), (rb.name, k, true)
             assert 0.8 < est / true < 1.25, (rb.name, k, est, true)
         assert len(rb.branch.folds) == len(rr.branch.folds)
         for f, fr in zip(rb.branch.folds, rr.branch.folds):
@@ -262,7 +263,8 @@ def test_trace_rtol_below_the_default_fold_tolerance():
     for rb, rr in zip(res.branches, ref.branches):
         ends = observables(paper.replace(chi=1e4), ref.mesh, _stable_end(rr, 1e4))
         for k in rb.end_error_estimate:
-            assert abs(rb.end_values[k] - ends[k]) < 1e-11 * abs(ends[k]), (rb.name, k)
+            assert abs(rb.end_values[k] - ends[k]) < 1e-11 * max(abs(ends[k]),
+                                                                 FLOORS.get(k, 0.0)), (rb.name, k)
 
 
 def _forced_pilot(monkeypatch, module, runner, mesh):
