@@ -23,7 +23,7 @@ from continuation.palc import _fix, correct
 
 from .model import observables, rod_mesh, rod_system
 from .parameters import CHI, KINK0
-from .solve import (DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, check_int, check_mesh,
+from .solve import (DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, check_int, check_mesh, check_real,
                     check_nodes, check_rtol, check_scheme, relative, unresolved)
 from .trace import (_rtol_solution, _trace_from_rest, default_options, fold_tol_for, label_of,
                     run_to_rtol, trace)
@@ -282,6 +282,9 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     if len(params.kinks) != 1:
         raise ValueError("phase needs a rod with one kink (its fold curves are continued in "
                          "the kink's angle alpha)")
+    alpha_min, alpha_max, seed_alpha, chi_max = (
+        check_real(name, v) for name, v in (("alpha_min", alpha_min), ("alpha_max", alpha_max),
+                                            ("seed_alpha", seed_alpha), ("chi_max", chi_max)))
     if not 0 <= alpha_min < alpha_max <= math.pi:
         raise ValueError("alpha_min, alpha_max out of range: allowed 0 <= alpha_min < "
                          "alpha_max <= pi (radians)")
@@ -294,7 +297,7 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
                          f"chi_max < inf")
     if sweeps is None:
         sweeps = [c for c in DEFAULT_SWEEPS if c <= chi_max]
-    sweeps = [float(c) for c in sweeps]
+    sweeps = [check_real("sweeps", c) for c in sweeps]
     for c in sweeps:
         if not 0 < c <= chi_max:
             raise ValueError(f"sweeps: chi = {c:g} is out of range: allowed 0 < chi <= "

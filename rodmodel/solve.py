@@ -1,5 +1,6 @@
 """One steady state at a requested chi, on a named branch."""
 import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -169,6 +170,14 @@ def check_int(name, value, low, high=None):
         raise ValueError(f"{name} = {value!r} is out of range: allowed an integer {allowed}")
 
 
+def check_real(name, value):
+    """value as a float; ValueError unless it is a real number (numpy's
+    included, bool and strings not)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    return float(value)
+
+
 def check_nodes(nodes):
     """ValueError unless nodes is None or an integer in [8, MAX_NODES]."""
     if nodes is not None:
@@ -183,7 +192,7 @@ def check_scheme(scheme):
 
 def check_rtol(rtol):
     """ValueError unless rtol is a number in [1e-13, 1)."""
-    if isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or not 1e-13 <= rtol < 1:
+    if not 1e-13 <= check_real("rtol", rtol) < 1:
         raise ValueError(f"rtol = {rtol!r} is out of range: allowed 1e-13 <= rtol < 1")
 
 
@@ -281,8 +290,8 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
         raise ValueError(f"branch = {branch!r} is not one of {BRANCHES}")
     check_scheme(scheme)
     check_mesh(mesh, params)
-    if isinstance(chi_start, bool) or not isinstance(chi_start, (int, float)) or \
-            not 0 < chi_start < math.inf:
+    chi_start = check_real("chi_start", chi_start)
+    if not 0 < chi_start < math.inf:
         raise ValueError(f"chi_start = {chi_start!r} is out of range: allowed 0 < chi_start < inf")
     if branch == "second" and len(params.kinks) != 1:
         raise ValueError("branch = 'second' needs a rod with one kink (the second state is "

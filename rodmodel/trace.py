@@ -26,9 +26,9 @@ from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
 from .solve import (CHI_START, DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, FLOORS, TARGETED,
-                    ConvergenceError, check_int, check_mesh, check_nodes, check_rtol, check_scheme,
-                    halved_mesh_estimate, relative, same_state, scaled_for, scheme_for, solve,
-                    solve_at, solve_to_rtol, unresolved)
+                    ConvergenceError, check_int, check_mesh, check_nodes, check_real, check_rtol,
+                    check_scheme, halved_mesh_estimate, relative, same_state, scaled_for,
+                    scheme_for, solve, solve_at, solve_to_rtol, unresolved)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -261,8 +261,8 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
     if len(params.kinks) != 1:
         raise ValueError("trace needs a rod with one kink (the second branch is found by "
                          "continuation in its angle)")
-    chi_min = float(chi_min)
-    chi_max = float(chi_max)
+    chi_min = check_real("chi_min", chi_min)
+    chi_max = check_real("chi_max", chi_max)
     if not (math.isfinite(chi_min) and chi_min > 0):
         raise ValueError(f"chi_min = {chi_min} is out of range: allowed chi_min > 0")
     if not (math.isfinite(chi_max) and chi_max > chi_min):

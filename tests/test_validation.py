@@ -181,10 +181,24 @@ def test_cli_a_stdout_that_cannot_be_written_is_one_line():
     (dict(mesh=[0.0, 0.5, 1.0]), "relax.Mesh"),
     (dict(mesh="two-kink"), "relax.Mesh"),
     (dict(chi_start=0.0), "chi_start"), (dict(chi_start=-1.0), "chi_start"),
-    (dict(chi_start=math.nan), "chi_start")])
+    (dict(chi_start=math.nan), "chi_start"), (dict(chi_start="1"), "chi_start"),
+    (dict(chi_start=np.bool_(True)), "chi_start"), (dict(rtol="1e-8"), "rtol"),
+    (dict(rtol=True), "rtol")])
 def test_solve_checks_mesh_and_chi_start(kwargs, name):
     with pytest.raises(ValueError, match=name):
         solve(RodParameters(chi=10.0), **kwargs)
+
+
+def test_numpy_numbers_are_numbers():
+    # chi_start = np.int64(1) used to be refused as out of range
+    from rodmodel.trace import trace
+    rod = RodParameters(chi=100.0)
+    z = solve(rod, chi_start=1.0).z_end
+    assert solve(rod, chi_start=np.int64(1)).z_end == z
+    assert solve(rod, chi_start=np.float32(1.0)).z_end == z
+    assert solve(rod, rtol=np.float32(1e-6)).scheme == "gauss2"
+    traced = trace(RodParameters(chi=0.0), chi_max=np.int64(100), nodes=np.int64(40))
+    assert traced.branches[0].branch.value[-1] == pytest.approx(100.0, rel=1e-12)
 
 
 def test_a_mesh_of_other_kinks_is_refused_by_solve_trace_and_phase():
@@ -267,20 +281,24 @@ def test_solve_says_that_the_second_state_needs_one_kink():
 @pytest.mark.parametrize("kwargs,name", [
     (dict(nodes=bad), "nodes") for bad in (7, 0, -5, 40.5, "100", True, 10**8)] + [
     (dict(scheme="gauss9"), "scheme"), (dict(profile_stride=-1), "profile_stride"),
-    (dict(profile_stride=2.5), "profile_stride")])
+    (dict(profile_stride=2.5), "profile_stride"), (dict(chi_max="1e4"), "chi_max"),
+    (dict(chi_max=True), "chi_max"), (dict(chi_min=None), "chi_min")])
 def test_trace_checks_its_arguments_as_solve_does(kwargs, name):
     # trace used to run nodes = -5 or 40.5 silently on another mesh, and
     # nodes = 1e9 to a MemoryError
     from rodmodel.trace import trace
+    kwargs = dict(dict(chi_max=1e4), **kwargs)
     with pytest.raises(ValueError, match=name):
-        trace(RodParameters(chi=0.0), 1e4, **kwargs)
+        trace(RodParameters(chi=0.0), **kwargs)
 
 
 @pytest.mark.parametrize("kwargs,name", [
     (dict(nodes=3), "nodes"), (dict(nodes=10**8), "nodes"), (dict(scheme="rk4"), "scheme"),
     (dict(jobs=0), "jobs"), (dict(jobs=1.5), "jobs"),
     (dict(sweeps=(500.0, 500.0)), "given twice"),
-    (dict(sweeps=(500.0, 500.0000000001)), "given twice")])
+    (dict(sweeps=(500.0, 500.0000000001)), "given twice"), (dict(sweeps=("500",)), "sweeps"),
+    (dict(alpha_min=None), "alpha_min"), (dict(seed_alpha="1.5"), "seed_alpha"),
+    (dict(chi_max=np.bool_(True)), "chi_max")])
 def test_phase_checks_its_arguments_before_any_work(kwargs, name):
     # two sweeps that print alike to 6 digits (the names of their HDF5
     # groups) used to run the whole diagram and then fail in h5py
