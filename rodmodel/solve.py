@@ -131,9 +131,21 @@ def target_relative(err, sol):
     return max(relative(err[k], getattr(sol, k), FLOORS.get(k, 0.0)) for k in TARGETED)
 
 
+# an estimated error this small (absolute) is round-off, not discretization:
+# the estimates are differences of values on two meshes, each converged by
+# Newton in a norm that scales every unknown by max(1, |y|), so on O(1)
+# states they carry a few 1e-16 of noise.  A value zero by symmetry (z_end
+# of a rod folded flat on the axis, alpha 180 deg, l1 1/2) has no relative
+# error to estimate: relative to itself, that noise sent rtol = 1e-6 to
+# 3.5e5 nodes and a "not met" warning
+ROUNDOFF = 1e-14
+
+
 def relative(err, value, floor=0.0):
-    """err relative to |value|, or to `floor` where |value| is smaller (a
-    zero value and no floor make any error infinite but 0)."""
+    """err relative to |value|, or to `floor` where |value| is smaller; 0
+    for an err at round-off (ROUNDOFF)."""
+    if err <= ROUNDOFF:
+        return 0.0
     return err / max(abs(value), floor, 1e-300)
 
 

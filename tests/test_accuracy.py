@@ -140,6 +140,22 @@ def test_default_check_is_no_alarm_for_an_observable_zero_by_symmetry():
     assert not [n for n in res.notes if UNRESOLVED in n], res.notes
 
 
+def test_rtol_is_met_at_once_where_the_observables_are_zero_by_symmetry(recwarn):
+    # folded flat on the axis (180 deg, l1 1/2) the rod is the rest state at
+    # every chi, z_end = 0: relative to itself, its round-off estimate sent
+    # rtol = 1e-6 to 3.5e5 nodes (19 s) and warned that rtol was not met,
+    # and trace(rtol=1e-6) did not finish in 120 s
+    flat = RodParameters(chi=500.0, alpha=math.pi, l1=0.5)
+    for rtol in (1e-6, 1e-8):
+        sol = solve(flat, rtol=rtol)
+        assert sol.nodes < 100
+        assert abs(sol.z_end) < 1e-15 and abs(sol.twist_held) < 1e-15
+    res = trace(flat.replace(chi=0.0), 500.0, rtol=1e-6)
+    assert res.mesh.nodes < 100
+    assert abs(res.branches[0].end_values["z_end"]) < 1e-15
+    assert not [w for w in recwarn if "not met" in str(w.message)]
+
+
 @pytest.fixture(scope="module")
 def kappa_r_1000():
     # gauss3 on 160 nodes: twist_held within 3e-8 of 320 nodes
