@@ -20,14 +20,18 @@ def temporary_path(path, pid=None):
 
 
 @contextlib.contextmanager
-def atomic_h5(path):
+def atomic_h5(path, before_replace=None):
     """``with atomic_h5(path) as f:`` an h5py.File that appears at `path` only
-    when the block finishes."""
+    when the block finishes.  `before_replace()` is called once the file is
+    complete, just before the rename: what it raises leaves `path` as it
+    was (an interrupt that arrived while the file was written)."""
     path = os.fspath(path)
     tmp = temporary_path(path)
     try:
         with h5py.File(tmp, "w") as f:
             yield f
+        if before_replace is not None:
+            before_replace()
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

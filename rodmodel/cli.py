@@ -220,7 +220,8 @@ def run_trace(params, args, out, plot=None, quiet=False):
     finally:
         if bar is not None:
             bar.close()
-    write_trace(out, result)
+    # (a signal while the file is written: the old file stays, exit 130)
+    write_trace(out, result, before_replace=_Signals.check)
     if result.rtol is not None:
         print(f"rtol = {result.rtol:g}: scheme {result.scheme}, {result.mesh.nodes} nodes")
     for rb in result.branches:
@@ -326,7 +327,7 @@ def run_phase(params, args, out, plot=None):
                    error_estimate=getattr(args, "error_estimate", False),
                    rtol=getattr(args, "rtol", None))
     _Signals.check()
-    write_phase(out, result)
+    write_phase(out, result, before_replace=_Signals.check)
     if result.rtol is not None:
         print(f"rtol = {result.rtol:g}: scheme {result.scheme}, {result.mesh.nodes} nodes")
     for c in result.fold_curves:

@@ -21,9 +21,10 @@ def root_attributes(params, nodes, options, chi_min=None, chi_max=None):
     return a
 
 
-def write_trace(path, result):
-    """Write a `TraceResult` atomically to `path`."""
-    with atomic_h5(path) as f:
+def write_trace(path, result, before_replace=None):
+    """Write a `TraceResult` atomically to `path` (`before_replace` as for
+    `continuation.storage.atomic_h5`)."""
+    with atomic_h5(path, before_replace) as f:
         f.attrs.update(root_attributes(result.params, result.mesh.nodes, result.options,
                                        result.chi_min, result.chi_max))
         f.attrs["notes"] = "; ".join(result.notes)
@@ -79,9 +80,10 @@ def read_trace(path):
 __all__ = ["write_trace", "read_trace", "TraceFileError", "OBSERVABLES"]
 
 
-def write_phase(path, result):
-    """Write a `PhaseResult` atomically to `path` (layout in the README)."""
-    with atomic_h5(path) as f:
+def write_phase(path, result, before_replace=None):
+    """Write a `PhaseResult` atomically to `path` (layout in the README;
+    `before_replace` as for `continuation.storage.atomic_h5`)."""
+    with atomic_h5(path, before_replace) as f:
         f.attrs.update(root_attributes(result.params, result.mesh.nodes, result.options))
         f.attrs.update(kind="twirl phase", notes="; ".join(result.notes),
                        alpha_min_deg=math.degrees(result.alpha_min),

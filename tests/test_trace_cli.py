@@ -440,3 +440,28 @@ def test_a_figure_of_an_unresolved_rod_says_so():
         _layout(fig, {"notes": notes})
         assert len([t for t in fig.texts if "does not resolve the rod" in t.get_text()]) == lines
         plt.close(fig)
+
+
+@pytest.mark.parametrize("command", [
+    ["trace", "--chi-max", "100", "--nodes", "40", "--quiet"],
+    ["phase", "--chi-max", "3000", "--nodes", "24", "--sweeps", "1500"]])
+def test_a_signal_while_the_file_is_written_keeps_the_old_file(tmp_path, monkeypatch, capsys,
+                                                               command):
+    # the signal handler only raises a flag, and nobody looked at it once the
+    # work was done: a SIGTERM during the last 0.3 s of a trace (writing the
+    # file) replaced the old file and exited 0.  Here the flag is raised from
+    # inside the writer, as the handler would
+    import rodmodel.io as io
+    from rodmodel._processes import _Signals
+    out = tmp_path / "f.h5"
+    out.write_bytes(b"previous result")
+    attributes = io.root_attributes
+
+    def signalled(*a, **k):
+        _Signals.handler(signal.SIGTERM, None)
+        return attributes(*a, **k)
+    monkeypatch.setattr(io, "root_attributes", signalled)
+    assert main(command + ["-o", str(out)]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert out.read_bytes() == b"previous result"
+    assert os.listdir(tmp_path) == ["f.h5"]
