@@ -174,3 +174,21 @@ def test_the_turn_by_gamma_is_l1_times_the_change_of_twist(paper_rod):
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(np.abs(orders - 2) < 0.2), (errs, orders)
     assert abs(turn(40, "gauss3", 0.5)) < 2e-9
+
+
+def test_the_turn_by_gamma_holds_with_rotational_drag(paper_rod):
+    """With rotational drag M.d3 varies along the held leg, and d1 at the
+    kink turns by (1/Gamma - 1) times its integral there, l1 moment_held
+    (the leg's mean): the same law, to the scheme's order (kappa_r 1e-2,
+    Gamma 0.5: 8.4e-7 and 1.5e-8 on gauss3/40 and /80)."""
+    rod = paper_rod.replace(kappa_r=1e-2)
+
+    def turn(nodes):
+        a = solve(rod, nodes=nodes, scheme="gauss3")
+        b = solve(rod.replace(Gamma=0.5), nodes=nodes, scheme="gauss3")
+        want = rod.l1 * a.moment_held * (1 / 0.5 - 1)
+        got = math.atan2(b.y_end, b.x_end) - math.atan2(a.y_end, a.x_end)
+        return abs((got - want + math.pi) % (2 * math.pi) - math.pi)
+    coarse, fine = turn(40), turn(80)
+    assert abs(math.log2(coarse / fine) - 6) < 0.3, (coarse, fine)
+    assert fine < 1e-7
