@@ -1,0 +1,79 @@
+"""Linear stability of a steady state, from the rod's own dynamics.
+
+A trace labels its points stable or unstable by counting folds from the
+rest state (`continuation.Branch`): a saddle-node moves one eigenvalue
+through zero, but two folds may as well leave two unstable eigenvalues as
+none.  This module decides without counting.  Away from steady state the
+drag acts on the rod's velocity in the lab frame, z x r + dr/dt (r in the
+frame turning with the motor), so MODEL.md's force balance becomes
+
+    F' = chi [rho d3 (d3.u) + u - d3 (d3.u)] - G zhat,   u = zhat x r + dr/dt,
+
+and every other equation stays as it is (no inertia; with kappa_r = 0 the
+twist has no drag, so it follows the shape at once).  On the box scheme
+that adds -h chi Xi(d3_mid) (dr/dt_j + dr/dt_{j+1}) / 2 to the force rows
+of interval j, a matrix C, and a perturbation e^(lambda t) v of a steady
+state Y solves (J + lambda C) v = 0 with J the Jacobian of the steady
+equations.  C is singular (only r has a rate), so the finite lambda are
+found as nu = -1/lambda, the eigenvalues of J^-1 C (zero for the
+constraint directions); lambda < 0 in real part for all of them is
+stability.  Dense linear algebra: meant for checks on meshes of up to a
+few hundred nodes, not for every point of a trace.
+"""
+import numpy as np
+
+from .model import rod_system
+
+# |nu| below this, relative to the largest, is a constraint direction (nu = 0
+# to round-off) or a mode so stiff that its sign is round-off too
+NU_FLOOR = 1e-11
+
+
+def rate_matrix(params, mesh, Y):
+    """C: the derivative of the box residual with respect to dr/dt at the
+    nodes (dense, in the staircase's row and column order)."""
+    n, M = Y.shape[1], mesh.nodes
+    system = rod_system(params, mesh, "box")
+    nl = system.n_left
+    _, h = system._nodes(params.as_array())
+    C = np.zeros((n * M, n * M))
+    for j in range(M - 1):
+        if h[j] == 0.0:  # a doubled node: no drag across it
+            continue
+        t = 0.5 * (Y[j, 3:6] + Y[j + 1, 3:6])
+        Xi = np.eye(3) + (params.rho - 1.0) * np.outer(t, t)
+        rows = slice(nl + n * j + 9, nl + n * j + 12)
+        for node in (j, j + 1):
+            C[rows, n * node:n * node + 3] = -0.5 * h[j] * params.chi * Xi
+    return C
+
+
+def growth_rates(params, mesh, Y):
+    """The finite lambda of the steady state Y (on `mesh`, of any scheme)
+    at `params`, largest real part first.
+
+    J and C are those of the box scheme at Y: a second-order approximation
+    of the rod's linearization (the clamped straight rod's slowest rate,
+    -beta_1^4 / chi with beta_1 = 1.8751, comes out 4e-4 high on 40 nodes,
+    1e-4 on 80).  So a lambda closer to 0 than that, within about h^2 of a
+    fold, may have either sign."""
+    if params.kappa_r != 0.0:
+        raise ValueError(f"kappa_r = {params.kappa_r!r} is out of range: the stability check "
+                         f"allows kappa_r = 0 only (the twist's own drag is not modelled here)")
+    if params.chi <= 0.0:
+        raise ValueError(f"chi = {params.chi!r} is out of range: allowed chi > 0 (at chi = 0 "
+                         f"there is no drag and no dynamics)")
+    Y = np.asarray(Y, dtype=float)
+    p = params.as_array()
+    from relax.staircase import staircase_to_sparse
+    _, Lb, S, T, Rb = rod_system(params, mesh, "box").linearize(Y, p)
+    J = staircase_to_sparse(Lb, S, T, Rb).toarray()
+    nu = np.linalg.eigvals(np.linalg.solve(J, rate_matrix(params, mesh, Y)))
+    nu = nu[np.abs(nu) > NU_FLOOR * np.abs(nu).max()]
+    lam = -1.0 / nu
+    return lam[np.argsort(-lam.real)]
+
+
+def unstable_modes(params, mesh, Y):
+    """How many lambda have a positive real part (0: linearly stable)."""
+    return int(np.sum(growth_rates(params, mesh, Y).real > 0.0))

@@ -1,0 +1,89 @@
+"""Linear stability from the rod's dynamics (rodmodel/stability.py)."""
+import math
+
+import numpy as np
+import pytest
+
+from rodmodel import RodParameters, solve
+from rodmodel.model import rest_state, rod_mesh
+from rodmodel.stability import growth_rates, unstable_modes
+from rodmodel.trace import trace
+
+# clamped-free beam: beta_k are the roots of cos(b) cosh(b) = -1
+BETA = (1.875104068711961, 4.694091132974175)
+
+
+@pytest.mark.parametrize("chi", [1.0, 10.0])
+def test_the_straight_rod_relaxes_as_the_cantilever(chi):
+    """Straight along z (alpha = 0) the rod is steady at every chi, and a
+    transverse w = x + i y obeys w_t = -w''''/chi - i w (the drag on the
+    turning frame): lambda = -beta_k^4 / chi -+ i, to second order on the
+    box scheme's Jacobian."""
+    rod = RodParameters(chi=chi, alpha=0.0)
+    errs = []
+    for nodes in (40, 80):
+        mesh = rod_mesh(rod, nodes)
+        lam = growth_rates(rod, mesh, rest_state(rod, mesh))
+        assert np.allclose(np.abs(lam[:4].imag), 1.0, atol=1e-9)
+        assert np.allclose(lam[:4:2].real, lam[1:4:2].real, rtol=1e-9)  # conjugate pairs
+        errs.append([abs(lam[2 * k].real + b ** 4 / chi) / (b ** 4 / chi)
+                     for k, b in enumerate(BETA)])
+    errs = np.array(errs)
+    assert np.all(errs[1] < 2e-3), errs
+    assert np.all(np.abs(np.log2(errs[0] / errs[1]) - 2.0) < 0.1), errs
+
+
+def test_the_paper_rod_connected_state_is_stable(paper_rod):
+    for chi in (100.0, 3000.0):
+        s = solve(paper_rod.replace(chi=chi), nodes=60)
+        lam = growth_rates(s.params, s.mesh, s.state)
+        assert lam[0].real < 0, lam[:3]
+
+
+@pytest.fixture(scope="module")
+def paper_trace():
+    rod = RodParameters(chi=0.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
+    return rod, trace(rod, 1e4, profile_stride=1)
+
+
+def test_the_fold_moves_one_growth_rate_through_zero(paper_trace):
+    """Across the second branch's fold the count of unstable modes changes
+    by one: on the side the fold count calls unstable, one real positive
+    rate; on the other, two, a complex pair (a whirl of the twisted held
+    leg, which no fold count sees: see the README, "Stability")."""
+    rod, res = paper_trace
+    second = res.branches[1]
+    b, stable = second.branch, second.stable()
+    seen = {True: [], False: []}
+    for i, Y in zip(b.state_index, b.states):
+        if 1950.0 < b.value[i] < 2600.0:  # clear of the fold
+            lam = growth_rates(rod.replace(chi=b.value[i]), res.mesh, Y)
+            grow = lam[lam.real > 0]
+            seen[bool(stable[i])].append(grow)
+    assert seen[True] and seen[False]
+    for grow in seen[False]:
+        assert len(grow) == 1 and abs(grow[0].imag) < 1e-9
+    for grow in seen[True]:
+        assert len(grow) == 2 and abs(grow[0].imag) > 0.1
+        assert grow[0] == pytest.approx(grow[1].conjugate(), rel=1e-9)
+
+
+def test_the_folded_state_whirls_between_the_fold_and_chi_8000(paper_rod):
+    """The complex pair of the folded state: growth 0.115 +- 0.519i at chi
+    = 3000 on 60 nodes (0.1163 on gauss3/60 states, 0.1148 on box/60), and
+    it turns stable again below chi = 1e4."""
+    lam = {}
+    for chi in (3000.0, 1e4):
+        s = solve(paper_rod.replace(chi=chi), nodes=60, branch="second")
+        lam[chi] = growth_rates(s.params, s.mesh, s.state)
+    assert lam[3000.0][0].real == pytest.approx(0.116, abs=0.005)
+    assert abs(lam[3000.0][0].imag) == pytest.approx(0.519, abs=0.01)
+    assert unstable_modes(paper_rod.replace(chi=1e4), s.mesh, s.state) == 0
+
+
+@pytest.mark.parametrize("kwargs,name", [(dict(kappa_r=0.01), "kappa_r"), (dict(chi=0.0), "chi")])
+def test_stability_says_what_it_cannot_do(kwargs, name):
+    rod = RodParameters(**dict(dict(chi=10.0), **kwargs))
+    mesh = rod_mesh(rod, 20)
+    with pytest.raises(ValueError, match=name):
+        growth_rates(rod, mesh, rest_state(rod, mesh))
