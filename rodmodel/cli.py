@@ -12,6 +12,8 @@ import numpy as np
 from relax import SCHEMES
 
 from ._processes import _Side, _Signals
+
+STABILITY_SHOWN = 4  # growth rates printed by solve --stability, largest real part first
 from .model import OBSERVABLES
 
 
@@ -115,6 +117,9 @@ def _cmd_solve(args):
     from .solve import BranchNotFound, ConvergenceError, solve
     params = _parameters(args)
     _check_rtol_flag(args)
+    if args.stability:
+        from .stability import check_stability_parameters
+        check_stability_parameters(params, "--kappa-r", "--chi")
     import warnings
     # the library's warnings (a target missed, a mesh that does not resolve
     # the rod) go to stderr as always, and into the JSON record, whose
@@ -143,6 +148,12 @@ def _cmd_solve(args):
         record["error_estimate"] = sol.error_estimate
     if sol.richardson is not None:
         record["richardson"] = sol.richardson
+    if args.stability:
+        from .stability import growth_rates_of
+        lam, on = growth_rates_of(sol)
+        record["stability"] = dict(unstable_modes=int(np.sum(lam.real > 0)), nodes=on,
+                                   growth_rates=[[float(x.real), float(x.imag)]
+                                                 for x in lam[:STABILITY_SHOWN]])
     record["warnings"] = [" ".join(str(w.message).split()) for w in caught]
     if args.json:
         print(json.dumps(record))
@@ -160,6 +171,11 @@ def _cmd_solve(args):
         if sol.error_estimate is not None:
             print("  estimated errors: " + ", ".join(f"{k} {v:.1e}" for k, v in
                                                      sol.error_estimate.items()))
+        if args.stability:
+            st = record["stability"]
+            print(f"  {'unstable_modes':<18s} {st['unstable_modes']} (on {st['nodes']} nodes)")
+            print("  growth rates: " + ", ".join(f"{re:.4g}{im:+.4g}i"
+                                                 for re, im in st["growth_rates"]))
     return 0
 
 
@@ -554,6 +570,9 @@ def build_parser():
                    "--nodes)")
     p.add_argument("--error-estimate", action="store_true",
                    help="estimate the error of every observable from the halved mesh")
+    p.add_argument("--stability", action="store_true",
+                   help="growth rates of the state from the rod's dynamics (kappa_r = 0; "
+                   "on at most 200 nodes, see the README, \"Stability\")")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_solve)
 

@@ -48,6 +48,35 @@ def rate_matrix(params, mesh, Y):
     return C
 
 
+# the rates are dense linear algebra on 15 unknowns per node: a state on
+# a finer mesh is interpolated onto this many first (`growth_rates_of`)
+STABILITY_NODES = 200
+
+
+def check_stability_parameters(params, kappa_r_name="kappa_r", chi_name="chi"):
+    """ValueError unless the dynamics of `growth_rates` cover the rod."""
+    if params.kappa_r != 0.0:
+        raise ValueError(f"{kappa_r_name} = {params.kappa_r!r} is out of range for the "
+                         f"stability check: allowed kappa_r = 0 only (the twist's own drag "
+                         f"is not modelled there)")
+    if params.chi <= 0.0:
+        raise ValueError(f"{chi_name} = {params.chi!r} is out of range for the stability "
+                         f"check: allowed chi > 0 (at chi = 0 there is no drag and no "
+                         f"dynamics)")
+
+
+def growth_rates_of(sol):
+    """`growth_rates` of a `rodmodel.solve.Solution`, on its mesh, or on
+    STABILITY_NODES by interpolation where it is finer; and that mesh's
+    number of nodes."""
+    mesh, Y = sol.mesh, sol.state
+    if mesh.nodes > STABILITY_NODES:
+        from .model import rod_mesh
+        coarse = rod_mesh(sol.params, STABILITY_NODES)
+        mesh, Y = coarse, mesh.transfer(Y, coarse)
+    return growth_rates(sol.params, mesh, Y), mesh.nodes
+
+
 def growth_rates(params, mesh, Y):
     """The finite lambda of the steady state Y (on `mesh`, of any scheme)
     at `params`, largest real part first.
@@ -57,12 +86,7 @@ def growth_rates(params, mesh, Y):
     -beta_1^4 / chi with beta_1 = 1.8751, comes out 4e-4 high on 40 nodes,
     1e-4 on 80).  So a lambda closer to 0 than that, within about h^2 of a
     fold, may have either sign."""
-    if params.kappa_r != 0.0:
-        raise ValueError(f"kappa_r = {params.kappa_r!r} is out of range: the stability check "
-                         f"allows kappa_r = 0 only (the twist's own drag is not modelled here)")
-    if params.chi <= 0.0:
-        raise ValueError(f"chi = {params.chi!r} is out of range: allowed chi > 0 (at chi = 0 "
-                         f"there is no drag and no dynamics)")
+    check_stability_parameters(params)
     Y = np.asarray(Y, dtype=float)
     p = params.as_array()
     from relax.staircase import staircase_to_sparse

@@ -87,3 +87,27 @@ def test_stability_says_what_it_cannot_do(kwargs, name):
     mesh = rod_mesh(rod, 20)
     with pytest.raises(ValueError, match=name):
         growth_rates(rod, mesh, rest_state(rod, mesh))
+
+
+def test_cli_solve_stability(capsys):
+    import json
+
+    from rodmodel.cli import main
+    assert main(["solve", "--chi", "3000", "--alpha", "87", "--gravity", "6.79", "--branch",
+                 "second", "--stability", "--json"]) == 0
+    st = json.loads(capsys.readouterr().out)["stability"]
+    assert st["unstable_modes"] == 2 and st["nodes"] == 42
+    (re0, im0), (re1, im1) = st["growth_rates"][:2]
+    assert re0 == pytest.approx(0.116, abs=0.005) and re1 == re0 and im1 == -im0
+    # a finer mesh is interpolated onto STABILITY_NODES first
+    assert main(["solve", "--chi", "3000", "--nodes", "400", "--stability"]) == 0
+    assert "unstable_modes     0 (on 202 nodes)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv,flag", [(["--kappa-r", "0.1"], "--kappa-r"),
+                                       (["--chi", "0"], "--chi")])
+def test_cli_stability_refuses_what_it_cannot_do_before_any_work(argv, flag, capsys):
+    from rodmodel.cli import main
+    assert main(["solve", "--chi", "10", "--stability"] + argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and flag in err
