@@ -236,6 +236,9 @@ def run_trace(params, args, out, plot=None, quiet=False):
     finally:
         if bar is not None:
             bar.close()
+    if getattr(args, "stability", False):
+        from .stability import trace_stability
+        trace_stability(result, progress=_Signals.check)
     # (a signal while the file is written: the old file stays, exit 130)
     write_trace(out, result, before_replace=_Signals.check)
     if result.rtol is not None:
@@ -256,6 +259,13 @@ def run_trace(params, args, out, plot=None, quiet=False):
             print(f"  end at chi = {result.chi_max:g}: " + ", ".join(
                 f"{k} = {rb.end_values[k]:.10g} (estimated error {e:.2g})"
                 for k, e in rb.end_error_estimate.items()))
+        if rb.stability is not None:
+            from .stability import runs
+            st = rb.stability
+            print(f"  stability at {len(st['index'])} stored points (on {st['nodes']} nodes), "
+                  "unstable modes: " + ", ".join(
+                      f"{c} for chi {a:.4g} .. {z:.4g}" for c, a, z in
+                      runs(np.asarray(b.value)[st["index"]], st["unstable_modes"])))
     for note in result.notes:
         print(f"note: {note}")
     if plot:
@@ -297,6 +307,9 @@ def _cmd_trace(args):
         raise ValueError(f"--chi-max = {args.chi_max:g} is out of range: allowed "
                          f"--chi-max > --chi-min = {args.chi_min:g}")
     _check_rtol_flag(args)
+    if args.stability:
+        from .stability import check_stability_parameters
+        check_stability_parameters(params.replace(chi=args.chi_max), "--kappa-r", "--chi-max")
     _check_outputs(args)
     from .solve import ConvergenceError
     try:
@@ -594,6 +607,9 @@ def build_parser():
                    help="relative accuracy target for the folds (chi, z_end) and for z_end "
                    "and twist_held at every branch's stable end at chi_max: picks scheme and "
                    "mesh (overrides --nodes), and checks it")
+    p.add_argument("--stability", action="store_true",
+                   help="growth rates at every stored state (--profile-stride) from the "
+                   "rod's dynamics (kappa_r = 0; see the README, \"Stability\")")
     p.set_defaults(func=_cmd_trace)
 
     from .phase import DEFAULT_PHASE_NODES, DEFAULT_PHASE_SCHEME

@@ -42,6 +42,14 @@ def write_trace(path, result, before_replace=None):
                 grp.attrs[f"end_{k}"] = rb.end_values[k]
                 grp.attrs[f"end_{k}_error_estimate"] = e
             grp["profiles"].create_dataset("s", data=result.mesh.s)
+            if rb.stability is not None:
+                st = grp.create_group("stability")
+                st.attrs["nodes"] = rb.stability["nodes"]
+                st.create_dataset("index", data=rb.stability["index"])
+                st.create_dataset("chi", data=np.asarray(rb.branch.value)[rb.stability["index"]])
+                st.create_dataset("unstable_modes", data=rb.stability["unstable_modes"])
+                st.create_dataset("growth_rate_re", data=rb.stability["growth_rate"].real)
+                st.create_dataset("growth_rate_im", data=rb.stability["growth_rate"].imag)
 
 
 class TraceFileError(ValueError):

@@ -101,3 +101,44 @@ def growth_rates(params, mesh, Y):
 def unstable_modes(params, mesh, Y):
     """How many lambda have a positive real part (0: linearly stable)."""
     return int(np.sum(growth_rates(params, mesh, Y).real > 0.0))
+
+
+def trace_stability(result, progress=None):
+    """`growth_rates` at every stored state of a `trace` result (first,
+    last and every `profile_stride`-th point of each branch): sets each
+    branch's `stability` to a dict of arrays `index` (the points),
+    `unstable_modes` and `growth_rate` (the rate of largest real part,
+    complex).  `progress()` is called before each state (it may raise to
+    stop)."""
+    check_stability_parameters(result.params.replace(chi=result.chi_max))
+    mesh = result.mesh
+    on = mesh
+    if mesh.nodes > STABILITY_NODES:
+        from .model import rod_mesh
+        on = rod_mesh(result.params, STABILITY_NODES)
+    for rb in result.branches:
+        b = rb.branch
+        index, count, lead = [], [], []
+        for i, Y in zip(b.state_index, b.states):
+            if progress is not None:
+                progress()
+            Y = Y if on is mesh else mesh.transfer(Y, on)
+            lam = growth_rates(result.params.replace(chi=b.value[i]), on, Y)
+            index.append(i)
+            count.append(int(np.sum(lam.real > 0.0)))
+            lead.append(lam[0])
+        rb.stability = dict(index=np.array(index, dtype=np.int64),
+                            unstable_modes=np.array(count, dtype=np.int64),
+                            growth_rate=np.array(lead, dtype=complex), nodes=on.nodes)
+
+
+def runs(chi, counts):
+    """Consecutive stored points with the same count of unstable modes:
+    (count, first chi, last chi) in the order traced."""
+    out = []
+    for c, x in zip(counts, chi):
+        if out and out[-1][0] == c:
+            out[-1][2] = x
+        else:
+            out.append([int(c), float(x), float(x)])
+    return [tuple(r) for r in out]

@@ -88,6 +88,9 @@ class RodBranch:
     branch: object
     end_error_estimate: dict = None
     end_values: dict = None
+    # set by rodmodel.stability.trace_stability (growth rates at the stored
+    # states), else None
+    stability: dict = None
 
     def stable(self):
         """Per point: on the stable side (before the first fold of the

@@ -111,3 +111,54 @@ def test_cli_stability_refuses_what_it_cannot_do_before_any_work(argv, flag, cap
     assert main(["solve", "--chi", "10", "--stability"] + argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and flag in err
+
+
+def clear_of_folds(chi, index, folds):
+    """The stored points further than 1e-3 (relative, in chi) from every
+    fold: nearer, the box Jacobian's own fold (h^2 away) may lie on the
+    other side of the point (the paper rod's point 0.2 past its fold, at
+    chi 1934.37, still has the complex pair of the side before it)."""
+    return np.array([all(abs(chi[i] - f) > 1e-3 * f for f in folds) for i in index])
+
+
+def test_trace_stability_has_the_parity_of_the_fold_count(paper_trace):
+    """At every stored state clear of a fold the count of unstable modes
+    is even exactly where the fold count says stable: each fold moves one
+    real rate through zero, complex pairs come two at a time (an
+    independent check of both: eigenvalues against det-sign folds)."""
+    from rodmodel.stability import runs, trace_stability
+    rod, res = paper_trace
+    trace_stability(res)
+    for rb in res.branches:
+        st, stable = rb.stability, rb.stable()
+        assert len(st["index"]) == len(rb.branch)
+        clear = clear_of_folds(rb.branch.value, st["index"], [f.value for f in rb.branch.folds])
+        assert clear.sum() >= len(rb.branch) - 2
+        assert np.array_equal((st["unstable_modes"] % 2 == 0)[clear],
+                              stable[st["index"]][clear])
+    chi = np.asarray(res.branches[1].branch.value)
+    counts = [c for c, _, _ in runs(chi[res.branches[1].stability["index"]],
+                                    res.branches[1].stability["unstable_modes"])]
+    assert counts == [0, 2, 1, 3]  # from chi_max down to the fold, and back up
+    assert set(res.branches[0].stability["unstable_modes"]) == {0}
+
+
+def test_cli_trace_stability_is_written_only_when_asked(tmp_path, capsys):
+    import h5py
+
+    from rodmodel.cli import main
+    base = ["trace", "--alpha", "87", "--gravity", "6.79", "--chi-max", "3000", "--quiet"]
+    assert main(base + ["-o", str(tmp_path / "a.h5")]) == 0
+    assert main(base + ["--stability", "--profile-stride", "4", "-o", str(tmp_path / "b.h5")]) == 0
+    out = capsys.readouterr().out
+    assert "unstable modes: 0 for chi 0.01 .. 3000" in out
+    with h5py.File(tmp_path / "a.h5") as a, h5py.File(tmp_path / "b.h5") as b:
+        assert "stability" not in a["branches/connected"]
+        st = b["branches/second/stability"]
+        assert np.array_equal(st["index"][()], b["branches/second/profiles/index"][()])
+        assert np.array_equal(st["chi"][()], b["branches/second/chi"][()][st["index"][()]])
+        index = st["index"][()]
+        stable = b["branches/second/stable"][()][index]
+        clear = clear_of_folds(b["branches/second/chi"][()], index,
+                               b["branches/second/folds/chi"][()])
+        assert np.array_equal((st["unstable_modes"][()] % 2 == 0)[clear], stable[clear])
