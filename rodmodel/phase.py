@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from continuation import ContinuationProblem, continuation
+from continuation import Branch, ContinuationProblem, continuation
 from continuation.codim2 import FoldProblem
 from continuation.palc import _fix, correct
 
@@ -25,8 +25,8 @@ from .model import observables, rod_mesh, rod_system
 from .parameters import CHI, KINK0
 from .solve import (DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, check_int, check_mesh, check_real,
                     check_nodes, check_rtol, check_scheme, relative, unresolved)
-from .trace import (_rtol_solution, _trace_from_rest, default_options, fold_tol_for, label_of,
-                    run_to_rtol, trace)
+from .trace import (_reached, _rtol_solution, _trace_from_rest, default_options, fold_tol_for,
+                    label_of, run_to_rtol, trace)
 
 # where the fold curves stop in chi, below the cusp (by default)
 CHI_FLOOR = 10.0
@@ -183,6 +183,14 @@ def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, sc
     rod = params.replace(alpha=a0)
     ref = _trace_from_rest(rod, mesh, min(chi_min, chi / 10), chi, default_options(
         dlam_max=float("inf")), None, 0, None, "search", scheme)
+    if not _reached(ref, math.log(chi)):
+        # (a heavy rod standing against its weight turns back below chi: no
+        # state at a0 to sweep from)
+        br = Branch(name=start, param_name="alpha")
+        br.stop_reason = (f"no sweep: the rod at {math.degrees(a0):g} deg did not reach chi = "
+                          f"{chi:g} from rest ({ref.stop_reason})")
+        br.start_label = ""
+        return br
     pa = rod.replace(chi=chi)
     cp = ContinuationProblem(rod_system(pa, mesh, scheme), pa.as_array(), KINK0 + 1,
                              name="alpha")
@@ -205,8 +213,11 @@ def _sweep_job(args):
     br = alpha_sweep(params, mesh, chi, start, amin, amax, scheme=scheme, fold_tol=fold_tol)
     # each located fold's state and null vector go back too (a few kB), for
     # its error estimate on the halved mesh
-    return dict(chi=chi, start=start, alpha=np.array(br.value), z_end=br.array("z_end"),
-                twist_held=br.array("twist_held"), stop_reason=br.stop_reason,
+    # (.get: a sweep that could not start has no points, and no observables)
+    return dict(chi=chi, start=start, alpha=np.array(br.value, dtype=float),
+                z_end=np.array(br.values.get("z_end", []), dtype=float),
+                twist_held=np.array(br.values.get("twist_held", []), dtype=float),
+                stop_reason=br.stop_reason,
                 start_label=br.start_label,
                 folds=[(f.value, f.values["z_end"], f.values["twist_held"], f.det_sign_changed)
                        for f in br.folds],
@@ -478,7 +489,10 @@ def _phase_on(run, mesh, scheme, fold_tol=None):
                         and label_of(s["z_end"][-1], params) == "folded")]
         sweeps_out += list(pool.map(_sweep_job, more)) if pool else [_sweep_job(a) for a in more]
         for s in sweeps_out:
-            s["end_label"] = label_of(s["z_end"][-1], params)
+            s["end_label"] = label_of(s["z_end"][-1], params) if len(s["z_end"]) else ""
+            if not len(s["z_end"]):
+                notes.append(f"sweep at chi = {s['chi']:g} from {s['start']}: "
+                             f"{s['stop_reason']}")
     finally:
         if pool:
             pool.shutdown(cancel_futures=True)

@@ -197,3 +197,19 @@ def test_a_diagram_with_nothing_in_it_is_plotted_and_says_so(tmp_path):
         warnings.simplefilter("error")
         plot_phase(*read_phase(tmp_path / "p.h5"), tmp_path / "p.png")
     assert (tmp_path / "p.png").stat().st_size > 10_000
+
+
+def test_a_sweep_that_cannot_start_is_a_note_not_a_traceback(tmp_path):
+    # a rod standing against its weight (G = -12) at 30 deg turns back below
+    # chi = 3000: there is no extended state to sweep from, and the sweep
+    # job died in an AttributeError on its empty branch
+    from rodmodel.io import read_phase, write_phase
+    res = phase(RodParameters(chi=0.0, l1=2 / 3, G=-12.0), chi_max=3000.0, sweeps=[3000.0],
+                nodes=24)
+    assert any("no sweep: the rod at 30 deg did not reach chi = 3000" in n for n in res.notes)
+    starts = {s["start"]: s for s in res.sweeps}
+    assert len(starts["extended"]["z_end"]) == 0
+    folded = starts["folded"]
+    assert folded["stop_reason"].startswith("reached the lower") and len(folded["z_end"]) > 10
+    write_phase(tmp_path / "p.h5", res)
+    read_phase(tmp_path / "p.h5")
