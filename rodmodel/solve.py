@@ -727,7 +727,10 @@ def _solve_with_connected(params, nodes, branch, mesh, chi_start, scheme, newton
             guess, why = other_state(params, mesh, chi, want, min(chi_start, chi),
                                      hook=lambda phase: hook, scheme=scheme)
             if guess is None:
-                raise BranchNotFound(f"no second state at chi = {chi:g}: {why}")
+                from .trace import SEARCH_NOT_STARTED
+                head = ("no second state found" if why.startswith(SEARCH_NOT_STARTED)
+                        else "no second state")
+                raise BranchNotFound(f"{head} at chi = {chi:g}: {why}")
             # below the cusp (or outside the bistable range) the continuation
             # in alpha from a rod that is `want` arrives on the connected state
             if same_state(guess, br.last_state):

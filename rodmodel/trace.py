@@ -154,12 +154,21 @@ def connected_branch(params, mesh, chi_min, chi_max, opts=None, observe=None, st
                             observe, stride, progress, "connected", scheme)
 
 
+# (a heavy rod at 150 deg turns back below chi, G = 200; a rod with strong
+# rotational drag at 30 deg may end folded, kappa_r 0.1, l1 0.4: the method
+# has no reference, and a second state may well exist)
+SEARCH_NOT_STARTED = "the search for it could not start"
+
+
 def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None, scheme="box"):
     """A `want` (``folded`` or ``extended``) state of the rod at chi, found
     by continuation in alpha from a rod that is unambiguously so.
 
     `hook(phase)` gives the progress callable of a phase (``search chi``,
-    ``search alpha``).  Returns ``(state, None)`` or ``(None, reason)``.
+    ``search alpha``).  Returns ``(state, None)`` or ``(None, reason)``;
+    a reason that starts with SEARCH_NOT_STARTED says nothing about
+    whether the state exists (the reference rod failed), the others that
+    the continuation in alpha found none.
     """
     # only the end state of the search is kept, so it need not resolve the
     # parameter finely nor locate its folds (a rod with rotational drag can
@@ -174,13 +183,13 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None, sch
         far_br = _trace_from_rest(far, mesh, min(chi_min, chi), chi, opts, None, 0,
                                   hook("search chi"), "search", scheme)
     except ConvergenceError as e:
-        return None, f"the reference rod did not converge ({e})"
+        return None, f"{SEARCH_NOT_STARTED}: the reference rod did not converge ({e})"
     if not _reached(far_br, math.log(chi)):
-        return None, (f"the reference rod at {math.degrees(alpha_far):g} deg did not reach "
-                      f"chi = {chi:g}: {far_br.stop_reason}")
+        return None, (f"{SEARCH_NOT_STARTED}: the reference rod at {math.degrees(alpha_far):g} "
+                      f"deg did not reach chi = {chi:g} ({far_br.stop_reason})")
     if label_of(far_br.last_state[-1, 2], params) != want:
-        return None, (f"the reference rod at {math.degrees(alpha_far):g} deg did not end "
-                      f"{want} at chi = {chi:g}")
+        return None, (f"{SEARCH_NOT_STARTED}: the reference rod at {math.degrees(alpha_far):g} "
+                      f"deg did not end {want} at chi = {chi:g}")
     pa = far.replace(chi=chi)
     cpa = ContinuationProblem(rod_system(pa, mesh, scheme), pa.as_array(), KINK0 + 1,
                               name="alpha")
@@ -542,7 +551,9 @@ def _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride
         # is where the budget can be raised
         more = ("; a larger max_steps (twirl trace --max-steps) may get there"
                 if "step budget" in why else "")
-        out.notes.append(f"no second branch: {why}{more}")
+        head = ("second branch not found" if why.startswith(SEARCH_NOT_STARTED)
+                else "no second branch")
+        out.notes.append(f"{head}: {why}{more}")
         return out
     if same_state(state, conn.last_state):
         out.notes.append(f"no second branch at chi = {chi_max:g}: the continuation in alpha "

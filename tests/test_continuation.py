@@ -246,6 +246,22 @@ def test_solve_second_branch_is_the_traced_one_and_absent_below_the_fold():
         solve(rod.replace(chi=100.0), branch="second")
 
 
+def test_a_search_that_cannot_start_does_not_say_there_is_no_second_state():
+    # with rotational drag the reference rod at 30 deg ends folded, so the
+    # search has no extended rod to start from; yet the connected branch
+    # folds back and forth (471.3, 291.1) and has two stable states at chi
+    # = 350, and "no second state" said otherwise
+    from rodmodel import BranchNotFound, solve
+    rod = RodParameters(chi=350.0, alpha=math.radians(60), l1=0.4, kappa_r=0.1)
+    with pytest.raises(BranchNotFound, match="no second state found at chi = 350: the search "
+                       "for it could not start: the reference rod at 30 deg did not end "
+                       "extended"):
+        solve(rod, branch="second")
+    tr = trace(rod.replace(chi=0.0), 1000.0)
+    assert [round(f.value, 1) for f in tr.branches[0].branch.folds] == [471.3, 291.1]
+    assert tr.notes[0].startswith("second branch not found: the search for it could not start")
+
+
 def _circle_problem():
     """y' = 0 on [0, 1] with y(0)^2 + lam^2 = 1: its solutions are the
     circle of radius 1 in (y, lam), a closed curve with two folds."""
