@@ -424,6 +424,11 @@ def _estimate(sol, fine):
 # is then checked on that mesh halved (see solve_to_rtol)
 ASYMPTOTIC = 1e-3
 RTOL_ROUNDS = 3
+# the scaled mesh's error as its pilot pair and it show it is held to this
+# share of rtol: the pilot's own is aimed at half, and a pair just short of
+# its asymptotic range sees about a tenth too little (chi 3e5, gauss2/109:
+# 9.1e-7 seen, 1.0017e-6 true at rtol 1e-6)
+SEEN_MARGIN = 0.75
 # doublings of a pilot whose continuation does not follow the branch as
 # the doubled mesh's does, at most
 PILOT_ROUNDS = 4
@@ -563,9 +568,20 @@ class _RtolRun:
                 break
             c = self.on(b, mesh)
             if diff <= ASYMPTOTIC:
-                ratio = max(x / y for x, y in zip(mesh.intervals, b.mesh.intervals))
-                b, err, rel = c, {k: e / ratio ** p for k, e in err.items()}, rel / ratio ** p
-                break
+                ratios = [x / y for x, y in zip(mesh.intervals, b.mesh.intervals)]
+                pred = {k: e / max(ratios) ** p for k, e in err.items()}
+                # the order p is assumed of the pilot pair, not seen: b and c
+                # say what it was.  A pair short of its asymptotic range
+                # (chi 1e6, gauss3 18/34: errors 2e-4 and 3e-5, order 2.9)
+                # predicted 4.9e-9 for the scaled mesh, whose true error was
+                # 4.4e-8; there c is halved as a pair that is not asymptotic
+                low = min(ratios)
+                seen = ({k: abs(getattr(c, k) - getattr(b, k)) / (low ** p - 1.0)
+                         for k in err} if low > 1.0 else pred)
+                if target_relative(seen, c) <= SEEN_MARGIN * rtol:
+                    err = {k: max(pred[k], seen[k]) for k in err}
+                    b, rel = c, target_relative(err, c)
+                    break
             a, b = c, self.on(c, c.mesh.refined(2))
         else:
             diff, err, rel = self.estimate(a, b)

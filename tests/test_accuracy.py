@@ -546,3 +546,18 @@ def test_phase_locates_its_folds_to_the_tolerance_rtol_sets(monkeypatch):
         with pytest.raises(Stop):
             P.phase(ROD, sweeps=(), chi_max=PHASE_CHI_MAX, rtol=rtol)
     assert given == [pytest.approx(1e-12), P.ESTIMATE_FOLD_TOL]
+
+
+@pytest.mark.parametrize("rtol", [1e-6, 1e-8])
+def test_rtol_is_met_where_the_pilot_pair_is_short_of_its_asymptotic_range(rtol):
+    # at chi = 1e6 the kink's boundary layer (chi^-1/4 = 0.03) is barely
+    # seen by the pilots: gauss3 18/34 differ by 2e-4 (under ASYMPTOTIC)
+    # but converge at order 2.9, and the mesh scaled for order 6 missed
+    # 1e-8 in twist_held by 4.4x (estimated 4.9e-9, no warning)
+    rod = RodParameters(chi=1e6, alpha=math.pi / 2)
+    ref = solve(rod, nodes=1280, scheme="gauss3")
+    sol = solve(rod, rtol=rtol)
+    for k in FLOORS.keys() | {"z_end", "twist_held"}:
+        true = abs(getattr(sol, k) - getattr(ref, k))
+        assert true <= rtol * max(abs(getattr(ref, k)), FLOORS.get(k, 0.0)), k
+        assert sol.error_estimate[k] >= 0.5 * true, k
