@@ -470,12 +470,17 @@ def _phase_on(run, mesh, scheme, fold_tol=None):
                    any(abs(q[1] / f.value - 1) < 1e-6 for q in point_on_curve(c, 0, seed_alpha))
                    for c in curves):
                 continue
-            curves.append(fold_curve(params.replace(alpha=seed_alpha), mesh, f,
-                                     first_bounds=(alpha_min, alpha_max),
-                                     chi_bounds=(chi_floor, chi_max),
-                                     options=replace(opts, dlam_max=0.1),
-                                     name=f"fold_curve_{len(curves)}", progress=progress,
-                                     scheme=scheme))
+            cv = fold_curve(params.replace(alpha=seed_alpha), mesh, f,
+                            first_bounds=(alpha_min, alpha_max), chi_bounds=(chi_floor, chi_max),
+                            options=replace(opts, dlam_max=0.1),
+                            name=f"fold_curve_{len(curves)}", progress=progress, scheme=scheme)
+            if any(_same_ends(cv, c) for c in curves):
+                # the seed's two folds near a cusp on one closed curve, which
+                # passes alpha = seed_alpha twice between two stored points
+                # (l1 0.43, kappa_r 0.01: folds 0.09 apart in chi, 0.03 deg
+                # from the cusp), so the check above missed it
+                continue
+            curves.append(cv)
             curves[-1].seed = f
         if not folds:
             notes.append(f"no fold at alpha = {math.degrees(seed_alpha):g} deg up to "
@@ -497,5 +502,37 @@ def _phase_on(run, mesh, scheme, fold_tol=None):
         if pool:
             pool.shutdown(cancel_futures=True)
     cusps = [c for cv in curves for c in cv.cusps]
+    notes += _folds_on_no_curve(sweeps_out, curves)
     return PhaseResult(params, mesh, alpha_min, alpha_max, chi_max, seed_alpha, curves, cusps,
                        sweeps_out, notes, opts, [], scheme)
+
+
+def _same_ends(a, b):
+    """Whether two fold curves end at the same two points (one curve)."""
+    ends = lambda c: sorted(((c.first[0], c.chi[0]), (c.first[-1], c.chi[-1])))
+    return all(abs(x[0] - y[0]) <= 1e-6 and abs(x[1] / y[1] - 1.0) <= 1e-6
+               for x, y in zip(ends(a), ends(b)))
+
+
+# a sweep's fold and a fold curve's point at the same chi are one fold of one
+# mesh, both located by Newton: far apart, the curve is not in the diagram
+SWEEP_FOLD_ON_CURVE = 1e-5  # rad
+
+
+def _folds_on_no_curve(sweeps, curves):
+    """Notes for the sweeps' folds that lie on none of the fold curves: the
+    diagram misses part of the boundary there (a seed angle whose trace
+    has no fold on that curve: a narrow alpha window, or folds inside the
+    region where three states meet)."""
+    notes = []
+    for s in sweeps:
+        alphas = [q[0] for c in curves for q in point_on_curve(c, 1, s["chi"])] \
+            if s["folds"] else []
+        off = [a for a, *_ in s["folds"]
+               if not any(abs(a - b) <= SWEEP_FOLD_ON_CURVE for b in alphas)]
+        if off:
+            notes.append(f"the sweep at chi = {s['chi']:g} from {s['start']} has folds on no "
+                         f"fold curve, at alpha = "
+                         f"{', '.join(f'{math.degrees(a):.6g}' for a in off)} deg: the diagram "
+                         f"misses that part of the boundary (another seed angle may start it)")
+    return notes

@@ -213,3 +213,31 @@ def test_a_sweep_that_cannot_start_is_a_note_not_a_traceback(tmp_path):
     assert folded["stop_reason"].startswith("reached the lower") and len(folded["z_end"]) > 10
     write_phase(tmp_path / "p.h5", res)
     read_phase(tmp_path / "p.h5")
+
+
+def test_a_sweep_fold_on_no_fold_curve_is_a_note():
+    # in a narrow window (85 .. 102 deg) the seed trace at 90 deg meets only
+    # the left curve; the right boundary bulges in to 100.57 deg near chi
+    # 3000 and no curve through it was started: the diagram missed it, the
+    # figure shaded monostable points as bistable, and nothing said so
+    res = phase(RodParameters(chi=0.0, l1=2 / 3), alpha_min=math.radians(85),
+                alpha_max=math.radians(102), chi_max=1e4, sweeps=[3000.0])
+    (note,) = [n for n in res.notes if "folds on no fold curve" in n]
+    assert "chi = 3000 from extended" in note and "alpha = 100.571 deg" in note
+    # and on the default range every sweep fold is on the curve
+    full = phase(RodParameters(chi=0.0, l1=2 / 3), chi_max=1e4, sweeps=[3000.0])
+    assert not [n for n in full.notes if "folds on no fold curve" in n], full.notes
+
+
+def test_one_closed_fold_curve_through_two_seed_folds_is_one_curve():
+    # the seed trace's two folds lie 0.03 deg from a cusp on one closed
+    # curve, which passes the seed angle twice between two stored points:
+    # it was continued twice, and its cusp listed twice
+    rod = RodParameters(chi=0.0, l1=0.43, G=-0.52, rho=1.68, Gamma=0.64, kappa_r=0.01)
+    res = phase(rod, alpha_min=math.radians(20), alpha_max=math.radians(120), chi_max=4200.0,
+                sweeps=[2500.0], nodes=24)
+    assert len(res.fold_curves) == 2
+    at = [(round(math.degrees(c.point[0]), 6), round(c.point[1], 4)) for c in res.cusps]
+    assert len(at) == len(set(at)) == 6
+    (note,) = [n for n in res.notes if "folds on no fold curve" in n]
+    assert "alpha = 70.8073, 69.1638 deg" in note
