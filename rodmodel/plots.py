@@ -110,10 +110,20 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.4))
     chi_max = float(attrs.get("chi_max", 1e4))
     amin, amax = float(attrs.get("alpha_min_deg", 30)), float(attrs.get("alpha_max_deg", 150))
+    # a curve is the boundary of a region closed by chi_max only where both
+    # its ends are on chi_max: one that ends on an alpha bound or on the
+    # lower chi bound encloses nothing that it alone can say is bistable
+    # (closed through chi_max, a bulge into a narrow window was shaded where
+    # the rod is monostable, and curves from chi = 10 drew a false strip)
+    shaded = [name for name, c in curves.items()
+              if len(c["chi"]) and abs(c["chi"][0] / chi_max - 1) < 1e-9
+              and abs(c["chi"][-1] / chi_max - 1) < 1e-9]
     for name, c in curves.items():
         a, chi = c["alpha_deg"], c["chi"]
-        ax1.fill(np.concatenate([a, [a[-1], a[0]]]), np.concatenate([chi, [chi_max, chi_max]]),
-                 color="C2", alpha=0.25, lw=0, label="bistable" if name.endswith("_0") else None)
+        if name in shaded:
+            ax1.fill(np.concatenate([a, [a[-1], a[0]]]),
+                     np.concatenate([chi, [chi_max, chi_max]]), color="C2", alpha=0.25, lw=0,
+                     label="bistable" if name == shaded[0] else None)
         ax1.plot(a, chi, "--", color="k", lw=1.5, label="fold curve" if name.endswith("_0")
                  else None)
     if cusp:
@@ -129,9 +139,12 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
     ylo = ax1.get_ylim()[0]
     ax1.text(amin + 0.12 * (amax - amin), ylo * 2, "extends", fontsize=12)
     ax1.text(amax - 0.25 * (amax - amin), ylo * 2, "folds", fontsize=12)
-    if curves:
-        c0 = next(iter(curves.values()))
-        ax1.text(np.mean(c0["alpha_deg"]), chi_max / 2.2, "bistable", ha="center", fontsize=12)
+    if shaded:
+        ax1.text(np.mean(curves[shaded[0]]["alpha_deg"]), chi_max / 2.2, "bistable",
+                 ha="center", fontsize=12)
+    if len(shaded) < len(curves):
+        ax1.text(0.02, 0.02, "unshaded: curves not ending on chi_max at both ends",
+                 transform=ax1.transAxes, fontsize=8, color="0.3")
     ax1.set_xlabel(r"kink angle $\alpha$ (deg)")
     ax1.set_ylabel(r"$\chi$")
     ax1.set_title("(a) phase diagram")

@@ -241,3 +241,24 @@ def test_one_closed_fold_curve_through_two_seed_folds_is_one_curve():
     assert len(at) == len(set(at)) == 6
     (note,) = [n for n in res.notes if "folds on no fold curve" in n]
     assert "alpha = 70.8073, 69.1638 deg" in note
+
+
+def test_only_a_curve_ending_on_chi_max_at_both_ends_is_shaded(tmp_path, monkeypatch):
+    # closed through chi_max, a curve that ends on an alpha bound shaded a
+    # monostable bulge as bistable, and curves from chi = 10 a false strip
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+    from rodmodel.plots import plot_phase
+    kept = []
+    monkeypatch.setattr(plt, "close", lambda fig: kept.append(fig))
+    attrs = dict(chi_max=1e4, alpha_min_deg=30.0, alpha_max_deg=150.0)
+    curves = {"fold_curve_0": dict(alpha_deg=np.array([60.0, 100.0, 110.0]),
+                                   chi=np.array([1e4, 1e3, 1e4]), z_end=np.zeros(3)),
+              "fold_curve_1": dict(alpha_deg=np.array([150.0, 140.0, 150.0]),
+                                   chi=np.array([2e3, 3e3, 4e3]), z_end=np.zeros(3)),
+              "fold_curve_2": dict(alpha_deg=np.array([40.0, 45.0]),
+                                   chi=np.array([10.0, 1e4]), z_end=np.zeros(2))}
+    plot_phase(attrs, curves, None, {}, tmp_path / "p.png")
+    ax1 = kept[0].axes[0]
+    assert len(ax1.patches) == 1  # the fill of fold_curve_0 only
+    assert any("unshaded" in t.get_text() for t in ax1.texts)
