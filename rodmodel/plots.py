@@ -102,6 +102,17 @@ def _layout(fig, attrs):
     fig.tight_layout(rect=(0, 0.05, 1, 1))
 
 
+def _between_turns(x):
+    """Index ranges of x between the points where it turns back (each
+    range ends on the next one's first point, so the pieces join)."""
+    if len(x) < 3:
+        return [(0, len(x))]
+    d = np.sign(np.diff(x))
+    turns = [i + 1 for i in range(len(d) - 1) if d[i] != 0 and d[i + 1] == -d[i]]
+    edges = [0] + turns + [len(x) - 1]
+    return [(a, b + 1) for a, b in zip(edges[:-1], edges[1:])]
+
+
 def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
     """Fig. 4 of the paper: left the (alpha, chi) plane with the fold curves
     (dashed), the bistable region shaded and the cusp; right z_end against
@@ -153,10 +164,20 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
     else:
         ax1.text(0.5, 0.5, f"no fold curve up to chi = {chi_max:g}", transform=ax1.transAxes,
                  ha="center", fontsize=10, color="0.3")
+    turned = False
     for i, (chi, bs) in enumerate(sorted(sweeps.items())):
         for j, (b, d) in enumerate(sorted(bs.items())):
-            ax2.plot(d["alpha_deg"], d["z_end"], "-" if j == 0 else ":", color=f"C{i}",
-                     label=f"chi = {chi:g}" if j == 0 else None)
+            # stable (solid) from its start, a state traced from rest, to the
+            # first turn in alpha, and after every second one (the fold
+            # count, as in the trace figure); the sweep from the folded end
+            # thinner
+            for k, (lo, hi) in enumerate(_between_turns(d["alpha_deg"])):
+                ax2.plot(d["alpha_deg"][lo:hi], d["z_end"][lo:hi], "-" if k % 2 == 0 else "--",
+                         color=f"C{i}", lw=1.5 if j == 0 else 1.0,
+                         label=f"chi = {chi:g}" if j == 0 and k == 0 else None)
+                turned = turned or k > 0
+    if turned:
+        ax2.plot([], [], "--", color="0.4", label="unstable (fold count)")
     l1 = float(attrs.get("l1", 2 / 3))
     for zref, txt in [(1.0, "fully extended"), (2 * l1 - 1, "fully folded")]:
         ax2.axhline(zref, color="0.6", lw=0.8, ls=":")

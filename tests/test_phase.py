@@ -262,3 +262,22 @@ def test_only_a_curve_ending_on_chi_max_at_both_ends_is_shaded(tmp_path, monkeyp
     ax1 = kept[0].axes[0]
     assert len(ax1.patches) == 1  # the fill of fold_curve_0 only
     assert any("unshaded" in t.get_text() for t in ax1.texts)
+
+
+def test_the_sweep_panel_draws_the_middle_of_a_hysteresis_loop_dashed(tmp_path, monkeypatch):
+    # the loop's middle, between its two folds in alpha, was drawn solid
+    # like the stable ends
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+    from rodmodel.plots import _between_turns, plot_phase
+    assert _between_turns(np.array([0.0, 1, 2, 3, 2, 1, 2, 3])) == [(0, 4), (3, 6), (5, 8)]
+    assert _between_turns(np.array([0.0, 1, 2])) == [(0, 3)]
+    kept = []
+    monkeypatch.setattr(plt, "close", lambda fig: kept.append(fig))
+    a = np.array([30.0, 60, 100, 90, 70, 110, 150])
+    sweeps = {3000.0: {"from_extended": dict(alpha_deg=a, z_end=np.linspace(1, 0.34, 7))}}
+    plot_phase(dict(chi_max=1e4), {}, None, sweeps, tmp_path / "p.png")
+    lines = [ln for ln in kept[0].axes[1].lines  # (not the dotted z = 1, 2 l1 - 1 guides)
+             if len(ln.get_xdata()) > 1 and ln.get_linestyle() != ":"]
+    styles = [(ln.get_linestyle(), list(ln.get_xdata())) for ln in lines]
+    assert styles == [("-", [30.0, 60, 100]), ("--", [100.0, 90, 70]), ("-", [70.0, 110, 150])]
