@@ -12,9 +12,9 @@ import numpy as np
 from relax import SCHEMES
 
 from ._processes import _Side, _Signals
+from .model import OBSERVABLES
 
 STABILITY_SHOWN = 4  # growth rates printed by solve --stability, largest real part first
-from .model import OBSERVABLES
 
 
 class _Parser(argparse.ArgumentParser):
@@ -149,9 +149,9 @@ def _cmd_solve(args):
     if sol.richardson is not None:
         record["richardson"] = sol.richardson
     if args.stability:
-        from .stability import growth_rates_of
+        from .stability import count_unstable, growth_rates_of
         lam, on = growth_rates_of(sol)
-        record["stability"] = dict(unstable_modes=int(np.sum(lam.real > 0)), nodes=on,
+        record["stability"] = dict(unstable_modes=count_unstable(lam), nodes=on,
                                    growth_rates=[[float(x.real), float(x.imag)]
                                                  for x in lam[:STABILITY_SHOWN]])
     record["warnings"] = [" ".join(str(w.message).split()) for w in caught]
@@ -174,8 +174,8 @@ def _cmd_solve(args):
         if args.stability:
             st = record["stability"]
             print(f"  {'unstable_modes':<18s} {st['unstable_modes']} (on {st['nodes']} nodes)")
-            print("  growth rates: " + ", ".join(f"{re:.4g}{im:+.4g}i"
-                                                 for re, im in st["growth_rates"]))
+            print("  growth rates: " + ", ".join(f"{real:.4g}{imag:+.4g}i"
+                                                 for real, imag in st["growth_rates"]))
     return 0
 
 

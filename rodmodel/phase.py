@@ -494,8 +494,10 @@ def _phase_on(run, mesh, scheme, fold_tol=None):
                         and label_of(s["z_end"][-1], params) == "folded")]
         sweeps_out += list(pool.map(_sweep_job, more)) if pool else [_sweep_job(a) for a in more]
         for s in sweeps_out:
-            s["end_label"] = label_of(s["z_end"][-1], params) if len(s["z_end"]) else ""
-            if not len(s["z_end"]):
+            if len(s["z_end"]):
+                s["end_label"] = label_of(s["z_end"][-1], params)
+            else:
+                s["end_label"] = ""
                 notes.append(f"sweep at chi = {s['chi']:g} from {s['start']}: "
                              f"{s['stop_reason']}")
     finally:

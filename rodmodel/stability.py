@@ -22,7 +22,10 @@ few hundred nodes, not for every point of a trace.
 """
 import numpy as np
 
-from .model import rod_system
+from relax.problem import nodes_at
+from relax.staircase import staircase_to_sparse
+
+from .model import ROD, rod_mesh, rod_system
 
 # |nu| below this, relative to the largest, is a constraint direction (nu = 0
 # to round-off) or a mode so stiff that its sign is round-off too
@@ -32,10 +35,8 @@ NU_FLOOR = 1e-11
 def rate_matrix(params, mesh, Y):
     """C: the derivative of the box residual with respect to dr/dt at the
     nodes (dense, in the staircase's row and column order)."""
-    n, M = Y.shape[1], mesh.nodes
-    system = rod_system(params, mesh, "box")
-    nl = system.n_left
-    _, h = system._nodes(params.as_array())
+    n, M, nl = Y.shape[1], mesh.nodes, ROD.n_left
+    h = nodes_at(ROD, mesh, params.as_array())[1]
     C = np.zeros((n * M, n * M))
     for j in range(M - 1):
         if h[j] == 0.0:  # a doubled node: no drag across it
@@ -49,8 +50,19 @@ def rate_matrix(params, mesh, Y):
 
 
 # the rates are dense linear algebra on 15 unknowns per node: a state on
-# a finer mesh is interpolated onto this many first (`growth_rates_of`)
+# a finer mesh is interpolated onto this many first (`growth_rates_of`,
+# `trace_stability`)
 STABILITY_NODES = 200
+
+
+def _stability_mesh(params, mesh):
+    """`mesh`, or the rod's mesh of STABILITY_NODES where `mesh` is finer."""
+    return mesh if mesh.nodes <= STABILITY_NODES else rod_mesh(params, STABILITY_NODES)
+
+
+def count_unstable(lam):
+    """How many of the growth rates `lam` have a positive real part."""
+    return int(np.sum(lam.real > 0.0))
 
 
 def check_stability_parameters(params, kappa_r_name="kappa_r", chi_name="chi"):
@@ -69,12 +81,9 @@ def growth_rates_of(sol):
     """`growth_rates` of a `rodmodel.solve.Solution`, on its mesh, or on
     STABILITY_NODES by interpolation where it is finer; and that mesh's
     number of nodes."""
-    mesh, Y = sol.mesh, sol.state
-    if mesh.nodes > STABILITY_NODES:
-        from .model import rod_mesh
-        coarse = rod_mesh(sol.params, STABILITY_NODES)
-        mesh, Y = coarse, mesh.transfer(Y, coarse)
-    return growth_rates(sol.params, mesh, Y), mesh.nodes
+    on = _stability_mesh(sol.params, sol.mesh)
+    Y = sol.state if on is sol.mesh else sol.mesh.transfer(sol.state, on)
+    return growth_rates(sol.params, on, Y), on.nodes
 
 
 def growth_rates(params, mesh, Y):
@@ -88,9 +97,7 @@ def growth_rates(params, mesh, Y):
     fold, may have either sign."""
     check_stability_parameters(params)
     Y = np.asarray(Y, dtype=float)
-    p = params.as_array()
-    from relax.staircase import staircase_to_sparse
-    _, Lb, S, T, Rb = rod_system(params, mesh, "box").linearize(Y, p)
+    _, Lb, S, T, Rb = rod_system(params, mesh, "box").linearize(Y, params.as_array())
     J = staircase_to_sparse(Lb, S, T, Rb).toarray()
     nu = np.linalg.eigvals(np.linalg.solve(J, rate_matrix(params, mesh, Y)))
     nu = nu[np.abs(nu) > NU_FLOOR * np.abs(nu).max()]
@@ -100,7 +107,7 @@ def growth_rates(params, mesh, Y):
 
 def unstable_modes(params, mesh, Y):
     """How many lambda have a positive real part (0: linearly stable)."""
-    return int(np.sum(growth_rates(params, mesh, Y).real > 0.0))
+    return count_unstable(growth_rates(params, mesh, Y))
 
 
 def trace_stability(result, progress=None):
@@ -112,10 +119,7 @@ def trace_stability(result, progress=None):
     stop)."""
     check_stability_parameters(result.params.replace(chi=result.chi_max))
     mesh = result.mesh
-    on = mesh
-    if mesh.nodes > STABILITY_NODES:
-        from .model import rod_mesh
-        on = rod_mesh(result.params, STABILITY_NODES)
+    on = _stability_mesh(result.params, mesh)
     for rb in result.branches:
         b = rb.branch
         index, count, lead = [], [], []
@@ -125,7 +129,7 @@ def trace_stability(result, progress=None):
             Y = Y if on is mesh else mesh.transfer(Y, on)
             lam = growth_rates(result.params.replace(chi=b.value[i]), on, Y)
             index.append(i)
-            count.append(int(np.sum(lam.real > 0.0)))
+            count.append(count_unstable(lam))
             lead.append(lam[0])
         rb.stability = dict(index=np.array(index, dtype=np.int64),
                             unstable_modes=np.array(count, dtype=np.int64),

@@ -159,21 +159,25 @@ def test_gamma_changes_the_shape_of_a_two_kink_rod():
                solve(two, nodes=40, scheme="gauss3").z_end) > 1e-3
 
 
+def turn_error(rod, nodes, scheme, g):
+    """How far the end's turn about z from Gamma = 1 to g is from
+    l1 moment_held (1/g - 1), in radians (signed)."""
+    a = solve(rod, nodes=nodes, scheme=scheme)
+    b = solve(rod.replace(Gamma=g), nodes=nodes, scheme=scheme)
+    want = rod.l1 * a.moment_held * (1 / g - 1)
+    got = math.atan2(b.y_end, b.x_end) - math.atan2(a.y_end, a.x_end)
+    return (got - want + math.pi) % (2 * math.pi) - math.pi
+
+
 def test_the_turn_by_gamma_is_l1_times_the_change_of_twist(paper_rod):
     """Without rotational drag M.d3 is constant along the held leg, so d1
     at the kink, and with it the whole rod, turns by l1 M.d3 (1/Gamma - 1)
     about z: on the box scheme to second order (5.3e-3, 1.4e-3 on 40, 80
     nodes at Gamma 0.5), on gauss3/40 to 5e-10."""
-    def turn(nodes, scheme, g):
-        a = solve(paper_rod, nodes=nodes, scheme=scheme)
-        b = solve(paper_rod.replace(Gamma=g), nodes=nodes, scheme=scheme)
-        want = paper_rod.l1 * a.moment_held * (1 / g - 1)
-        got = math.atan2(b.y_end, b.x_end) - math.atan2(a.y_end, a.x_end)
-        return (got - want + math.pi) % (2 * math.pi) - math.pi
-    errs = [abs(turn(n, "box", 0.5)) for n in (40, 80, 160)]
+    errs = [abs(turn_error(paper_rod, n, "box", 0.5)) for n in (40, 80, 160)]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(np.abs(orders - 2) < 0.2), (errs, orders)
-    assert abs(turn(40, "gauss3", 0.5)) < 2e-9
+    assert abs(turn_error(paper_rod, 40, "gauss3", 0.5)) < 2e-9
 
 
 def test_the_turn_by_gamma_holds_with_rotational_drag(paper_rod):
@@ -182,13 +186,6 @@ def test_the_turn_by_gamma_holds_with_rotational_drag(paper_rod):
     (the leg's mean): the same law, to the scheme's order (kappa_r 1e-2,
     Gamma 0.5: 8.4e-7 and 1.5e-8 on gauss3/40 and /80)."""
     rod = paper_rod.replace(kappa_r=1e-2)
-
-    def turn(nodes):
-        a = solve(rod, nodes=nodes, scheme="gauss3")
-        b = solve(rod.replace(Gamma=0.5), nodes=nodes, scheme="gauss3")
-        want = rod.l1 * a.moment_held * (1 / 0.5 - 1)
-        got = math.atan2(b.y_end, b.x_end) - math.atan2(a.y_end, a.x_end)
-        return abs((got - want + math.pi) % (2 * math.pi) - math.pi)
-    coarse, fine = turn(40), turn(80)
+    coarse, fine = (abs(turn_error(rod, n, "gauss3", 0.5)) for n in (40, 80))
     assert abs(math.log2(coarse / fine) - 6) < 0.3, (coarse, fine)
     assert fine < 1e-7
