@@ -119,7 +119,7 @@ def _cmd_solve(args):
     _check_rtol_flag(args)
     if args.stability:
         from .stability import check_stability_parameters
-        check_stability_parameters(params, "--kappa-r", "--chi")
+        check_stability_parameters(params, "--chi")
     import warnings
     # the library's warnings (a target missed, a mesh that does not resolve
     # the rod) go to stderr as always, and into the JSON record, whose
@@ -307,9 +307,6 @@ def _cmd_trace(args):
         raise ValueError(f"--chi-max = {args.chi_max:g} is out of range: allowed "
                          f"--chi-max > --chi-min = {args.chi_min:g}")
     _check_rtol_flag(args)
-    if args.stability:
-        from .stability import check_stability_parameters
-        check_stability_parameters(params.replace(chi=args.chi_max), "--kappa-r", "--chi-max")
     _check_outputs(args)
     from .solve import ConvergenceError
     try:
@@ -584,8 +581,8 @@ def build_parser():
     p.add_argument("--error-estimate", action="store_true",
                    help="estimate the error of every observable from the halved mesh")
     p.add_argument("--stability", action="store_true",
-                   help="growth rates of the state from the rod's dynamics (kappa_r = 0; "
-                   "on at most 200 nodes, see the README, \"Stability\")")
+                   help="growth rates of the state from the rod's dynamics (on at most "
+                   "200 nodes, see the README, \"Stability\")")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_solve)
 
@@ -609,7 +606,7 @@ def build_parser():
                    "mesh (overrides --nodes), and checks it")
     p.add_argument("--stability", action="store_true",
                    help="growth rates at every stored state (--profile-stride) from the "
-                   "rod's dynamics (kappa_r = 0; see the README, \"Stability\")")
+                   "rod's dynamics (see the README, \"Stability\")")
     p.set_defaults(func=_cmd_trace)
 
     from .phase import DEFAULT_PHASE_NODES, DEFAULT_PHASE_SCHEME

@@ -4,21 +4,26 @@ A trace labels its points stable or unstable by counting folds from the
 rest state (`continuation.Branch`): a saddle-node moves one eigenvalue
 through zero, but two folds may as well leave two unstable eigenvalues as
 none.  This module decides without counting.  Away from steady state the
-drag acts on the rod's velocity in the lab frame, z x r + dr/dt (r in the
-frame turning with the motor), so MODEL.md's force balance becomes
+drag acts on the rod's velocities in the lab frame: on z x r + dr/dt (r
+in the frame turning with the motor), and the spin drag on the spin about
+d3, d3.z + d2.dd1/dt (d1 turns at w x d1, and d2.(w x d1) = w.d3).  So
+MODEL.md's balances become
 
     F' = chi [rho d3 (d3.u) + u - d3 (d3.u)] - G zhat,   u = zhat x r + dr/dt,
+    M' = -d3 x F + chi kappa_r d3 (d3.zhat + d2.dd1/dt),
 
 and every other equation stays as it is (no inertia; with kappa_r = 0 the
 twist has no drag, so it follows the shape at once).  On the box scheme
 that adds -h chi Xi(d3_mid) (dr/dt_j + dr/dt_{j+1}) / 2 to the force rows
-of interval j, a matrix C, and a perturbation e^(lambda t) v of a steady
-state Y solves (J + lambda C) v = 0 with J the Jacobian of the steady
-equations.  C is singular (only r has a rate), so the finite lambda are
-found as nu = -1/lambda, the eigenvalues of J^-1 C (zero for the
-constraint directions); lambda < 0 in real part for all of them is
-stability.  Dense linear algebra: meant for checks on meshes of up to a
-few hundred nodes, not for every point of a trace.
+of interval j, and -h chi kappa_r d3_mid d2_mid . (dd1/dt_j +
+dd1/dt_{j+1}) / 2 to its moment rows: a matrix C, and a perturbation
+e^(lambda t) v of a steady state Y solves (J + lambda C) v = 0 with J the
+Jacobian of the steady equations.  C is singular (only r, and with spin
+drag d1, have rates), so the finite lambda are found as nu = -1/lambda,
+the eigenvalues of J^-1 C (zero for the constraint directions); lambda < 0
+in real part for all of them is stability.  Dense linear algebra: meant
+for checks on meshes of up to a few hundred nodes, not for every point of
+a trace.
 """
 import numpy as np
 
@@ -32,9 +37,26 @@ from .model import ROD, rod_mesh, rod_system
 NU_FLOOR = 1e-11
 
 
+def resolved_rate(params, h):
+    """The fastest rate a mesh of smallest interval h resolves: a bend or
+    twist of wavelength 2h relaxes at (pi/h)^4 / chi or Gamma (pi/h)^2 /
+    (chi kappa_r).  Beyond that the box scheme has rates that belong to no
+    rod: it drags each interval at the mean of its end nodes' rates, so a
+    rate that alternates from node to node is hardly dragged, and such
+    modes come out as fast as 1e5 times this with either sign (the paper
+    rod with kappa_r = 2.3e-4 on 42 nodes: +5e10 on the extended branch,
+    6e5 times the bound, where the resolved rates are all stable)."""
+    k = np.pi / h
+    out = k ** 4 / params.chi
+    if params.kappa_r != 0.0:
+        out += params.Gamma * k * k / (params.chi * params.kappa_r)
+    return out
+
+
 def rate_matrix(params, mesh, Y):
-    """C: the derivative of the box residual with respect to dr/dt at the
-    nodes (dense, in the staircase's row and column order)."""
+    """C: the derivative of the box residual with respect to the rates
+    dr/dt (and, with spin drag, dd1/dt) at the nodes (dense, in the
+    staircase's row and column order)."""
     n, M, nl = Y.shape[1], mesh.nodes, ROD.n_left
     h = nodes_at(ROD, mesh, params.as_array())[1]
     C = np.zeros((n * M, n * M))
@@ -46,6 +68,14 @@ def rate_matrix(params, mesh, Y):
         rows = slice(nl + n * j + 9, nl + n * j + 12)
         for node in (j, j + 1):
             C[rows, n * node:n * node + 3] = -0.5 * h[j] * params.chi * Xi
+        if params.kappa_r != 0.0:
+            # the spin drag acts on the lab-frame spin about d3, d3.zhat +
+            # d2.dd1/dt (d1 turns at w x d1, and d2.(w x d1) = w.d3)
+            d2 = np.cross(t, 0.5 * (Y[j, 6:9] + Y[j + 1, 6:9]))
+            rows = slice(nl + n * j + 12, nl + n * j + 15)
+            for node in (j, j + 1):
+                C[rows, n * node + 6:n * node + 9] = (-0.5 * h[j] * params.chi * params.kappa_r
+                                                      * np.outer(t, d2))
     return C
 
 
@@ -65,12 +95,8 @@ def count_unstable(lam):
     return int(np.sum(lam.real > 0.0))
 
 
-def check_stability_parameters(params, kappa_r_name="kappa_r", chi_name="chi"):
+def check_stability_parameters(params, chi_name="chi"):
     """ValueError unless the dynamics of `growth_rates` cover the rod."""
-    if params.kappa_r != 0.0:
-        raise ValueError(f"{kappa_r_name} = {params.kappa_r!r} is out of range for the "
-                         f"stability check: allowed kappa_r = 0 only (the twist's own drag "
-                         f"is not modelled there)")
     if params.chi <= 0.0:
         raise ValueError(f"{chi_name} = {params.chi!r} is out of range for the stability "
                          f"check: allowed chi > 0 (at chi = 0 there is no drag and no "
@@ -88,13 +114,15 @@ def growth_rates_of(sol):
 
 def growth_rates(params, mesh, Y):
     """The finite lambda of the steady state Y (on `mesh`, of any scheme)
-    at `params`, largest real part first.
+    at `params` that the mesh resolves (`resolved_rate`), largest real
+    part first.
 
     J and C are those of the box scheme at Y: a second-order approximation
     of the rod's linearization (the clamped straight rod's slowest rate,
     -beta_1^4 / chi with beta_1 = 1.8751, comes out 4e-4 high on 40 nodes,
-    1e-4 on 80).  So a lambda closer to 0 than that, within about h^2 of a
-    fold, may have either sign."""
+    1e-4 on 80; with spin drag, the twist's slowest, -Gamma (pi/2)^2 /
+    (chi kappa_r), 2.8e-4 high on 40).  So a lambda closer to 0 than that,
+    within about h^2 of a fold, may have either sign."""
     check_stability_parameters(params)
     Y = np.asarray(Y, dtype=float)
     _, Lb, S, T, Rb = rod_system(params, mesh, "box").linearize(Y, params.as_array())
@@ -102,6 +130,8 @@ def growth_rates(params, mesh, Y):
     nu = np.linalg.eigvals(np.linalg.solve(J, rate_matrix(params, mesh, Y)))
     nu = nu[np.abs(nu) > NU_FLOOR * np.abs(nu).max()]
     lam = -1.0 / nu
+    h = nodes_at(ROD, mesh, params.as_array())[1]
+    lam = lam[np.abs(lam) <= resolved_rate(params, h[h > 0].min())]
     return lam[np.argsort(-lam.real)]
 
 

@@ -81,12 +81,67 @@ def test_the_folded_state_whirls_between_the_fold_and_chi_8000(paper_rod):
     assert unstable_modes(paper_rod.replace(chi=1e4), s.mesh, s.state) == 0
 
 
-@pytest.mark.parametrize("kwargs,name", [(dict(kappa_r=0.01), "kappa_r"), (dict(chi=0.0), "chi")])
-def test_stability_says_what_it_cannot_do(kwargs, name):
-    rod = RodParameters(**dict(dict(chi=10.0), **kwargs))
+def test_stability_says_what_it_cannot_do():
+    rod = RodParameters(chi=0.0)
     mesh = rod_mesh(rod, 20)
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ValueError, match="chi"):
         growth_rates(rod, mesh, rest_state(rod, mesh))
+
+
+@pytest.mark.parametrize("chi,kappa_r,Gamma", [(10.0, 0.05, 1.0), (100.0, 0.01, 2.0)])
+def test_the_spin_drag_relaxes_the_twist_by_diffusion(chi, kappa_r, Gamma):
+    """Straight along z with spin drag the twist angle phi obeys
+    chi kappa_r phi_t = Gamma phi'' (clamped at 0, free of moment at 1):
+    real lambda = -Gamma ((k - 1/2) pi)^2 / (chi kappa_r), to second order,
+    whatever the steady twist M.d3 = chi kappa_r (s - 1) does to the
+    bending modes (the twist has no first-order coupling to them)."""
+    rod = RodParameters(chi=chi, alpha=0.0, kappa_r=kappa_r, Gamma=Gamma)
+    exact = np.array([Gamma * ((k + 0.5) * math.pi) ** 2 / (chi * kappa_r) for k in range(2)])
+    errs = []
+    for nodes in (40, 80):
+        s = solve(rod, nodes=nodes)
+        lam = growth_rates(rod, s.mesh, s.state)
+        assert lam[0].real < 0
+        real = np.sort(-lam[np.abs(lam.imag) < 1e-9].real)
+        errs.append(np.abs(real[:2] - exact) / exact)
+    errs = np.array(errs)
+    assert np.all(errs[1] < 2e-3), errs
+    assert np.all(np.abs(np.log2(errs[0] / errs[1]) - 2.0) < 0.1), errs
+
+
+def test_the_spin_drag_slows_the_whirl_of_the_folded_state(paper_rod):
+    """The experiment's own spin drag (kappa_r = (a/L)^2 (ln(L/2a) + c),
+    2.3e-4 for a = 0.16 cm, L = 29 cm, c = 3.19) leaves the folded state's
+    complex pair unstable at 200 rpm (chi 2200), only slower; ten times
+    more damps it below the kappa_r = 0 rate by more."""
+    lead = []
+    for kappa_r in (0.0, 2.3e-4, 1e-3):
+        rod = paper_rod.replace(chi=2200.0, kappa_r=kappa_r)
+        s = solve(rod, nodes=60, branch="second")
+        lam = growth_rates(rod, s.mesh, s.state)
+        assert unstable_modes(rod, s.mesh, s.state) == 2 and abs(lam[0].imag) > 0.1
+        lead.append(lam[0].real)
+    assert 0.0 < lead[2] < lead[1] < lead[0], lead
+
+
+def test_rates_the_mesh_cannot_resolve_are_not_counted(paper_rod):
+    """The box scheme drags an interval at the mean rate of its ends, so a
+    rate alternating from node to node is hardly dragged: with spin drag,
+    the extended state at chi 8000 on 40 nodes has such a mode at +3e10
+    (on 60 nodes none), 1e5 times what the mesh resolves.  Dropped, the
+    two meshes agree on the count and on the slowest rate."""
+    from rodmodel.stability import resolved_rate
+    rod = paper_rod.replace(chi=8000.0, kappa_r=2.3e-4)
+    lead = []
+    for nodes in (40, 60):
+        s = solve(rod, nodes=nodes)
+        lam = growth_rates(rod, s.mesh, s.state)
+        h = s.mesh.h[s.mesh.h > 0].min()
+        assert np.abs(lam).max() <= resolved_rate(rod, h)
+        assert unstable_modes(rod, s.mesh, s.state) == 0
+        lead.append(lam[0])
+    assert abs(lead[0].real - lead[1].real) < 0.02 * abs(lead[1].real), lead
+    assert abs(abs(lead[0].imag) - abs(lead[1].imag)) < 1e-3, lead
 
 
 def test_cli_solve_stability(capsys):
@@ -104,13 +159,11 @@ def test_cli_solve_stability(capsys):
     assert "unstable_modes     0 (on 202 nodes)" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("argv,flag", [(["--kappa-r", "0.1"], "--kappa-r"),
-                                       (["--chi", "0"], "--chi")])
-def test_cli_stability_refuses_what_it_cannot_do_before_any_work(argv, flag, capsys):
+def test_cli_stability_refuses_what_it_cannot_do_before_any_work(capsys):
     from rodmodel.cli import main
-    assert main(["solve", "--chi", "10", "--stability"] + argv) == 2
+    assert main(["solve", "--chi", "0", "--stability"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and flag in err
+    assert err.count("\n") == 1 and "--chi" in err and "stability" in err
 
 
 def clear_of_folds(chi, index, folds):
