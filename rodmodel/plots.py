@@ -1,4 +1,6 @@
 """Figures of traces (matplotlib, the `plot` extra)."""
+import math
+
 import numpy as np
 
 
@@ -113,6 +115,26 @@ def _between_turns(x):
     return [(a, b + 1) for a, b in zip(edges[:-1], edges[1:])]
 
 
+def _inside(a, chi, chi_max):
+    """A point inside the region that a curve from chi_max down and back
+    up to chi_max closes with chi_max: at a chi halfway down (in log) to
+    the curve's lowest, midway between where the curve first comes down
+    through it from either end (not the mean alpha of the curve, which a
+    curve bulging sideways puts outside)."""
+    at = min(math.sqrt(chi_max * float(np.min(chi))), chi_max / 2.2)
+    below = np.flatnonzero(chi < at)
+    if not len(below):
+        return float(np.mean(a)), at
+    i, j = below[0], below[-1]
+
+    def cross(k, m):  # between points k and m, where chi passes `at` (log)
+        t = math.log(at / chi[k]) / math.log(chi[m] / chi[k])
+        return a[k] + t * (a[m] - a[k])
+    lo = cross(i - 1, i) if i > 0 else a[i]
+    hi = cross(j + 1, j) if j + 1 < len(a) else a[j]
+    return 0.5 * (lo + hi), at
+
+
 def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
     """Fig. 4 of the paper: left the (alpha, chi) plane with the fold curves
     (dashed), the bistable region shaded and the cusp; right z_end against
@@ -151,8 +173,9 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
     ax1.text(amin + 0.12 * (amax - amin), ylo * 2, "extends", fontsize=12)
     ax1.text(amax - 0.25 * (amax - amin), ylo * 2, "folds", fontsize=12)
     if shaded:
-        ax1.text(np.mean(curves[shaded[0]]["alpha_deg"]), chi_max / 2.2, "bistable",
-                 ha="center", fontsize=12)
+        c = curves[shaded[0]]
+        ax1.text(*_inside(c["alpha_deg"], c["chi"], chi_max), "bistable", ha="center",
+                 va="center", fontsize=12)
     if len(shaded) < len(curves):
         ax1.text(0.02, 0.02, "unshaded: curves not ending on chi_max at both ends",
                  transform=ax1.transAxes, fontsize=8, color="0.3")

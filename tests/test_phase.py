@@ -281,3 +281,25 @@ def test_the_sweep_panel_draws_the_middle_of_a_hysteresis_loop_dashed(tmp_path, 
              if len(ln.get_xdata()) > 1 and ln.get_linestyle() != ":"]
     styles = [(ln.get_linestyle(), list(ln.get_xdata())) for ln in lines]
     assert styles == [("-", [30.0, 60, 100]), ("--", [100.0, 90, 70]), ("-", [70.0, 110, 150])]
+
+
+def test_the_bistable_label_is_inside_the_shaded_region(tmp_path, monkeypatch):
+    # it sat at the curve's mean alpha, which a curve bulging sideways
+    # (here out to 150 deg near chi 1500) put outside the region (60..70
+    # deg higher up)
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+    from matplotlib.path import Path
+
+    from rodmodel.plots import plot_phase
+    kept = []
+    monkeypatch.setattr(plt, "close", lambda fig: kept.append(fig))
+    a = np.array([60.0, 60, 60, 100, 150, 150, 150, 70, 70])
+    chi = np.array([1e4, 3e3, 1e3, 900, 1200, 1500, 1800, 2500, 1e4])
+    curves = {"fold_curve_0": dict(alpha_deg=a, chi=chi, z_end=np.zeros(len(a)))}
+    plot_phase(dict(chi_max=1e4, alpha_min_deg=30.0, alpha_max_deg=160.0), curves, None, {},
+               tmp_path / "p.png")
+    label, = [t for t in kept[0].axes[0].texts if t.get_text() == "bistable"]
+    x, y = label.get_position()
+    region = Path(np.column_stack([np.append(a, a[0]), np.log(np.append(chi, 1e4))]))
+    assert region.contains_point((x, math.log(y))), (x, y)
