@@ -378,27 +378,44 @@ def run_phase(params, args, out, plot=None):
             print(f"{c.name} starts at the fold chi = {c.seed.value:.8g} (alpha = "
                   f"{math.degrees(result.seed_alpha):g} deg); estimated error: chi "
                   f"{c.seed_estimate['chi']:.2g}, z_end {c.seed_estimate['z_end']:.2g}")
-    from .phase import point_on_curve
-    for c in result.fold_curves:
-        if c.ends:
-            ends = sorted(c.ends, key=lambda e: e.coarse["alpha"])
-            hits = [math.degrees(e.coarse["alpha"]) for e in ends]
-        else:
-            ends, hits = None, sorted(math.degrees(q[0]) for q in
-                                      point_on_curve(c, 1, args.chi_max))
-        if len(hits) >= 2:
-            est = ""
-            if ends:
-                est = (f" (estimated errors {math.degrees(ends[0].error['alpha']):.2g}, "
-                       f"{math.degrees(ends[-1].error['alpha']):.2g} deg)")
-            print(f"bistable at chi = {args.chi_max:g}: alpha in [{hits[0]:.6g}, "
-                  f"{hits[-1]:.6g}] deg{est}")
+    for line in _chi_max_lines(result.fold_curves, args.chi_max):
+        print(line)
     for note in result.notes:
         print(f"note: {note}")
     if plot:
         from .plots import plot_phase
         plot_phase(*read_phase(out), plot)
     return result
+
+
+def _chi_max_lines(curves, chi_max):
+    """What the fold curves say at chi_max: the bistable range between a
+    curve's two ends there, and the crossings of curves that meet it once."""
+    from .phase import point_on_curve
+    lines, single = [], []
+    for c in curves:
+        if c.ends:
+            ends = sorted(c.ends, key=lambda e: e.coarse["alpha"])
+            hits = [math.degrees(e.coarse["alpha"]) for e in ends]
+        else:
+            ends, hits = None, sorted(math.degrees(q[0]) for q in
+                                      point_on_curve(c, 1, chi_max))
+        if len(hits) >= 2:
+            est = ""
+            if ends:
+                est = (f" (estimated errors {math.degrees(ends[0].error['alpha']):.2g}, "
+                       f"{math.degrees(ends[-1].error['alpha']):.2g} deg)")
+            lines.append(f"bistable at chi = {chi_max:g}: alpha in [{hits[0]:.6g}, "
+                         f"{hits[-1]:.6g}] deg{est}")
+        else:
+            single += [(h, c.name) for h in hits]
+    if len(single) >= 2:
+        # which stretches between such crossings are bistable depends on
+        # what lies beyond the alpha range (a tester's run had both curves
+        # end at chi = 10), so they are said as they are
+        lines.append(f"fold curves meet chi = {chi_max:g} once each: " +
+                     ", ".join(f"{name} at alpha = {h:.6g} deg" for h, name in sorted(single)))
+    return lines
 
 
 def _seed_alpha(args):

@@ -303,3 +303,23 @@ def test_the_bistable_label_is_inside_the_shaded_region(tmp_path, monkeypatch):
     x, y = label.get_position()
     region = Path(np.column_stack([np.append(a, a[0]), np.log(np.append(chi, 1e4))]))
     assert region.contains_point((x, math.log(y))), (x, y)
+
+
+def test_curves_that_meet_chi_max_once_each_are_reported():
+    # two curves with one end each at chi_max printed nothing at all (a
+    # tester's S2: kappa_r 1, chi_max 2000, ends at 107.886 and 127.509 deg)
+    from types import SimpleNamespace as NS
+
+    from rodmodel.cli import _chi_max_lines
+
+    def end(deg):
+        return NS(coarse=dict(alpha=math.radians(deg)), error=dict(alpha=math.radians(0.01)))
+    both = NS(name="fold_curve_0", ends=[end(110.0), end(60.0)])
+    assert _chi_max_lines([both], 1e4) == [
+        "bistable at chi = 10000: alpha in [60, 110] deg (estimated errors 0.01, 0.01 deg)"]
+    once = [NS(name="fold_curve_0", ends=[end(127.509)]), NS(name="fold_curve_1",
+                                                             ends=[end(107.886)])]
+    assert _chi_max_lines(once, 2000) == [
+        "fold curves meet chi = 2000 once each: fold_curve_1 at alpha = 107.886 deg, "
+        "fold_curve_0 at alpha = 127.509 deg"]
+    assert _chi_max_lines(once[:1], 2000) == []
