@@ -351,7 +351,8 @@ def run_phase(params, args, out, plot=None):
                    sweeps=getattr(args, "sweeps", None),
                    progress=lambda v: _Signals.check(),
                    error_estimate=getattr(args, "error_estimate", False),
-                   rtol=getattr(args, "rtol", None))
+                   rtol=getattr(args, "rtol", None),
+                   stability=getattr(args, "stability", False))
     _Signals.check()
     write_phase(out, result, before_replace=_Signals.check)
     if result.rtol is not None:
@@ -380,6 +381,14 @@ def run_phase(params, args, out, plot=None):
                   f"{c.seed_estimate['chi']:.2g}, z_end {c.seed_estimate['z_end']:.2g}")
     for line in _chi_max_lines(result.fold_curves, args.chi_max):
         print(line)
+    for sw in result.sweeps:
+        st = sw.get("stability")
+        if st is not None and len(st["index"]):
+            from .stability import runs
+            print(f"sweep at chi = {sw['chi']:g} from {sw['start']}: stability at "
+                  f"{len(st['index'])} points (on {st['nodes']} nodes), unstable modes: " +
+                  ", ".join(f"{c} for alpha {a:.4g} .. {z:.4g} deg" for c, a, z in
+                            runs(np.degrees(sw["alpha"][st["index"]]), st["unstable_modes"])))
     for note in result.notes:
         print(f"note: {note}")
     if plot:
@@ -657,6 +666,9 @@ def build_parser():
                    help="relative accuracy target for the cusp (alpha, chi, z_end), the "
                    "seed folds (chi, z_end) and the ends of the bistable range at --chi-max "
                    "(alpha, z_end): picks scheme and mesh (overrides --nodes), and checks it")
+    p.add_argument("--stability", action="store_true",
+                   help="growth rates at every point of every sweep from the rod's dynamics "
+                   "(see the README, \"Stability\")")
     p.set_defaults(func=_cmd_phase, alpha=90.0)
 
     p = sub.add_parser("plot", help="figures of a trace file")

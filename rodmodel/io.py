@@ -43,13 +43,20 @@ def write_trace(path, result, before_replace=None):
                 grp.attrs[f"end_{k}_error_estimate"] = e
             grp["profiles"].create_dataset("s", data=result.mesh.s)
             if rb.stability is not None:
-                st = grp.create_group("stability")
-                st.attrs["nodes"] = rb.stability["nodes"]
-                st.create_dataset("index", data=rb.stability["index"])
-                st.create_dataset("chi", data=np.asarray(rb.branch.value)[rb.stability["index"]])
-                st.create_dataset("unstable_modes", data=rb.stability["unstable_modes"])
-                st.create_dataset("growth_rate_re", data=rb.stability["growth_rate"].real)
-                st.create_dataset("growth_rate_im", data=rb.stability["growth_rate"].imag)
+                _write_stability(grp, rb.stability, "chi", rb.branch.value)
+
+
+def _write_stability(grp, st, name, values, degrees=False):
+    """A `stability` group: the rates of the points `st["index"]` of a
+    branch whose parameter `name` has `values`."""
+    g = grp.create_group("stability")
+    g.attrs["nodes"] = st["nodes"]
+    g.create_dataset("index", data=st["index"])
+    at = np.asarray(values, dtype=float)[st["index"]]
+    g.create_dataset(name, data=np.degrees(at) if degrees else at)
+    g.create_dataset("unstable_modes", data=st["unstable_modes"])
+    g.create_dataset("growth_rate_re", data=st["growth_rate"].real)
+    g.create_dataset("growth_rate_im", data=st["growth_rate"].imag)
 
 
 class TraceFileError(ValueError):
@@ -156,6 +163,8 @@ def write_phase(path, result, before_replace=None):
             grp.create_dataset("twist_held", data=sw["twist_held"])
             grp.attrs.update(stop_reason=sw["stop_reason"], start_label=sw["start_label"],
                              end_label=sw.get("end_label", ""))
+            if sw.get("stability") is not None:
+                _write_stability(grp, sw["stability"], "alpha_deg", sw["alpha"], degrees=True)
             fo = grp.create_group("folds")
             fo.create_dataset("alpha_deg", data=np.degrees([x[0] for x in sw["folds"]]))
             fo.create_dataset("z_end", data=np.array([x[1] for x in sw["folds"]], float))
@@ -191,4 +200,8 @@ def read_phase(path):
         for chi, g in f["alpha_sweeps"].items():
             sweeps[float(chi)] = {b: {d: np.asarray(v[d]) for d in ("alpha_deg", "z_end")}
                                   for b, v in g.items()}
+            for b, v in g.items():
+                if "stability" in v:
+                    sweeps[float(chi)][b]["stability"] = {
+                        d: np.asarray(v["stability"][d]) for d in ("index", "unstable_modes")}
     return attrs, curves, cusp, sweeps

@@ -174,11 +174,12 @@ def _segment_state(curve, i):
 
 
 def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, scheme="box",
-                fold_tol=None):
+                fold_tol=None, profile_stride=0):
     """Continuation in alpha at fixed chi from an extended rod at alpha_min
     (``start="extended"``) or a folded one at alpha_max, through the folds
     of the hysteresis loop (located to `fold_tol`, default that of
-    `default_options`), to the other bound."""
+    `default_options`), to the other bound; the states of the first, last
+    and every `profile_stride`-th point kept."""
     a0 = alpha_min if start == "extended" else alpha_max
     rod = params.replace(alpha=a0)
     ref = _trace_from_rest(rod, mesh, min(chi_min, chi / 10), chi, default_options(
@@ -199,7 +200,7 @@ def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, sc
     opts = default_options(lam_min=alpha_min, lam_max=alpha_max, dlam_max=math.radians(2.0),
                            **_tol(fold_tol))
     br = continuation(cp, ref.last_state, a0, opts, direction=1 if start == "extended" else -1,
-                      observe=obs, name=start)
+                      observe=obs, name=start, profile_stride=profile_stride)
     br.start_label = label_of(ref.last_state[-1, 2], params)
     return br
 
@@ -209,8 +210,14 @@ def _tol(fold_tol):
 
 
 def _sweep_job(args):
-    params, mesh, chi, start, amin, amax, scheme, fold_tol = args
-    br = alpha_sweep(params, mesh, chi, start, amin, amax, scheme=scheme, fold_tol=fold_tol)
+    params, mesh, chi, start, amin, amax, scheme, fold_tol, keep_states = args
+    br = alpha_sweep(params, mesh, chi, start, amin, amax, scheme=scheme, fold_tol=fold_tol,
+                     profile_stride=1 if keep_states else 0)
+    # (every state only for the growth rates of `phase(stability=True)`,
+    # made once the mesh is final: a pilot mesh of rtol keeps them for
+    # nothing, 5 kB a point on 42 nodes)
+    states = dict(state_index=list(br.state_index), states=list(br.states)) \
+        if keep_states else {}
     # each located fold's state and null vector go back too (a few kB), for
     # its error estimate on the halved mesh
     # (.get: a sweep that could not start has no points, and no observables)
@@ -222,7 +229,7 @@ def _sweep_job(args):
                 folds=[(f.value, f.values["z_end"], f.values["twist_held"], f.det_sign_changed)
                        for f in br.folds],
                 fold_states=[(f.state, f.tangent[0]) if f.located else None
-                             for f in br.folds])
+                             for f in br.folds], **states)
 
 
 @dataclass
@@ -246,7 +253,7 @@ class PhaseResult:
 def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_max=1e4,
           nodes=None, sweeps=None, jobs=1, seed_alpha=math.pi / 2,
           chi_floor=CHI_FLOOR, mesh=None, progress=None, error_estimate=False, scheme=None,
-          rtol=None):
+          rtol=None, stability=False):
     """Fold curves, cusp and alpha sweeps of the rod `params` (its alpha and
     chi are ignored).
 
@@ -286,6 +293,12 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     `progress(value)` is called after every point of the seed trace and of
     the fold curves (True stops them).
 
+    With `stability`, every point of every sweep gets the growth rates of
+    `rodmodel.stability` on the final mesh (or on STABILITY_NODES where it
+    is finer): each sweep's ``stability``, a dict of arrays
+    ``unstable_modes`` and ``growth_rate`` (complex, largest real part)
+    per point, and ``nodes``.
+
     Returns
     -------
     PhaseResult
@@ -323,12 +336,13 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     check_scheme(scheme)
     check_mesh(mesh, params)
     check_int("jobs", jobs, 1)
-    run = (params, alpha_min, alpha_max, chi_max, sweeps, jobs, seed_alpha, chi_floor, progress)
+    run = (params, alpha_min, alpha_max, chi_max, sweeps, jobs, seed_alpha, chi_floor, progress,
+           bool(stability))
     if rtol is not None:
         check_rtol(rtol)
         if mesh is not None:
             raise ValueError("mesh and rtol exclude each other: rtol chooses the mesh")
-        return _phase_to_rtol(run, scheme, rtol)
+        return _sweep_stability(_phase_to_rtol(run, scheme, rtol), progress)
     default = nodes is None and mesh is None
     mesh = mesh if mesh is not None else rod_mesh(
         params, DEFAULT_PHASE_NODES if nodes is None else nodes)
@@ -338,6 +352,31 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
         _estimate(out)
     elif default:
         _check_default(out)
+    return _sweep_stability(out, progress)
+
+
+def _sweep_stability(out, progress=None):
+    """The growth rates at every kept state of every sweep (see `phase`);
+    the states are let go either way."""
+    from .stability import STABILITY_NODES, count_unstable, growth_rates
+    on = out.mesh if out.mesh.nodes <= STABILITY_NODES else rod_mesh(out.params,
+                                                                      STABILITY_NODES)
+    for s in out.sweeps:
+        states, index = s.pop("states", None), s.pop("state_index", None)
+        if states is None:
+            continue
+        count, lead = [], []
+        for i, Y in zip(index, states):
+            if progress is not None:
+                progress(s["alpha"][i])
+            Y = Y if on is out.mesh else out.mesh.transfer(Y, on)
+            lam = growth_rates(out.params.replace(alpha=float(s["alpha"][i]), chi=s["chi"]),
+                               on, Y)
+            count.append(count_unstable(lam))
+            lead.append(lam[0])
+        s["stability"] = dict(index=np.array(index, dtype=np.int64),
+                              unstable_modes=np.array(count, dtype=np.int64),
+                              growth_rate=np.array(lead, dtype=complex), nodes=on.nodes)
     return out
 
 
@@ -450,13 +489,14 @@ def _check_default(out):
 
 
 def _phase_on(run, mesh, scheme, fold_tol=None):
-    params, alpha_min, alpha_max, chi_max, sweeps, jobs, seed_alpha, chi_floor, progress = run
+    (params, alpha_min, alpha_max, chi_max, sweeps, jobs, seed_alpha, chi_floor, progress,
+     keep_states) = run
     notes = []
     opts = default_options(**_tol(fold_tol))
     # sweeps from the extended end first; one from the folded end only where
     # the first did not already arrive there folded (then it is the same curve)
-    jobs_args = [(params, mesh, float(c), "extended", alpha_min, alpha_max, scheme, fold_tol)
-                 for c in sweeps]
+    jobs_args = [(params, mesh, float(c), "extended", alpha_min, alpha_max, scheme, fold_tol,
+                  keep_states) for c in sweeps]
     pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
     futures = [pool.submit(_sweep_job, a) for a in jobs_args] if pool else None
     try:
@@ -488,8 +528,8 @@ def _phase_on(run, mesh, scheme, fold_tol=None):
                          f"at other angles; another seed angle may start a curve there)")
         sweeps_out = ([fu.result() for fu in futures] if pool
                       else [_sweep_job(a) for a in jobs_args])
-        more = [(params, mesh, s["chi"], "folded", alpha_min, alpha_max, scheme, fold_tol)
-                for s in sweeps_out
+        more = [(params, mesh, s["chi"], "folded", alpha_min, alpha_max, scheme, fold_tol,
+                 keep_states) for s in sweeps_out
                 if not (s["stop_reason"].startswith("reached the upper")
                         and label_of(s["z_end"][-1], params) == "folded")]
         sweeps_out += list(pool.map(_sweep_job, more)) if pool else [_sweep_job(a) for a in more]

@@ -187,20 +187,35 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
     else:
         ax1.text(0.5, 0.5, f"no fold curve up to chi = {chi_max:g}", transform=ax1.transAxes,
                  ha="center", fontsize=10, color="0.3")
-    turned = False
+    turned = whirls = False
     for i, (chi, bs) in enumerate(sorted(sweeps.items())):
         for j, (b, d) in enumerate(sorted(bs.items())):
             # stable (solid) from its start, a state traced from rest, to the
             # first turn in alpha, and after every second one (the fold
             # count, as in the trace figure); the sweep from the folded end
             # thinner
-            for k, (lo, hi) in enumerate(_between_turns(d["alpha_deg"])):
-                ax2.plot(d["alpha_deg"][lo:hi], d["z_end"][lo:hi], "-" if k % 2 == 0 else "--",
+            a, z = d["alpha_deg"], d["z_end"]
+            for k, (lo, hi) in enumerate(_between_turns(a)):
+                ax2.plot(a[lo:hi], z[lo:hi], "-" if k % 2 == 0 else "--",
                          color=f"C{i}", lw=1.5 if j == 0 else 1.0,
                          label=f"chi = {chi:g}" if j == 0 and k == 0 else None)
                 turned = turned or k > 0
+            st = d.get("stability")
+            if st is not None:
+                # the growth rates' verdict where it differs from the fold
+                # count's: an even count of unstable modes, so a complex
+                # pair, a whirl no fold count sees (README, "Stability")
+                folds = np.full(len(a), -1, dtype=np.int64)
+                for k, (lo, hi) in enumerate(_between_turns(a)):
+                    # (a turning point is the end of the stretch before it)
+                    folds[lo:hi][folds[lo:hi] < 0] = k
+                idx = st["index"][(st["unstable_modes"] > 0) & (folds[st["index"]] % 2 == 0)]
+                ax2.plot(a[idx], z[idx], "x", color=f"C{i}", ms=4, mew=0.8)
+                whirls = whirls or len(idx) > 0
     if turned:
         ax2.plot([], [], "--", color="0.4", label="unstable (fold count)")
+    if whirls:
+        ax2.plot([], [], "x", color="0.4", ms=4, label="whirls (growth rates)")
     l1 = float(attrs.get("l1", 2 / 3))
     for zref, txt in [(1.0, "fully extended"), (2 * l1 - 1, "fully folded")]:
         ax2.axhline(zref, color="0.6", lw=0.8, ls=":")

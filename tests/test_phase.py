@@ -6,7 +6,7 @@ import pytest
 
 from continuation.codim2 import FoldProblem
 from relax import Mesh
-from rodmodel import RodParameters, rod_mesh, rod_system
+from rodmodel import RodParameters, rod_mesh, rod_system, solve
 from rodmodel.phase import fold_curve, phase, point_on_curve
 from rodmodel.trace import trace
 
@@ -323,3 +323,63 @@ def test_curves_that_meet_chi_max_once_each_are_reported():
         "fold curves meet chi = 2000 once each: fold_curve_1 at alpha = 107.886 deg, "
         "fold_curve_0 at alpha = 127.509 deg"]
     assert _chi_max_lines(once[:1], 2000) == []
+
+
+def test_sweeps_keep_no_states_and_no_rates_unasked(diagram):
+    assert all("stability" not in sw and "states" not in sw for sw in diagram.sweeps)
+
+
+def test_phase_stability_along_the_sweeps(tmp_path, capsys):
+    """--stability: the rates at every point of every sweep.  Along a
+    sweep the parity of the unstable count is the fold count's clear of
+    the folds, and at a point of the folded sweep in the bistable window
+    the rates are those of `solve(branch="second")` there (an independent
+    path to the same state: continuation in chi, then in alpha)."""
+    import h5py
+
+    from rodmodel.cli import main
+    from rodmodel.stability import growth_rates
+    out = tmp_path / "p.h5"
+    assert main(["phase", "--alpha-min", "85", "--alpha-max", "105", "--chi-max", "3000",
+                 "--sweeps", "3000", "--stability", "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "sweep at chi = 3000 from folded: stability at" in printed
+    with h5py.File(out) as f:
+        for start in ("extended", "folded"):
+            g = f[f"alpha_sweeps/3000/from_{start}"]
+            st = g["stability"]
+            a = g["alpha_deg"][()]
+            assert np.array_equal(st["index"][()], np.arange(len(a)))
+            assert np.array_equal(st["alpha_deg"][()], a)
+            d = np.sign(np.diff(a))  # folds passed before each point: turns in alpha
+            turns = np.concatenate([[0, 0], np.cumsum(d[1:] != d[:-1])])
+            clear = np.array([np.all(np.abs(x - g["folds/alpha_deg"][()]) > 0.05) for x in a])
+            assert clear.sum() >= len(a) - 2
+            assert np.array_equal((st["unstable_modes"][()] % 2)[clear], (turns % 2)[clear])
+        g = f["alpha_sweeps/3000/from_folded"]
+        a = g["alpha_deg"][()]
+        i = int(np.argmin(np.abs(a - 92.0)))
+        lead = complex(g["stability/growth_rate_re"][i], g["stability/growth_rate_im"][i])
+    rod = G0.replace(chi=3000.0, alpha=math.radians(a[i]))
+    s = solve(rod, nodes=40, branch="second")
+    lam = growth_rates(rod, s.mesh, s.state)
+    assert lam[0].real == pytest.approx(lead.real, rel=1e-5)
+    assert abs(lam[0].imag) == pytest.approx(abs(lead.imag), rel=1e-5)
+
+
+def test_the_sweep_panel_marks_whirls_the_fold_count_does_not_see(tmp_path, monkeypatch):
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    from rodmodel.plots import plot_phase
+    kept = []
+    monkeypatch.setattr(plt, "close", lambda fig: kept.append(fig))
+    a = np.array([30.0, 60, 100, 90, 70, 110, 150])
+    st = dict(index=np.arange(7), unstable_modes=np.array([0, 0, 0, 1, 1, 2, 0]))
+    sweeps = {3000.0: {"from_extended": dict(alpha_deg=a, z_end=np.linspace(1, 0.34, 7),
+                                             stability=st)}}
+    plot_phase(dict(chi_max=1e4), {}, None, sweeps, tmp_path / "p.png")
+    marks = [ln for ln in kept[0].axes[1].lines if ln.get_marker() == "x" and
+             len(ln.get_xdata())]
+    # the saddle's odd counts are the dashed middle already; the pair at 110 is not
+    assert [list(ln.get_xdata()) for ln in marks] == [[110.0]]
