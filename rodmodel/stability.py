@@ -21,15 +21,18 @@ e^(lambda t) v of a steady state Y solves (J + lambda C) v = 0 with J the
 Jacobian of the steady equations.  C is singular (only r, and with spin
 drag d1, have rates), so the finite lambda are found as nu = -1/lambda,
 the eigenvalues of J^-1 C (zero for the constraint directions); lambda < 0
-in real part for all of them is stability.  Dense linear algebra: meant
-for checks on meshes of up to a few hundred nodes, not for every point of
-a trace.
+in real part for all of them is stability.  Dense linear algebra on the
+rates (C = U W^T, and the nonzero eigenvalues of J^-1 U W^T are those of
+W^T J^-1 U): meant for meshes of up to a few hundred nodes.
 """
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
 
 from relax.problem import nodes_at
 from relax.staircase import staircase_to_sparse
 
+from ._blas import serial_blas
 from .model import ROD, rod_mesh, rod_system
 
 # |nu| below this, relative to the largest, is a constraint direction (nu = 0
@@ -53,30 +56,53 @@ def resolved_rate(params, h):
     return out
 
 
-def rate_matrix(params, mesh, Y):
-    """C: the derivative of the box residual with respect to the rates
-    dr/dt (and, with spin drag, dd1/dt) at the nodes (dense, in the
-    staircase's row and column order)."""
+def rate_factors(params, mesh, Y):
+    """C = U W^T, C the derivative of the box residual with respect to the
+    rates dr/dt (and, with spin drag, dd1/dt) at the nodes (in the
+    staircase's row and column order): per interval, U's columns pick its
+    three force rows (and, with spin drag, the direction d3 of its moment
+    rows), and W^T's rows hold the drag on the rates of its two nodes.
+    Sparse: U (N, r) CSC and W^T (r, N) CSR, r = 3 or 4 per interval."""
     n, M, nl = Y.shape[1], mesh.nodes, ROD.n_left
     h = nodes_at(ROD, mesh, params.as_array())[1]
-    C = np.zeros((n * M, n * M))
+    ur, uc, uv, wr, wc, wv = [], [], [], [], [], []
+    k = 0
     for j in range(M - 1):
         if h[j] == 0.0:  # a doubled node: no drag across it
             continue
         t = 0.5 * (Y[j, 3:6] + Y[j + 1, 3:6])
-        Xi = np.eye(3) + (params.rho - 1.0) * np.outer(t, t)
-        rows = slice(nl + n * j + 9, nl + n * j + 12)
-        for node in (j, j + 1):
-            C[rows, n * node:n * node + 3] = -0.5 * h[j] * params.chi * Xi
+        c = -0.5 * h[j] * params.chi
+        Xi = c * (np.eye(3) + (params.rho - 1.0) * np.outer(t, t))
+        for a in range(3):
+            ur.append(nl + n * j + 9 + a)
+            uc.append(k + a)
+            uv.append(1.0)
+            for node in (j, j + 1):
+                wr += [k + a] * 3
+                wc += range(n * node, n * node + 3)
+                wv += list(Xi[a])
+        k += 3
         if params.kappa_r != 0.0:
             # the spin drag acts on the lab-frame spin about d3, d3.zhat +
             # d2.dd1/dt (d1 turns at w x d1, and d2.(w x d1) = w.d3)
             d2 = np.cross(t, 0.5 * (Y[j, 6:9] + Y[j + 1, 6:9]))
-            rows = slice(nl + n * j + 12, nl + n * j + 15)
+            ur += range(nl + n * j + 12, nl + n * j + 15)
+            uc += [k] * 3
+            uv += list(t)
             for node in (j, j + 1):
-                C[rows, n * node + 6:n * node + 9] = (-0.5 * h[j] * params.chi * params.kappa_r
-                                                      * np.outer(t, d2))
-    return C
+                wr += [k] * 3
+                wc += range(n * node + 6, n * node + 9)
+                wv += list(c * params.kappa_r * d2)
+            k += 1
+    N = n * M
+    return (sp.csc_matrix((uv, (ur, uc)), shape=(N, k)),
+            sp.csr_matrix((wv, (wr, wc)), shape=(k, N)))
+
+
+def rate_matrix(params, mesh, Y):
+    """C = U W^T of `rate_factors`, dense."""
+    U, Wt = rate_factors(params, mesh, Y)
+    return (U @ Wt).toarray()
 
 
 # the rates are dense linear algebra on 15 unknowns per node: a state on
@@ -126,8 +152,13 @@ def growth_rates(params, mesh, Y):
     check_stability_parameters(params)
     Y = np.asarray(Y, dtype=float)
     _, Lb, S, T, Rb = rod_system(params, mesh, "box").linearize(Y, params.as_array())
-    J = staircase_to_sparse(Lb, S, T, Rb).toarray()
-    nu = np.linalg.eigvals(np.linalg.solve(J, rate_matrix(params, mesh, Y)))
+    J = staircase_to_sparse(Lb, S, T, Rb).tocsc()
+    U, Wt = rate_factors(params, mesh, Y)
+    # the nonzero eigenvalues of J^-1 U W^T are those of W^T J^-1 U, a
+    # matrix of the rates' size (r = 3 or 4 per interval, not 15 per node):
+    # the same nu to 1e-12, 4x (42 nodes) to 9x (202) faster
+    with serial_blas():
+        nu = np.linalg.eigvals(Wt @ splu(J).solve(U.toarray()))
     nu = nu[np.abs(nu) > NU_FLOOR * np.abs(nu).max()]
     lam = -1.0 / nu
     h = nodes_at(ROD, mesh, params.as_array())[1]

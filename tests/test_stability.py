@@ -215,3 +215,16 @@ def test_cli_trace_stability_is_written_only_when_asked(tmp_path, capsys):
         clear = clear_of_folds(b["branches/second/chi"][()], index,
                                b["branches/second/folds/chi"][()])
         assert np.array_equal((st["unstable_modes"][()] % 2 == 0)[clear], stable[clear])
+
+
+def test_serial_blas_sets_one_thread_and_restores_the_count():
+    # threaded OpenBLAS made trace --stability 4.5x slower on a loaded
+    # 2-core machine (rodmodel/_blas.py)
+    from rodmodel._blas import _loaded, serial_blas
+    libs = _loaded()
+    if not libs:
+        pytest.skip("no OpenBLAS loaded (another BLAS, or no /proc)")
+    before = [get() for get, _ in libs]
+    with serial_blas():
+        assert [get() for get, _ in libs] == [1] * len(libs)
+    assert [get() for get, _ in libs] == before
