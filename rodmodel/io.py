@@ -67,7 +67,9 @@ def read_trace(path):
     """The branches of a trace file as plain dicts of arrays.
 
     Returns ``(attrs, branches)``; each branch dict has the datasets, plus
-    ``label``, ``contains_rest`` and ``folds`` (a dict of arrays).
+    ``label``, ``contains_rest``, ``folds`` (a dict of arrays) and, in a
+    file of ``trace --stability``, ``stability`` (``index``,
+    ``unstable_modes``).
     """
     try:
         f = h5py.File(path, "r")
@@ -84,6 +86,9 @@ def read_trace(path):
                 raise TraceFileError(f"{path!r}: branch {name!r} lacks {need} or folds")
             b = {k: np.asarray(g[k]) for k in g if isinstance(g[k], h5py.Dataset)}
             b["folds"] = {k: np.asarray(v) for k, v in g["folds"].items()}
+            if "stability" in g:
+                b["stability"] = {k: np.asarray(g["stability"][k])
+                                  for k in ("index", "unstable_modes")}
             b["label"] = str(g.attrs.get("label", ""))
             b["contains_rest"] = bool(g.attrs.get("contains_rest", False))
             branches[name] = b

@@ -34,6 +34,7 @@ def plot_trace(attrs, branches, path, title=None):
     """
     plt = _pyplot()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.3))
+    whirls = False
     for name, b in branches.items():
         chi, z, tw = b["chi"], b["z_end"], np.abs(b["twist_held"])
         stable = b.get("stable", np.ones(chi.size, bool))
@@ -49,6 +50,17 @@ def plot_trace(attrs, branches, path, title=None):
             ax1.plot(fc, b["folds"]["z_end"], "kx", ms=8, mew=2,
                      label="fold" if name == "second" or "second" not in branches else None)
             ax2.plot(fc, np.abs(b["folds"]["twist_held"]), "kx", ms=8, mew=2)
+        st = b.get("stability")
+        if st is not None:
+            # where the growth rates call unstable what the fold count calls
+            # stable: a complex pair, a whirl (README, "Stability")
+            idx = st["index"][(st["unstable_modes"] > 0) & stable[st["index"]]]
+            whirls = whirls or len(idx) > 0
+            for ax, q in ((ax1, z), (ax2, tw)):
+                ax.plot(chi[idx], q[idx], "o", color=color, ms=3.5, mfc="none", mew=0.8)
+    if whirls:
+        ax1.plot([], [], "o", color="0.4", ms=3.5, mfc="none", mew=0.8,
+                 label="whirls (growth rates)")
     l1 = float(attrs.get("l1", 2 / 3))
     for zref, txt in [(1.0, "fully extended"), (2 * l1 - 1, "fully folded")]:
         ax1.axhline(zref, color="0.6", lw=0.8, ls=":")
@@ -210,12 +222,13 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
                     # (a turning point is the end of the stretch before it)
                     folds[lo:hi][folds[lo:hi] < 0] = k
                 idx = st["index"][(st["unstable_modes"] > 0) & (folds[st["index"]] % 2 == 0)]
-                ax2.plot(a[idx], z[idx], "x", color=f"C{i}", ms=4, mew=0.8)
+                ax2.plot(a[idx], z[idx], "o", color=f"C{i}", ms=3.5, mfc="none", mew=0.8)
                 whirls = whirls or len(idx) > 0
     if turned:
         ax2.plot([], [], "--", color="0.4", label="unstable (fold count)")
     if whirls:
-        ax2.plot([], [], "x", color="0.4", ms=4, label="whirls (growth rates)")
+        ax2.plot([], [], "o", color="0.4", ms=3.5, mfc="none", mew=0.8,
+                 label="whirls (growth rates)")
     l1 = float(attrs.get("l1", 2 / 3))
     for zref, txt in [(1.0, "fully extended"), (2 * l1 - 1, "fully folded")]:
         ax2.axhline(zref, color="0.6", lw=0.8, ls=":")

@@ -379,7 +379,7 @@ def test_the_sweep_panel_marks_whirls_the_fold_count_does_not_see(tmp_path, monk
     sweeps = {3000.0: {"from_extended": dict(alpha_deg=a, z_end=np.linspace(1, 0.34, 7),
                                              stability=st)}}
     plot_phase(dict(chi_max=1e4), {}, None, sweeps, tmp_path / "p.png")
-    marks = [ln for ln in kept[0].axes[1].lines if ln.get_marker() == "x" and
+    marks = [ln for ln in kept[0].axes[1].lines if ln.get_marker() == "o" and
              len(ln.get_xdata())]
     # the saddle's odd counts are the dashed middle already; the pair at 110 is not
     assert [list(ln.get_xdata()) for ln in marks] == [[110.0]]

@@ -228,3 +228,21 @@ def test_serial_blas_sets_one_thread_and_restores_the_count():
     with serial_blas():
         assert [get() for get, _ in libs] == [1] * len(libs)
     assert [get() for get, _ in libs] == before
+
+
+def test_the_trace_figure_marks_whirls_the_fold_count_does_not_see(tmp_path, monkeypatch):
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    from rodmodel.plots import plot_trace
+    kept = []
+    monkeypatch.setattr(plt, "close", lambda fig: kept.append(fig))
+    chi = np.array([1e4, 5e3, 2e3, 1.9e3, 2.5e3, 5e3])
+    b = dict(chi=chi, z_end=np.linspace(0.35, 0.8, 6), twist_held=-np.ones(6),
+             stable=np.array([1, 1, 1, 0, 0, 0], bool), folds=dict(), label="folded",
+             stability=dict(index=np.arange(6), unstable_modes=np.array([0, 2, 2, 1, 3, 3])))
+    plot_trace(dict(), {"second": b}, tmp_path / "t.png")
+    for ax in kept[0].axes:
+        marks = [list(ln.get_xdata()) for ln in ax.lines if ln.get_marker() == "o"
+                 and len(ln.get_xdata())]
+        assert marks == [[5e3, 2e3]]  # the saddle's counts are its dashes already
