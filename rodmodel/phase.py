@@ -358,25 +358,13 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
 def _sweep_stability(out, progress=None):
     """The growth rates at every kept state of every sweep (see `phase`);
     the states are let go either way."""
-    from .stability import STABILITY_NODES, count_unstable, growth_rates
-    on = out.mesh if out.mesh.nodes <= STABILITY_NODES else rod_mesh(out.params,
-                                                                      STABILITY_NODES)
+    from .stability import along
+    hook = (lambda: progress(None)) if progress is not None else None
     for s in out.sweeps:
         states, index = s.pop("states", None), s.pop("state_index", None)
-        if states is None:
-            continue
-        count, lead = [], []
-        for i, Y in zip(index, states):
-            if progress is not None:
-                progress(s["alpha"][i])
-            Y = Y if on is out.mesh else out.mesh.transfer(Y, on)
-            lam = growth_rates(out.params.replace(alpha=float(s["alpha"][i]), chi=s["chi"]),
-                               on, Y)
-            count.append(count_unstable(lam))
-            lead.append(lam[0])
-        s["stability"] = dict(index=np.array(index, dtype=np.int64),
-                              unstable_modes=np.array(count, dtype=np.int64),
-                              growth_rate=np.array(lead, dtype=complex), nodes=on.nodes)
+        if states is not None:
+            at = lambda i, s=s: out.params.replace(alpha=float(s["alpha"][i]), chi=s["chi"])
+            s["stability"] = along(out.params, out.mesh, index, states, at, hook)
     return out
 
 

@@ -171,30 +171,36 @@ def unstable_modes(params, mesh, Y):
     return count_unstable(growth_rates(params, mesh, Y))
 
 
-def trace_stability(result, progress=None):
-    """`growth_rates` at every stored state of a `trace` result (first,
-    last and every `profile_stride`-th point of each branch): sets each
-    branch's `stability` to a dict of arrays `index` (the points),
+def along(params, mesh, index, states, params_at, progress=None):
+    """`growth_rates` at the states of points `index` of a branch on
+    `mesh` (carried onto STABILITY_NODES where it is finer), the parameters
+    of point i being ``params_at(i)``: a dict of arrays `index`,
     `unstable_modes` and `growth_rate` (the rate of largest real part,
-    complex).  `progress()` is called before each state (it may raise to
-    stop)."""
+    complex), and `nodes`.  `progress()` is called before each state (it may
+    raise to stop)."""
+    on = _stability_mesh(params, mesh)
+    count, lead = [], []
+    for i, Y in zip(index, states):
+        if progress is not None:
+            progress()
+        Y = Y if on is mesh else mesh.transfer(Y, on)
+        lam = growth_rates(params_at(i), on, Y)
+        count.append(count_unstable(lam))
+        lead.append(lam[0])
+    return dict(index=np.array(index, dtype=np.int64),
+                unstable_modes=np.array(count, dtype=np.int64),
+                growth_rate=np.array(lead, dtype=complex), nodes=on.nodes)
+
+
+def trace_stability(result, progress=None):
+    """`along` every branch of a `trace` result, at its stored states
+    (first, last and every `profile_stride`-th point): sets each branch's
+    `stability`."""
     check_stability_parameters(result.params.replace(chi=result.chi_max))
-    mesh = result.mesh
-    on = _stability_mesh(result.params, mesh)
     for rb in result.branches:
         b = rb.branch
-        index, count, lead = [], [], []
-        for i, Y in zip(b.state_index, b.states):
-            if progress is not None:
-                progress()
-            Y = Y if on is mesh else mesh.transfer(Y, on)
-            lam = growth_rates(result.params.replace(chi=b.value[i]), on, Y)
-            index.append(i)
-            count.append(count_unstable(lam))
-            lead.append(lam[0])
-        rb.stability = dict(index=np.array(index, dtype=np.int64),
-                            unstable_modes=np.array(count, dtype=np.int64),
-                            growth_rate=np.array(lead, dtype=complex), nodes=on.nodes)
+        rb.stability = along(result.params, result.mesh, b.state_index, b.states,
+                             lambda i: result.params.replace(chi=b.value[i]), progress)
 
 
 def runs(chi, counts):

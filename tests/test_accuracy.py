@@ -521,7 +521,7 @@ def test_phase_locates_its_folds_to_the_tolerance_rtol_sets(monkeypatch):
     import rodmodel.phase as P
     mesh = rod_mesh(ROD, 20)
     run = (ROD, math.radians(30), math.radians(150), PHASE_CHI_MAX, (), 1, math.pi / 2, 10.0,
-           None)
+           None, False)
 
     def turning(out):
         (cv,) = out.fold_curves
