@@ -75,13 +75,30 @@ class _Side:
         while not recv.poll(0.1):
             _Signals.check()
             if not proc.is_alive() and not recv.poll():
-                raise RuntimeError(f"a child process ended without a result (exit code "
-                                   f"{proc.exitcode})")
-        ok, value = recv.recv()
+                self._ended(proc)
+        # a signal to the whole process group (timeout, docker stop) ends
+        # the child too, which closes its pipe unsent: that readable pipe
+        # is no result, and recv() raised EOFError with a traceback
+        _Signals.check()
+        try:
+            ok, value = recv.recv()
+        except EOFError:
+            self._ended(proc)
         proc.join()
         if not ok:
             raise value
         return value
+
+    @staticmethod
+    def _ended(proc):
+        """A child gone without a result: stopped by a signal (it unwinds
+        and exits 130, or was killed) is an interrupt, else an error."""
+        proc.join()
+        _Signals.check()
+        if proc.exitcode in (130, -signal.SIGINT, -signal.SIGTERM):
+            raise KeyboardInterrupt
+        raise RuntimeError(f"a child process ended without a result (exit code "
+                           f"{proc.exitcode})")
 
     def __exit__(self, kind, value, tb):
         import time

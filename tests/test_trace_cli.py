@@ -465,3 +465,14 @@ def test_a_signal_while_the_file_is_written_keeps_the_old_file(tmp_path, monkeyp
     assert "interrupted" in capsys.readouterr().err
     assert out.read_bytes() == b"previous result"
     assert os.listdir(tmp_path) == ["f.h5"]
+
+
+@pytest.mark.parametrize("code,raised", [(130, KeyboardInterrupt), (3, RuntimeError)])
+def test_a_child_gone_without_a_result_is_an_interrupt_or_an_error(code, raised):
+    """A SIGTERM to the whole group (timeout -s TERM, docker stop) unwinds
+    twirl paper's children, which exit 130 with their pipes unsent: the
+    parent raised EOFError from recv() with a traceback and exited 1."""
+    from rodmodel.cli import _Side
+    with pytest.raises(raised):
+        with _Side(True) as side:
+            side.result(side.submit(os._exit, (code,)))
