@@ -489,6 +489,7 @@ def _slope(chi, tw, lo, hi):
 
 
 def _cmd_paper(args):
+    from .model import rod_mesh
     from .parameters import RodParameters
     if args.jobs is None:
         args.jobs = min(2, len(os.sched_getaffinity(0)))
@@ -500,10 +501,15 @@ def _cmd_paper(args):
         os.makedirs(args.output, exist_ok=True)
     except OSError as e:
         raise ValueError(f"-o {args.output!r}: cannot make the directory ({e.strerror})") from None
-    _check_output(os.path.join(args.output, "fig3.h5"), "-o")
+    # every file, before any work (a directory in the way of fig4.h5 failed
+    # after the trace, with exit code 1)
+    for name in ("fig3.h5", "fig3.png", "fig4.h5", "fig4.png", "fig4_gravity.h5",
+                 "fig4_gravity.png"):
+        _check_output(os.path.join(args.output, name), "-o")
     from .plots import _pyplot
     _pyplot()
     from .trace import DEFAULT_TRACE_NODES, DEFAULT_TRACE_SCHEME
+    args.scheme_given = args.scheme
     args.scheme = args.scheme or DEFAULT_TRACE_SCHEME
     params = RodParameters(chi=0.0, alpha=math.radians(87.0), l1=2 / 3, G=6.79, Gamma=1.0,
                            rho=0.5)
@@ -513,7 +519,9 @@ def _cmd_paper(args):
     h5 = os.path.join(args.output, "fig3.h5")
     png = os.path.join(args.output, "fig3.png")
     print("Fig. 3: alpha = 87 deg, l1 = 2/3, G = 6.79, Gamma = 1, rho = 1/2, "
-          f"chi = 1e-2 .. 1e4, N = {args.nodes or DEFAULT_TRACE_NODES}, scheme {args.scheme}")
+          f"chi = 1e-2 .. 1e4, N = {args.nodes or DEFAULT_TRACE_NODES} "
+          f"({rod_mesh(params, args.nodes or DEFAULT_TRACE_NODES).nodes} nodes), "
+          f"scheme {args.scheme}")
     result = run_trace(params, args, h5, png)
     conn = result.branches[0].branch
     chi, tw = conn.array("value"), conn.array("twist_held")
@@ -524,8 +532,9 @@ def _cmd_paper(args):
     figs = (("fig4", 0.0), ("fig4_gravity", 6.79))
     # with two processes the two diagrams run side by side, each on one
     # (most of a diagram is its fold curve and cusp, which are serial)
+    # --nodes and --scheme hold for every figure (they were Fig. 3's only)
     pa = argparse.Namespace(alpha_min=30.0, alpha_max=150.0, chi_max=1e4,
-                            nodes=DEFAULT_PHASE_NODES, scheme=DEFAULT_PHASE_SCHEME,
+                            nodes=args.nodes, scheme=args.scheme_given or DEFAULT_PHASE_SCHEME,
                             jobs=max(1, args.jobs // len(figs)),
                             error_estimate=args.error_estimate)
     with _Side(args.jobs >= 2) as side:
@@ -536,7 +545,9 @@ def _cmd_paper(args):
         for (tag, G), (h5, png), job in zip(figs, files, pending):
             print(f"\nFig. 4{' with the experiment' + chr(39) + 's gravity' if G else ''}: "
                   f"l1 = 2/3, G = {G:g}, alpha = 30 .. 150 deg, chi up to 1e4, "
-                  f"N = {DEFAULT_PHASE_NODES}, scheme {DEFAULT_PHASE_SCHEME}")
+                  f"N = {args.nodes or DEFAULT_PHASE_NODES} "
+                  f"({rod_mesh(params, args.nodes or DEFAULT_PHASE_NODES).nodes} nodes), "
+                  f"scheme {pa.scheme}")
             sys.stdout.write(side.result(job))
             print(f"wrote {h5} and {png}")
     return 0
@@ -564,7 +575,8 @@ def _phase_report(params, args, out, plot):
 def _add_trace_arguments(p):
     from .trace import DEFAULT_TRACE_NODES, DEFAULT_TRACE_SCHEME
     p.add_argument("--nodes", type=_mesh_points(), default=None,
-                   help=f"mesh points in all (default {DEFAULT_TRACE_NODES}, and a check of "
+                   help=f"N: mesh spacing about 1/N, N + 2 nodes with the kink's doubled one "
+                   f"(default {DEFAULT_TRACE_NODES}, and a check of "
                    "the branch ends on the halved mesh that says when it does not resolve "
                    "the rod)")
     p.add_argument("--scheme", choices=SCHEMES, default=None,
@@ -593,7 +605,8 @@ def build_parser():
     p = sub.add_parser("solve", help="one steady state and its observables")
     _add_rod_arguments(p)
     p.add_argument("--nodes", type=_mesh_points(), default=None,
-                   help=f"mesh points in all, spacing about 1/N (default {DEFAULT_NODES}, and "
+                   help=f"N: mesh spacing about 1/N, N + 2 nodes with the kink's doubled one "
+                   f"(default {DEFAULT_NODES}, and "
                    "a check on the halved mesh that warns when it does not resolve the rod)")
     p.add_argument("--branch", choices=("connected", "second"), default="connected",
                    help="the branch through rest, or the other stable state (default connected)")
@@ -652,7 +665,8 @@ def build_parser():
                    help="degrees: the angle of the trace in chi whose folds start the fold "
                    "curves (default 90, or the middle of the range when 90 is outside)")
     p.add_argument("--nodes", type=_mesh_points(), default=None,
-                   help=f"mesh points (default {DEFAULT_PHASE_NODES}, and a check of the seed "
+                   help=f"N: mesh spacing about 1/N, N + 2 nodes with the kink's doubled one "
+                   f"(default {DEFAULT_PHASE_NODES}, and a check of the seed "
                    "folds and the bistable range at chi_max on the halved mesh that says when "
                    "it does not resolve the rod)")
     p.add_argument("--scheme", choices=SCHEMES, default=None,
@@ -700,7 +714,7 @@ def main(argv=None):
     previous = {s: signal.signal(s, _Signals.handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         try:
-            return args.func(args)
+            rc = args.func(args)
         except Exception as e:
             from relax import jit
             if not jit.is_cache_failure(e):
@@ -708,7 +722,12 @@ def main(argv=None):
             # an unreadable numba cache: compile in memory and run again
             sys.stderr.write("twirl: numba cache unreadable; compiling without it\n")
             jit.without_cache()
-            return args.func(args)
+            rc = args.func(args)
+        # a signal that came after the last look at the flag (during a
+        # plot, or the rates of solve --stability) still ends the run as
+        # one: exit 0 said the run had gone as asked
+        _Signals.check()
+        return rc
     except BrokenPipeError:
         # the reader of stdout went away (`twirl solve | head -3`): no
         # traceback, and stdout on /dev/null so that the flush at exit is
@@ -732,8 +751,9 @@ def main(argv=None):
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
     except KeyboardInterrupt:
-        # (twirl paper keeps the figures it finished before the signal)
-        kept = "; files finished before it are kept" if args.command == "paper" else ""
+        # (a file finished before the signal is kept: a trace's HDF5 when
+        # the signal came during its plot, the figures of twirl paper)
+        kept = "; files finished before it are kept" if args.command != "solve" else ""
         sys.stderr.write(f"twirl {args.command}: interrupted; no partial output written"
                          f"{kept}\n")
         return 130
@@ -741,6 +761,7 @@ def main(argv=None):
         warnings.showwarning = shown
         for s, h in previous.items():
             signal.signal(s, h)
+        _Signals.pending = False  # (for a caller that goes on, as the tests do)
 
 
 if __name__ == "__main__":

@@ -94,7 +94,7 @@ def plot_trace(attrs, branches, path, title=None):
                     f"G = {float(attrs.get('gravity', np.nan)):.4g}, "
                     f"Gamma = {float(attrs.get('gamma', np.nan)):.3g}, "
                     f"rho = {float(attrs.get('rho', np.nan)):.3g}, "
-                    f"N = {int(attrs.get('nodes', 0))}, {attrs.get('scheme', 'box')}")
+                    f"{int(attrs.get('nodes', 0))} nodes, {attrs.get('scheme', 'box')}")
     fig.suptitle(sup, fontsize=10)
     _layout(fig, attrs)
     fig.savefig(path, dpi=120)
@@ -244,7 +244,7 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
         ax2.text(0.5, 0.5, "no sweeps", transform=ax2.transAxes, ha="center", fontsize=10,
                  color="0.3")
     fig.suptitle(title or (f"l1 = {l1:.4g}, G = {float(attrs.get('gravity', 0)):.4g}, "
-                           f"N = {int(attrs.get('nodes', 0))}, {attrs.get('scheme', 'box')}"), fontsize=10)
+                           f"{int(attrs.get('nodes', 0))} nodes, {attrs.get('scheme', 'box')}"), fontsize=10)
     _layout(fig, attrs)
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -473,6 +473,62 @@ def test_a_child_gone_without_a_result_is_an_interrupt_or_an_error(code, raised)
     twirl paper's children, which exit 130 with their pipes unsent: the
     parent raised EOFError from recv() with a traceback and exited 1."""
     from rodmodel.cli import _Side
+    from rodmodel._processes import _Signals
+    assert not _Signals.pending
     with pytest.raises(raised):
         with _Side(True) as side:
             side.result(side.submit(os._exit, (code,)))
+
+
+@pytest.mark.parametrize("blocked", ["fig3.png", "fig4.h5", "fig4_gravity.png"])
+def test_paper_checks_every_output_before_any_work(tmp_path, capsys, blocked):
+    # only fig3.h5 was checked: a directory in the way of fig4_gravity.h5
+    # failed after 29 s of work, naming the temporary file, with exit 1
+    (tmp_path / blocked).mkdir()
+    t = time.time()
+    assert main(["paper", "-o", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and blocked in err and "is a directory" in err
+    assert time.time() - t < 5
+    assert sorted(os.listdir(tmp_path)) == [blocked]
+
+
+def test_paper_nodes_and_scheme_hold_for_fig4_too(tmp_path, monkeypatch, capsys):
+    # they were Fig. 3's only: both diagrams ran on 40 nodes, gauss3
+    import types
+
+    import rodmodel.cli as cli
+    seen = []
+    branch = types.SimpleNamespace(array=lambda k: np.array([1e-2, 1.0, 1e3, 1e4]))
+    monkeypatch.setattr(cli, "run_trace", lambda params, args, h5, png: (
+        seen.append(("trace", args.nodes, args.scheme)),
+        types.SimpleNamespace(branches=[types.SimpleNamespace(branch=branch)]))[1])
+    monkeypatch.setattr(cli, "_phase_report", lambda params, pa, h5, png: (
+        seen.append(("phase", pa.nodes, pa.scheme)), "")[1])
+    assert main(["paper", "-o", str(tmp_path), "--nodes", "60", "--scheme", "gauss4",
+                 "--jobs", "1"]) == 0
+    assert seen == [("trace", 60, "gauss4"), ("phase", 60, "gauss4"), ("phase", 60, "gauss4")]
+    out = capsys.readouterr().out
+    assert out.count("N = 60 (62 nodes), scheme gauss4") == 3
+
+
+def test_a_signal_during_the_plot_ends_the_run_as_one(tmp_path, monkeypatch, capsys):
+    # nobody looked at the flag after the file was written: a SIGINT while
+    # the figure was drawn exited 0, as if nothing had happened
+    pytest.importorskip("matplotlib")
+    import rodmodel.plots as plots
+    from rodmodel._processes import _Signals
+    draw = plots.plot_trace
+
+    def signalled(*a, **k):
+        _Signals.handler(signal.SIGINT, None)
+        return draw(*a, **k)
+    monkeypatch.setattr(plots, "plot_trace", signalled)
+    out, png = tmp_path / "t.h5", tmp_path / "t.png"
+    assert main(["trace", "--chi-max", "100", "--quiet", "-o", str(out), "--plot", str(png)]) == 130
+    err = capsys.readouterr().err
+    assert err == "twirl trace: interrupted; no partial output written; files finished " \
+                  "before it are kept\n"
+    with h5py.File(out) as f:  # finished before the signal: whole
+        assert f["branches/connected/chi"][-1] == pytest.approx(100.0)
+    assert not _Signals.pending  # (main leaves no flag behind)
