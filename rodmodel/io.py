@@ -196,17 +196,28 @@ def read_phase(path):
         if "fold_curves" not in f or "alpha_sweeps" not in f:
             raise TraceFileError(f"{path!r} is not a twirl phase file")
         attrs = dict(f.attrs)
-        curves = {k: {d: np.asarray(v[d]) for d in ("alpha_deg", "chi", "z_end")}
-                  for k, v in f["fold_curves"].items()}
         cusp = dict(f["cusp"].attrs) if "cusp" in f else None
         if cusp is not None and "cusps" in f:
             cusp["all"] = {d: np.asarray(v) for d, v in f["cusps"].items()}
+        curves = {k: _datasets(path, v, ("alpha_deg", "chi", "z_end"))
+                  for k, v in f["fold_curves"].items()}
         sweeps = {}
         for chi, g in f["alpha_sweeps"].items():
-            sweeps[float(chi)] = {b: {d: np.asarray(v[d]) for d in ("alpha_deg", "z_end")}
+            sweeps[float(chi)] = {b: _datasets(path, v, ("alpha_deg", "z_end"))
                                   for b, v in g.items()}
             for b, v in g.items():
                 if "stability" in v:
-                    sweeps[float(chi)][b]["stability"] = {
-                        d: np.asarray(v["stability"][d]) for d in ("index", "unstable_modes")}
+                    sweeps[float(chi)][b]["stability"] = _datasets(
+                        path, v["stability"], ("index", "unstable_modes"))
     return attrs, curves, cusp, sweeps
+
+
+def _datasets(path, group, names):
+    """The datasets `names` of `group` as arrays, or a TraceFileError
+    naming the first one missing (not h5py's KeyError and a traceback)."""
+    if not isinstance(group, h5py.Group):
+        raise TraceFileError(f"{path!r}: {group.name} is not a group")
+    missing = [d for d in names if not isinstance(group.get(d), h5py.Dataset)]
+    if missing:
+        raise TraceFileError(f"{path!r}: {group.name} lacks {missing[0]!r}")
+    return {d: np.asarray(group[d]) for d in names}

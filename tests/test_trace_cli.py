@@ -532,3 +532,21 @@ def test_a_signal_during_the_plot_ends_the_run_as_one(tmp_path, monkeypatch, cap
     with h5py.File(out) as f:  # finished before the signal: whole
         assert f["branches/connected/chi"][-1] == pytest.approx(100.0)
     assert not _Signals.pending  # (main leaves no flag behind)
+
+
+@pytest.mark.parametrize("drop", ["fold_curves/fold_curve_0/chi",
+                                  "alpha_sweeps/1500/from_extended/z_end"])
+def test_plot_of_a_damaged_phase_file_is_one_line(tmp_path, capsys, drop):
+    # a phase file without one dataset gave h5py's KeyError, 31 lines and
+    # exit 1; a trace file so damaged already got one line and exit 2
+    path = tmp_path / "p.h5"
+    with h5py.File(path, "w") as f:
+        f.attrs["kind"] = "twirl phase"
+        for name in ("alpha_deg", "chi", "z_end"):
+            f[f"fold_curves/fold_curve_0/{name}"] = np.ones(3)
+        for name in ("alpha_deg", "z_end"):
+            f[f"alpha_sweeps/1500/from_extended/{name}"] = np.ones(3)
+        del f[drop]
+    assert main(["plot", str(path), "-o", str(tmp_path / "p.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"lacks {drop.rsplit('/', 1)[1]!r}" in err
