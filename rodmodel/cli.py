@@ -471,9 +471,8 @@ def _cmd_phase(args):
 def _ends(reasons):
     """Why a fold curve, followed both ways from its seed, stopped at each
     end (a bound in alpha, radians to the library, in degrees)."""
-    reasons = [re.sub(r"bound alpha = ([-+.e0-9]+)",
-                      lambda m: f"bound alpha = {math.degrees(float(m.group(1))):.6g} deg", r)
-               for r in reasons]
+    from .io import in_degrees
+    reasons = [in_degrees(r) for r in reasons]
     if len(reasons) != 2:
         return "; ".join(reasons)
     if reasons[0] == reasons[1]:

@@ -1,5 +1,6 @@
 """Trace results to and from HDF5 (layout in the README)."""
 import math
+import re
 import sys
 
 import h5py
@@ -44,6 +45,13 @@ def write_trace(path, result, before_replace=None):
             grp["profiles"].create_dataset("s", data=result.mesh.s)
             if rb.stability is not None:
                 _write_stability(grp, rb.stability, "chi", rb.branch.value)
+
+
+def in_degrees(reason):
+    """A stop reason of a continuation in alpha, whose bounds the library
+    gives in radians, with them in degrees (as everything else in a file)."""
+    return re.sub(r"bound alpha = ([-+.e0-9]+)",
+                  lambda m: f"bound alpha = {math.degrees(float(m.group(1))):.6g} deg", reason)
 
 
 def _write_stability(grp, st, name, values, degrees=False):
@@ -120,7 +128,7 @@ def write_phase(path, result, before_replace=None):
                               data=first)
             cg.create_dataset("chi", data=c.chi)
             cg.create_dataset("z_end", data=c.z_end)
-            cg.attrs["stop_reasons"] = "; ".join(c.stop_reasons)
+            cg.attrs["stop_reasons"] = "; ".join(in_degrees(r) for r in c.stop_reasons)
             if c.seed is not None:
                 cg.attrs.update(seed_chi=c.seed.value, seed_z_end=c.seed.values["z_end"])
             for k, e in (c.seed_estimate or {}).items():
@@ -166,7 +174,8 @@ def write_phase(path, result, before_replace=None):
             grp.create_dataset("alpha_deg", data=np.degrees(sw["alpha"]))
             grp.create_dataset("z_end", data=sw["z_end"])
             grp.create_dataset("twist_held", data=sw["twist_held"])
-            grp.attrs.update(stop_reason=sw["stop_reason"], start_label=sw["start_label"],
+            grp.attrs.update(stop_reason=in_degrees(sw["stop_reason"]),
+                             start_label=sw["start_label"],
                              end_label=sw.get("end_label", ""))
             if sw.get("stability") is not None:
                 _write_stability(grp, sw["stability"], "alpha_deg", sw["alpha"], degrees=True)

@@ -23,8 +23,9 @@ from continuation.palc import _fix, correct
 
 from .model import observables, rod_mesh, rod_system
 from .parameters import CHI, KINK0
-from .solve import (DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, check_int, check_mesh, check_real,
-                    check_nodes, check_rtol, check_scheme, relative, unresolved)
+from .solve import (DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, BranchNotFound, ConvergenceError,
+                    check_int, check_mesh, check_nodes, check_real, check_rtol, check_scheme,
+                    relative, solve, unresolved)
 from .trace import (_reached, _rtol_solution, _trace_from_rest, default_options, fold_tol_for,
                     label_of, run_to_rtol, trace)
 
@@ -193,15 +194,28 @@ def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, sc
         br.start_label = ""
         return br
     pa = rod.replace(chi=chi)
+    Y0 = ref.last_state
+    if start == "folded" and label_of(Y0[-1, 2], params) != "folded":
+        # alpha_max inside the bistable range (below the cusp's angle): the
+        # rod from rest is extended there, and a sweep from it only retraced
+        # the one from alpha_min backwards; the folded state is the other
+        try:
+            Y0 = solve(pa, mesh=mesh, scheme=scheme, branch="second").state
+        except (BranchNotFound, ConvergenceError) as e:
+            br = Branch(name=start, param_name="alpha")
+            br.stop_reason = (f"no sweep: no folded state at {math.degrees(a0):g} deg, "
+                              f"chi = {chi:g} ({' '.join(str(e).split())})")
+            br.start_label = ""
+            return br
     cp = ContinuationProblem(rod_system(pa, mesh, scheme), pa.as_array(), KINK0 + 1,
                              name="alpha")
     obs = lambda Y, p: {k: v for k, v in observables(pa, mesh, Y).items()
                         if k in ("z_end", "twist_held")}
     opts = default_options(lam_min=alpha_min, lam_max=alpha_max, dlam_max=math.radians(2.0),
                            **_tol(fold_tol))
-    br = continuation(cp, ref.last_state, a0, opts, direction=1 if start == "extended" else -1,
+    br = continuation(cp, Y0, a0, opts, direction=1 if start == "extended" else -1,
                       observe=obs, name=start, profile_stride=profile_stride)
-    br.start_label = label_of(ref.last_state[-1, 2], params)
+    br.start_label = label_of(Y0[-1, 2], params)
     return br
 
 

@@ -383,3 +383,20 @@ def test_the_sweep_panel_marks_whirls_the_fold_count_does_not_see(tmp_path, monk
              len(ln.get_xdata())]
     # the saddle's odd counts are the dashed middle already; the pair at 110 is not
     assert [list(ln.get_xdata()) for ln in marks] == [[110.0]]
+
+
+def test_a_sweep_from_the_folded_end_starts_folded_inside_the_bistable_range():
+    # alpha_max = 100 deg is below the cusp's angle, where the rod from rest
+    # is extended: the "from_folded" sweep started extended and retraced the
+    # other backwards, and the folded state (z_end 0.414) was never shown
+    from rodmodel.io import in_degrees
+    from rodmodel.phase import alpha_sweep
+    mesh = rod_mesh(G0, 40)
+    br = alpha_sweep(G0, mesh, 1500.0, "folded", math.radians(30), math.radians(100),
+                     scheme="gauss3")
+    second = solve(G0.replace(chi=1500.0, alpha=math.radians(100)), mesh=mesh, branch="second")
+    assert br.start_label == "folded"
+    assert br.values["z_end"][0] == pytest.approx(second.z_end, abs=1e-9)
+    (fold,) = br.folds  # the folded state's own end, as on the full sweep at 1500
+    assert 93.0 < math.degrees(fold.value) < 94.0
+    assert in_degrees(br.stop_reason) == "reached the upper bound alpha = 100 deg"
