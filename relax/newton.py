@@ -141,6 +141,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
     """
     if memory not in ("auto", "factor", "stream"):
         raise ValueError(f"memory = {memory!r} is not one of 'auto', 'factor', 'stream'")
+    check_options(xtol, ftol, max_iter, lambda_min)
     if memory == "auto":
         memory = "stream" if (hasattr(system, "stream") and
                               factor_bytes(system) > STREAM_ABOVE_BYTES) else "factor"
@@ -217,6 +218,22 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
         res.append(_max_abs(R))
         lam = min(1.0, 4.0 * lam)
     return done(MAX_ITERATIONS)
+
+
+def check_options(xtol, ftol, max_iter, lambda_min):
+    """ValueError naming the first of Newton's options out of range (xtol
+    = -1 gave "not converged" after max_iter factorizations, as if the
+    problem were at fault)."""
+    for name, v in (("xtol", xtol), ("ftol", ftol)):
+        if not (isinstance(v, (int, float, np.floating)) and not isinstance(v, bool)
+                and 0.0 <= v < math.inf):
+            raise ValueError(f"{name} = {v!r} is out of range: allowed 0 <= {name} < inf")
+    if not (isinstance(max_iter, (int, np.integer)) and not isinstance(max_iter, bool)
+            and max_iter >= 1):
+        raise ValueError(f"max_iter = {max_iter!r} is out of range: allowed an integer >= 1")
+    if not (isinstance(lambda_min, (int, float, np.floating)) and 0.0 < lambda_min < 1.0):
+        raise ValueError(f"lambda_min = {lambda_min!r} is out of range: allowed "
+                         f"0 < lambda_min < 1")
 
 
 # above this the default Newton streams (the factors of 1e5 nodes of n = 15

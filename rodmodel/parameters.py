@@ -1,5 +1,6 @@
 """Parameters of a kinked rod (MODEL.md), validated."""
 import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -10,10 +11,10 @@ KINK0 = 6  # then (position, angle) per kink
 
 
 def _finite(name, value):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    # (float() took "1" and True as 1.0: a string or a flag is a caller's slip)
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    v = float(value)
     if not math.isfinite(v):
         raise ValueError(f"{name} must be finite, got {v}")
     return v

@@ -330,6 +330,10 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
         raise ValueError(f"seed_alpha = {math.degrees(seed_alpha):g} deg is out of range: "
                          f"allowed alpha_min <= seed_alpha <= alpha_max "
                          f"({math.degrees(alpha_min):g} .. {math.degrees(alpha_max):g} deg)")
+    chi_floor = check_real("chi_floor", chi_floor)
+    if not (math.isfinite(chi_floor) and chi_floor > 0):
+        raise ValueError(f"chi_floor = {chi_floor} is out of range: allowed 0 < chi_floor < "
+                         f"inf (fold curves are continued in log chi)")
     if not math.isfinite(chi_max) or chi_max <= chi_floor:
         raise ValueError(f"chi_max = {chi_max} is out of range: allowed {chi_floor:g} < "
                          f"chi_max < inf")

@@ -151,6 +151,9 @@ def growth_rates(params, mesh, Y):
     within about h^2 of a fold, may have either sign."""
     check_stability_parameters(params)
     Y = np.asarray(Y, dtype=float)
+    if Y.shape != (mesh.nodes, ROD.n):
+        raise ValueError(f"Y has shape {Y.shape}: allowed ({mesh.nodes}, {ROD.n}), one row "
+                         f"of the {ROD.n} unknowns per node of the mesh")
     _, Lb, S, T, Rb = rod_system(params, mesh, "box").linearize(Y, params.as_array())
     J = staircase_to_sparse(Lb, S, T, Rb).tocsc()
     U, Wt = rate_factors(params, mesh, Y)

@@ -34,6 +34,8 @@ BAD = [
     (dict(chi=1.0, kinks=[(1.5, 1.0)]), "position"),
     (dict(chi=1.0, kinks=[]), "kinks"),
     (dict(chi=1.0, kinks=[1, 2]), "kinks"),
+    (dict(chi="1"), "chi"),  # float() took both as 1.0
+    (dict(chi=True), "chi"),
 ]
 
 
@@ -183,7 +185,11 @@ def test_cli_a_stdout_that_cannot_be_written_is_one_line():
     (dict(chi_start=0.0), "chi_start"), (dict(chi_start=-1.0), "chi_start"),
     (dict(chi_start=math.nan), "chi_start"), (dict(chi_start="1"), "chi_start"),
     (dict(chi_start=np.bool_(True)), "chi_start"), (dict(rtol="1e-8"), "rtol"),
-    (dict(rtol=True), "rtol")])
+    (dict(rtol=True), "rtol"),
+    # Newton's own options: xtol = -1 ended as "not converged" after the
+    # iteration budget, as if the rod were at fault
+    (dict(xtol=-1.0), "xtol"), (dict(ftol=math.nan), "ftol"), (dict(max_iter=0), "max_iter"),
+    (dict(max_iter=2.5), "max_iter"), (dict(lambda_min=1.5), "lambda_min")])
 def test_solve_checks_mesh_and_chi_start(kwargs, name):
     with pytest.raises(ValueError, match=name):
         solve(RodParameters(chi=10.0), **kwargs)
@@ -298,7 +304,8 @@ def test_trace_checks_its_arguments_as_solve_does(kwargs, name):
     (dict(sweeps=(500.0, 500.0)), "given twice"),
     (dict(sweeps=(500.0, 500.0000000001)), "given twice"), (dict(sweeps=("500",)), "sweeps"),
     (dict(alpha_min=None), "alpha_min"), (dict(seed_alpha="1.5"), "seed_alpha"),
-    (dict(chi_max=np.bool_(True)), "chi_max")])
+    (dict(chi_max=np.bool_(True)), "chi_max"),
+    (dict(chi_floor=0.0), "chi_floor"), (dict(chi_floor=math.nan), "chi_floor")])
 def test_phase_checks_its_arguments_before_any_work(kwargs, name):
     # two sweeps that print alike to 6 digits (the names of their HDF5
     # groups) used to run the whole diagram and then fail in h5py
@@ -332,3 +339,16 @@ def test_no_second_state_at_rest_says_why(capsys):
     assert main(["solve", "--chi", "0", "--branch", "second"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no second state at chi = 0" in err
+
+
+def test_the_linear_theory_and_the_rates_check_their_input():
+    from rodmodel import linear_twist_held, linear_y, rest_state, rod_mesh
+    from rodmodel.stability import growth_rates
+    with pytest.raises(ValueError, match="l1"):
+        linear_twist_held(1.0, 2.0)  # (was 1/3, with no complaint)
+    with pytest.raises(ValueError, match="l1"):
+        linear_y([0.5], 1.0, 0.0)
+    rod = RodParameters(chi=10.0)
+    mesh = rod_mesh(rod, 20)
+    with pytest.raises(ValueError, match="shape"):  # (an IndexError deep in the kernels)
+        growth_rates(rod, mesh, rest_state(rod, mesh)[:5])
