@@ -175,16 +175,17 @@ def _segment_state(curve, i):
 
 
 def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, scheme="box",
-                fold_tol=None, profile_stride=0):
+                fold_tol=None, profile_stride=0, progress=None):
     """Continuation in alpha at fixed chi from an extended rod at alpha_min
     (``start="extended"``) or a folded one at alpha_max, through the folds
     of the hysteresis loop (located to `fold_tol`, default that of
     `default_options`), to the other bound; the states of the first, last
-    and every `profile_stride`-th point kept."""
+    and every `profile_stride`-th point kept; `progress` as for
+    `continuation`, at every point of both traces."""
     a0 = alpha_min if start == "extended" else alpha_max
     rod = params.replace(alpha=a0)
     ref = _trace_from_rest(rod, mesh, min(chi_min, chi / 10), chi, default_options(
-        dlam_max=float("inf")), None, 0, None, "search", scheme)
+        dlam_max=float("inf")), None, 0, progress, "search", scheme)
     if not _reached(ref, math.log(chi)):
         # (a heavy rod standing against its weight turns back below chi: no
         # state at a0 to sweep from)
@@ -214,7 +215,8 @@ def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, sc
     opts = default_options(lam_min=alpha_min, lam_max=alpha_max, dlam_max=math.radians(2.0),
                            **_tol(fold_tol))
     br = continuation(cp, Y0, a0, opts, direction=1 if start == "extended" else -1,
-                      observe=obs, name=start, profile_stride=profile_stride)
+                      observe=obs, name=start, profile_stride=profile_stride,
+                      progress=progress)
     br.start_label = label_of(Y0[-1, 2], params)
     return br
 
@@ -223,10 +225,10 @@ def _tol(fold_tol):
     return {} if fold_tol is None else {"fold_tol": fold_tol}
 
 
-def _sweep_job(args):
+def _sweep_job(args, progress=None):
     params, mesh, chi, start, amin, amax, scheme, fold_tol, keep_states = args
     br = alpha_sweep(params, mesh, chi, start, amin, amax, scheme=scheme, fold_tol=fold_tol,
-                     profile_stride=1 if keep_states else 0)
+                     profile_stride=1 if keep_states else 0, progress=progress)
     # (every state only for the growth rates of `phase(stability=True)`,
     # made once the mesh is final: a pilot mesh of rtol keeps them for
     # nothing, 5 kB a point on 42 nodes)
@@ -304,8 +306,8 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     `sweeps` are the values of chi of the sweeps in alpha, each in
     (0, chi_max] (default: those of DEFAULT_SWEEPS up to chi_max).
 
-    `progress(value)` is called after every point of the seed trace and of
-    the fold curves (True stops them).
+    `progress(value)` is called after every point of the seed trace, of
+    the fold curves and, with jobs = 1, of the sweeps (True stops them).
 
     With `stability`, every point of every sweep gets the growth rates of
     `rodmodel.stability` on the final mesh (or on STABILITY_NODES where it
@@ -532,13 +534,16 @@ def _phase_on(run, mesh, scheme, fold_tol=None):
             notes.append(f"no fold at alpha = {math.degrees(seed_alpha):g} deg up to "
                          f"chi = {chi_max:g}: no fold curve (the sweeps show any bistability "
                          f"at other angles; another seed angle may start a curve there)")
+        # (in this process the sweeps answer `progress` too: the CLI's
+        # Ctrl-C waited up to 4 s for the default diagram's last ones)
         sweeps_out = ([fu.result() for fu in futures] if pool
-                      else [_sweep_job(a) for a in jobs_args])
+                      else [_sweep_job(a, progress) for a in jobs_args])
         more = [(params, mesh, s["chi"], "folded", alpha_min, alpha_max, scheme, fold_tol,
                  keep_states) for s in sweeps_out
                 if not (s["stop_reason"].startswith("reached the upper")
                         and label_of(s["z_end"][-1], params) == "folded")]
-        sweeps_out += list(pool.map(_sweep_job, more)) if pool else [_sweep_job(a) for a in more]
+        sweeps_out += (list(pool.map(_sweep_job, more)) if pool
+                       else [_sweep_job(a, progress) for a in more])
         for s in sweeps_out:
             if len(s["z_end"]):
                 s["end_label"] = label_of(s["z_end"][-1], params)

@@ -400,3 +400,16 @@ def test_a_sweep_from_the_folded_end_starts_folded_inside_the_bistable_range():
     (fold,) = br.folds  # the folded state's own end, as on the full sweep at 1500
     assert 93.0 < math.degrees(fold.value) < 94.0
     assert in_degrees(br.stop_reason) == "reached the upper bound alpha = 100 deg"
+
+
+def test_a_sweep_in_this_process_answers_progress_at_every_point():
+    # the sweeps had no progress hook: the CLI's Ctrl-C waited up to 4 s
+    # for the default diagram's last sweeps
+    from rodmodel.phase import _sweep_job
+    mesh = rod_mesh(G0, 24)
+    seen = []
+    out = _sweep_job((G0, mesh, 1500.0, "extended", math.radians(80), math.radians(100),
+                      "gauss3", None, False), seen.append)
+    lo, hi = math.radians(80) - 1e-9, math.radians(100) + 1e-9
+    alphas = [v for v in seen if lo <= np.ravel(v)[0] <= hi]  # (and a few of the chi trace's)
+    assert len(seen) > len(alphas) >= len(out["alpha"]) - 1 > 5
