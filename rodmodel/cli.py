@@ -266,6 +266,16 @@ def run_trace(params, args, out, plot=None, quiet=False):
                   "unstable modes: " + ", ".join(
                       f"{c} for chi {a:.4g} .. {z:.4g}" for c, a, z in
                       runs(np.asarray(b.value)[st["index"]], st["unstable_modes"])))
+            for h in st.get("hopf", ()):
+                c0, c1 = h["unstable_modes"]
+                if "error" in h:
+                    print(f"  Hopf point ({c0} -> {c1} unstable modes) after point "
+                          f"{h['after_point']} not located: {h['error']}")
+                else:
+                    print(f"  Hopf point: a complex pair crosses at chi = {h['chi']:.8g} "
+                          f"({c0} -> {c1} unstable modes), frequency {h['frequency']:.4g}; "
+                          f"estimated error {h['chi_error_estimate']:.2g}, Richardson chi = "
+                          f"{h['chi_richardson']:.8g}")
     for note in result.notes:
         print(f"note: {note}")
     if plot:

@@ -65,6 +65,17 @@ def _write_stability(grp, st, name, values, degrees=False):
     g.create_dataset("unstable_modes", data=st["unstable_modes"])
     g.create_dataset("growth_rate_re", data=st["growth_rate"].real)
     g.create_dataset("growth_rate_im", data=st["growth_rate"].imag)
+    if "hopf" in st:
+        # (located ones only; what failed goes to the attribute `errors`)
+        ok = [h for h in st["hopf"] if "error" not in h]
+        hg = g.create_group("hopf")
+        for key in ("chi", "chi_error_estimate", "chi_richardson", "frequency"):
+            hg.create_dataset(key, data=np.array([h[key] for h in ok], dtype=float))
+        hg.create_dataset("after_point", data=np.array([h["after_point"] for h in ok],
+                                                       dtype=np.int64))
+        hg.create_dataset("unstable_modes", data=np.array(
+            [h["unstable_modes"] for h in ok], dtype=np.int64).reshape(len(ok), 2))
+        hg.attrs["errors"] = "; ".join(h["error"] for h in st["hopf"] if "error" in h)
 
 
 class TraceFileError(ValueError):

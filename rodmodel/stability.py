@@ -198,14 +198,123 @@ def along(params, mesh, index, states, params_at, progress=None):
 def trace_stability(result, progress=None):
     """`along` every branch of a `trace` result, at its stored states
     (first, last and every `profile_stride`-th point): sets each branch's
-    `stability`."""
+    `stability`, with `hopf` the located Hopf points (`hopf_points`)."""
     check_stability_parameters(result.params.replace(chi=result.chi_max))
     for rb in result.branches:
         b = rb.branch
         rb.stability = along(result.params, result.mesh, b.state_index, b.states,
                              lambda i: result.params.replace(chi=b.value[i]), progress)
+        rb.stability["hopf"] = hopf_points(result, rb, progress)
 
 
+# a Hopf point is located by bisection in chi to this (relative): each step
+# is a Newton solve and a set of rates, some 20 ms on 42 nodes
+HOPF_RTOL = 1e-9
+# |Im lambda| above this is a complex pair (the real ones come out with
+# exactly zero imaginary part)
+COMPLEX_MIN = 1e-8
+
+
+def hopf_points(result, rb, progress=None):
+    """Where a complex pair of growth rates crosses the imaginary axis
+    between two consecutive stored points of branch `rb` (its count of
+    unstable modes changes by two, and no fold lies between): located by
+    bisection in chi on that count, each midpoint solved by Newton from the
+    mean of the states at the bracket's ends.  A list of dicts `chi`,
+    `frequency` (|Im lambda| of the pair there), `after_point` (the stored
+    point before it), `unstable_modes` (the counts on either side) and
+    `chi_error_estimate`: the rates are second order in h (the box Jacobian
+    of `growth_rates`), and a pair that crosses slowly moves its crossing
+    by percents (the paper rod's whirl ends at chi 7764.8 on 42 nodes,
+    7644.6 on 82 and about 7612 on 162), so the point is located again on
+    the mesh with every interval halved, from its state there, and the
+    error is |chi_N - chi_2N| 4/3 (`chi_richardson`, chi_2N + (chi_2N -
+    chi_N) / 3, beside it).  `error` says what failed, where something did."""
+    st, b = rb.stability, rb.branch
+    folds_after = {f.after_point for f in b.folds}
+    out = []
+    idx, cnt = st["index"], st["unstable_modes"]
+    for k in range(len(idx) - 1):
+        i, j = int(idx[k]), int(idx[k + 1])
+        if abs(int(cnt[k + 1]) - int(cnt[k])) != 2 or any(i <= a < j for a in folds_after):
+            continue
+        found = dict(after_point=i, unstable_modes=(int(cnt[k]), int(cnt[k + 1])))
+        try:
+            chi, Y, lam = _bisect(result, result.mesh, int(cnt[k]), (b.value[i], b.states[k]),
+                                  (b.value[j], b.states[k + 1]), progress)
+            found["chi"] = chi
+            found["frequency"] = _frequency(lam)
+            fine = result.mesh.refined(2)
+            chi2 = _bisect_near(result, fine, int(cnt[k]), b.value[i], chi,
+                                result.mesh.transfer(Y, fine), progress)
+            found["chi_error_estimate"] = abs(chi - chi2) * 4.0 / 3.0
+            found["chi_richardson"] = chi2 + (chi2 - chi) / 3.0
+        except _NotFound as e:
+            found.setdefault("chi", float("nan"))
+            found.setdefault("frequency", float("nan"))
+            found["error"] = str(e)
+        out.append(found)
+    return out
+
+
+class _NotFound(RuntimeError):
+    pass
+
+
+def _frequency(lam):
+    pairs = lam[np.abs(lam.imag) > COMPLEX_MIN]
+    return float(np.abs(pairs[np.argmin(np.abs(pairs.real))].imag)) if len(pairs) else float("nan")
+
+
+def _count_at(result, mesh, chi, guess):
+    """(count, rates, state) of the branch through `guess` at chi on mesh."""
+    from .solve import solve_at
+    p = result.params.replace(chi=chi)
+    res = solve_at(p, mesh, guess, result.scheme)
+    if not res.converged:
+        raise _NotFound(f"Newton at chi = {chi:.8g} on {mesh.nodes} nodes: {res.message}")
+    on = _stability_mesh(result.params, mesh)
+    lam = growth_rates(p, on, res.y if on is mesh else mesh.transfer(res.y, on))
+    return count_unstable(lam), lam, res.y
+
+
+def _bisect(result, mesh, c_lo, lo, hi, progress):
+    """Bisection on the count between (chi, state) brackets `lo` (count
+    c_lo) and `hi`: (chi, state, rates) at the end."""
+    (a, Ya), (z, Yz) = lo, hi
+    lam, Y = None, Ya
+    while abs(z - a) > HOPF_RTOL * abs(a):
+        if progress is not None:
+            progress()
+        mid = 0.5 * (a + z)
+        c, lam, Y = _count_at(result, mesh, mid, 0.5 * (Ya + Yz))
+        if c == c_lo:
+            a, Ya = mid, Y
+        else:
+            z, Yz = mid, Y
+    if lam is None:
+        lam = _count_at(result, mesh, 0.5 * (a + z), 0.5 * (Ya + Yz))[1]
+    return 0.5 * (a + z), Y, lam
+
+
+def _bisect_near(result, mesh, c_lo, toward_lo, chi, Y, progress):
+    """The crossing on another mesh, from the state Y near it at chi: a
+    bracket widened from 1 % of chi to 15 % (the side of count c_lo lies
+    toward `toward_lo`), then `_bisect`."""
+    c, _, Y = _count_at(result, mesh, chi, Y)
+    # away from the side of count c_lo if chi is on it, else toward it
+    sign = (1.0 if toward_lo > chi else -1.0) * (-1.0 if c == c_lo else 1.0)
+    d = 0.01 * chi
+    for _ in range(4):  # (out to 15 % of chi)
+        other = chi + sign * d
+        if other <= 0.0:
+            break
+        c2, _, Y2 = _count_at(result, mesh, other, Y)
+        if c2 != c:
+            lo, hi = ((chi, Y), (other, Y2)) if c == c_lo else ((other, Y2), (chi, Y))
+            return _bisect(result, mesh, c_lo, lo, hi, progress)[0]
+        chi, Y, d = other, Y2, 2.0 * d
+    raise _NotFound(f"the crossing was not found on the halved mesh ({mesh.nodes} nodes)")
 def runs(chi, counts):
     """Consecutive stored points with the same count of unstable modes:
     (count, first chi, last chi) in the order traced."""

@@ -246,3 +246,33 @@ def test_the_trace_figure_marks_whirls_the_fold_count_does_not_see(tmp_path, mon
         marks = [list(ln.get_xdata()) for ln in ax.lines if ln.get_marker() == "o"
                  and len(ln.get_xdata())]
         assert marks == [[5e3, 2e3]]  # the saddle's counts are its dashes already
+
+
+def test_trace_locates_the_hopf_point_where_the_whirl_ends(paper_trace):
+    """The folded state's complex pair crosses the imaginary axis between
+    stored points 8634 and 7764: located by bisection on the trace's mesh
+    (42 nodes), and its error estimated from the halved mesh (the rates are
+    second order).  Checked against states solved afresh: on 42 nodes the
+    pair's real part changes sign across the located chi; on 162 nodes the
+    crossing lies where the estimate puts it (chi_N - error, within a third
+    of the error)."""
+    from rodmodel.stability import COMPLEX_MIN, trace_stability
+    rod, res = paper_trace
+    if res.branches[1].stability is None:
+        trace_stability(res)
+    hopf = [h for h in res.branches[1].stability["hopf"] if h["unstable_modes"] == (0, 2)]
+    (h,) = hopf
+    assert "error" not in h and 7000.0 < h["chi"] < 8634.0
+    err = h["chi_error_estimate"]
+    assert 0.005 * h["chi"] < err < 0.05 * h["chi"]
+
+    def pair(chi, nodes):
+        s = solve(rod.replace(chi=chi), nodes=nodes, branch="second")
+        lam = growth_rates(s.params, s.mesh, s.state)
+        pairs = lam[np.abs(lam.imag) > COMPLEX_MIN]
+        return pairs[np.argmin(np.abs(pairs.real))]
+    below, above = pair(h["chi"] * (1 - 1e-4), 40), pair(h["chi"] * (1 + 1e-4), 40)
+    assert below.real > 0 > above.real
+    assert abs(below.imag) == pytest.approx(h["frequency"], rel=1e-3)
+    fine = h["chi"] - err  # where the crossing on finer meshes should be
+    assert pair(fine - err / 3, 160).real > 0 > pair(fine + err / 3, 160).real
