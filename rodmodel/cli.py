@@ -148,9 +148,15 @@ def _cmd_solve(args):
         record["error_estimate"] = sol.error_estimate
     if sol.richardson is not None:
         record["richardson"] = sol.richardson
+    caught = list(caught)
     if args.stability:
         from .stability import count_unstable, growth_rates_of
-        lam, on = growth_rates_of(sol)
+        with warnings.catch_warnings(record=True) as more:
+            warnings.simplefilter("always")
+            lam, on = growth_rates_of(sol, check=True)
+        for w in more:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+        caught += more
         record["stability"] = dict(unstable_modes=count_unstable(lam), nodes=on,
                                    growth_rates=[[float(x.real), float(x.imag)]
                                                  for x in lam[:STABILITY_SHOWN]])

@@ -129,13 +129,49 @@ def check_stability_parameters(params, chi_name="chi"):
                          f"dynamics)")
 
 
-def growth_rates_of(sol):
+# the count of unstable modes, and the leading rate to this (relative), on
+# the mesh and on the halved one, or `growth_rates_of(check=True)` warns
+RATES_CHECK_RTOL = 0.1
+
+
+def growth_rates_of(sol, check=False):
     """`growth_rates` of a `rodmodel.solve.Solution`, on its mesh, or on
     STABILITY_NODES by interpolation where it is finer; and that mesh's
-    number of nodes."""
+    number of nodes.  With `check`, the state is carried by Newton onto
+    that mesh with every interval halved and the rates made there too: a
+    different count, or a leading rate off by more than RATES_CHECK_RTOL,
+    is a warning that the mesh does not resolve the rod's dynamics (with
+    strong spin drag and a soft twist, kappa_r 1, Gamma 0.2, rho 3 at chi
+    100: 11 unstable modes on 42 nodes, 8 on 82, rates of 1e4 to 2e6 that
+    belong to no rod; Gamma 0.3, rho 2 on the folded paper rod: the same
+    count, but the leading rate 0.149 on 42 nodes and 0.037 on 82)."""
     on = _stability_mesh(sol.params, sol.mesh)
     Y = sol.state if on is sol.mesh else sol.mesh.transfer(sol.state, on)
-    return growth_rates(sol.params, on, Y), on.nodes
+    lam = growth_rates(sol.params, on, Y)
+    if check:
+        _check_on_halved(sol, on, Y, lam)
+    return lam, on.nodes
+
+
+def _check_on_halved(sol, on, Y, lam):
+    import warnings
+
+    from .solve import solve_at
+    fine = on.refined(2)
+    res = solve_at(sol.params, fine, on.transfer(Y, fine), sol.scheme)
+    if not res.converged:
+        warnings.warn(f"the stability check on the halved mesh ({fine.nodes} nodes) could "
+                      f"not be made: {res.message}", RuntimeWarning, stacklevel=3)
+        return
+    lam2 = growth_rates(sol.params, fine, res.y)
+    c1, c2 = count_unstable(lam), count_unstable(lam2)
+    far = (len(lam) and len(lam2)
+           and abs(lam[0] - lam2[0]) > RATES_CHECK_RTOL * max(abs(lam2[0]), 1e-12))
+    if c1 != c2 or far:
+        warnings.warn(f"the mesh ({on.nodes} nodes) does not resolve the rod's dynamics: "
+                      f"{c1} unstable modes there and {c2} on {fine.nodes} nodes, leading "
+                      f"rate {lam[0]:.4g} and {lam2[0]:.4g} (ask for more --nodes)",
+                      RuntimeWarning, stacklevel=3)
 
 
 def growth_rates(params, mesh, Y):

@@ -276,3 +276,20 @@ def test_trace_locates_the_hopf_point_where_the_whirl_ends(paper_trace):
     assert abs(below.imag) == pytest.approx(h["frequency"], rel=1e-3)
     fine = h["chi"] - err  # where the crossing on finer meshes should be
     assert pair(fine - err / 3, 160).real > 0 > pair(fine + err / 3, 160).real
+
+
+def test_solve_stability_checks_its_rates_on_the_halved_mesh(paper_rod):
+    """With a soft twist (Gamma 0.3, rho 2) the folded state's leading
+    rate is 0.149 on 42 nodes and 0.040 on 82, the same count on both: the
+    check warns; for the paper's rod (0.118 and 0.115) it is silent."""
+    import warnings
+
+    from rodmodel.stability import growth_rates_of
+    soft = solve(paper_rod.replace(chi=3000.0, Gamma=0.3, rho=2.0), branch="second")
+    with pytest.warns(RuntimeWarning, match="does not resolve the rod's dynamics"):
+        growth_rates_of(soft, check=True)
+    s = solve(paper_rod.replace(chi=3000.0), branch="second")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lam, nodes = growth_rates_of(s, check=True)
+    assert nodes == 42 and lam[0].real == pytest.approx(0.118, abs=0.002)
