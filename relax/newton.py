@@ -8,6 +8,7 @@ which matters here: the rows of a boundary-value problem mix positions,
 angles, forces and moments of very different sizes.
 """
 import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -224,14 +225,15 @@ def check_options(xtol, ftol, max_iter, lambda_min):
     """ValueError naming the first of Newton's options out of range (xtol
     = -1 gave "not converged" after max_iter factorizations, as if the
     problem were at fault)."""
+    real = lambda v: isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
     for name, v in (("xtol", xtol), ("ftol", ftol)):
-        if not (isinstance(v, (int, float, np.floating)) and not isinstance(v, bool)
-                and 0.0 <= v < math.inf):
-            raise ValueError(f"{name} = {v!r} is out of range: allowed 0 <= {name} < inf")
-    if not (isinstance(max_iter, (int, np.integer)) and not isinstance(max_iter, bool)
+        if not (real(v) and 0.0 <= v < math.inf):
+            raise ValueError(f"{name} = {v!r} is out of range: allowed a real number, "
+                             f"0 <= {name} < inf")
+    if not (isinstance(max_iter, numbers.Integral) and not isinstance(max_iter, (bool, np.bool_))
             and max_iter >= 1):
         raise ValueError(f"max_iter = {max_iter!r} is out of range: allowed an integer >= 1")
-    if not (isinstance(lambda_min, (int, float, np.floating)) and 0.0 < lambda_min < 1.0):
+    if not (real(lambda_min) and 0.0 < lambda_min < 1.0):
         raise ValueError(f"lambda_min = {lambda_min!r} is out of range: allowed "
                          f"0 < lambda_min < 1")
 

@@ -287,7 +287,7 @@ def run_trace(params, args, out, plot=None, quiet=False):
     if plot:
         from .plots import plot_trace
         attrs, branches = read_trace(out)
-        plot_trace(attrs, branches, plot)
+        plot_trace(attrs, branches, plot, before_replace=_Signals.check)
     return result
 
 
@@ -347,10 +347,10 @@ def _cmd_plot(args):
     except (OSError, ValueError):
         kind = ""
     if kind == "twirl phase":
-        plot_phase(*read_phase(args.input), args.output)
+        plot_phase(*read_phase(args.input), args.output, before_replace=_Signals.check)
     else:
         attrs, branches = read_trace(args.input)
-        plot_trace(attrs, branches, args.output)
+        plot_trace(attrs, branches, args.output, before_replace=_Signals.check)
     print(f"wrote {args.output}")
     return 0
 
@@ -409,7 +409,7 @@ def run_phase(params, args, out, plot=None):
         print(f"note: {note}")
     if plot:
         from .plots import plot_phase
-        plot_phase(*read_phase(out), plot)
+        plot_phase(*read_phase(out), plot, before_replace=_Signals.check)
     return result
 
 

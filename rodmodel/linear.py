@@ -2,8 +2,10 @@
 import numpy as np
 
 
-def _check_l1(l1):
-    if not 0.0 < l1 < 1.0:
+def _check(chi, l1):
+    from .parameters import _finite
+    _finite("chi", chi)
+    if not 0.0 < _finite("l1", l1) < 1.0:
         raise ValueError(f"l1 = {l1!r} is out of range: allowed 0 < l1 < 1 (the kink on the rod)")
 
 
@@ -17,7 +19,7 @@ def linear_y(s, chi, l1):
     chi, l1 : float
         Rotation rate and kink position.
     """
-    _check_l1(l1)
+    _check(chi, l1)
     s = np.asarray(s, dtype=float)
     held = -(chi / 12.0) * s**2 * (3 * l1 - s) * (l1 - 1) ** 2
     free = chi * ((l1**2 / 6 - 3 * l1**3 / 4 + l1**4 - 49 * l1**5 / 120)
@@ -28,5 +30,5 @@ def linear_y(s, chi, l1):
 
 def linear_twist_held(chi, l1):
     """Twist density in the held leg to first order in chi: -chi (1 - l1)^3 / 3."""
-    _check_l1(l1)
+    _check(chi, l1)
     return -chi * (1.0 - l1) ** 3 / 3.0

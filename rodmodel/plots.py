@@ -1,5 +1,6 @@
 """Figures of traces (matplotlib, the `plot` extra)."""
 import math
+import os
 
 import numpy as np
 
@@ -25,7 +26,7 @@ def _segments(mask):
     return [(a, b, bool(mask[a])) for a, b in zip(starts, stops)]
 
 
-def plot_trace(attrs, branches, path, title=None):
+def plot_trace(attrs, branches, path, title=None, before_replace=None):
     """Fig. 3 of the paper from a trace: (a) z_end against chi, (b) twist.
 
     Stable parts are solid, unstable dashed; folds are marked.  A point is
@@ -54,7 +55,9 @@ def plot_trace(attrs, branches, path, title=None):
         if st is not None:
             # where the growth rates call unstable what the fold count calls
             # stable: a complex pair, a whirl (README, "Stability")
-            idx = st["index"][(st["unstable_modes"] > 0) & stable[st["index"]]]
+            # (an odd count beside a fold is the fold's own real rate, h^2 away)
+            n = st["unstable_modes"]
+            idx = st["index"][(n > 0) & (n % 2 == 0) & stable[st["index"]]]
             whirls = whirls or len(idx) > 0
             for ax, q in ((ax1, z), (ax2, tw)):
                 ax.plot(chi[idx], q[idx], "o", color=color, ms=3.5, mfc="none", mew=0.8)
@@ -94,10 +97,12 @@ def plot_trace(attrs, branches, path, title=None):
                     f"G = {float(attrs.get('gravity', np.nan)):.4g}, "
                     f"Gamma = {float(attrs.get('gamma', np.nan)):.3g}, "
                     f"rho = {float(attrs.get('rho', np.nan)):.3g}, "
+                    + (f"kappa_r = {float(attrs['kappa_r']):.3g}, "
+                       if float(attrs.get("kappa_r", 0.0)) else "") +
                     f"{int(attrs.get('nodes', 0))} nodes, {attrs.get('scheme', 'box')}")
     fig.suptitle(sup, fontsize=10)
     _layout(fig, attrs)
-    fig.savefig(path, dpi=120)
+    _save(fig, path, before_replace)
     plt.close(fig)
     return path
 
@@ -127,6 +132,34 @@ def _between_turns(x):
     return [(a, b + 1) for a, b in zip(edges[:-1], edges[1:])]
 
 
+def _save(fig, path, before_replace=None):
+    """The figure written beside `path` and renamed onto it, as the HDF5
+    files are (`continuation.storage.atomic_h5`): a signal while it is
+    drawn or written leaves an old figure of that name as it was, and
+    `before_replace()` may raise to stop the rename."""
+    from continuation.storage import temporary_path
+    tmp = temporary_path(path)
+    try:
+        fig.savefig(tmp, dpi=120, format=os.path.splitext(os.fspath(path))[1][1:] or None)
+        if before_replace is not None:
+            before_replace()
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def _rod_terms(attrs):
+    """Gamma, rho and kappa_r for a title, where they are not the paper's."""
+    out = ""
+    for key, name, paper in (("gamma", "Gamma", 1.0), ("rho", "rho", 0.5),
+                             ("kappa_r", "kappa_r", 0.0)):
+        v = float(attrs.get(key, paper))
+        if v != paper:
+            out += f", {name} = {v:.3g}"
+    return out
+
+
 def _inside(a, chi, chi_max):
     """A point inside the region that a curve from chi_max down and back
     up to chi_max closes with chi_max: at a chi halfway down (in log) to
@@ -147,7 +180,7 @@ def _inside(a, chi, chi_max):
     return 0.5 * (lo + hi), at
 
 
-def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
+def plot_phase(attrs, curves, cusp, sweeps, path, title=None, before_replace=None):
     """Fig. 4 of the paper: left the (alpha, chi) plane with the fold curves
     (dashed), the bistable region shaded and the cusp; right z_end against
     alpha at several chi from the sweeps."""
@@ -221,7 +254,8 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
                 for k, (lo, hi) in enumerate(_between_turns(a)):
                     # (a turning point is the end of the stretch before it)
                     folds[lo:hi][folds[lo:hi] < 0] = k
-                idx = st["index"][(st["unstable_modes"] > 0) & (folds[st["index"]] % 2 == 0)]
+                n = st["unstable_modes"]
+                idx = st["index"][(n > 0) & (n % 2 == 0) & (folds[st["index"]] % 2 == 0)]
                 ax2.plot(a[idx], z[idx], "o", color=f"C{i}", ms=3.5, mfc="none", mew=0.8)
                 whirls = whirls or len(idx) > 0
     if turned:
@@ -243,9 +277,10 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None):
         ax2.set_xlim(amin, amax)
         ax2.text(0.5, 0.5, "no sweeps", transform=ax2.transAxes, ha="center", fontsize=10,
                  color="0.3")
-    fig.suptitle(title or (f"l1 = {l1:.4g}, G = {float(attrs.get('gravity', 0)):.4g}, "
-                           f"{int(attrs.get('nodes', 0))} nodes, {attrs.get('scheme', 'box')}"), fontsize=10)
+    fig.suptitle(title or (f"l1 = {l1:.4g}, G = {float(attrs.get('gravity', 0)):.4g}"
+                           f"{_rod_terms(attrs)}, {int(attrs.get('nodes', 0))} nodes, "
+                           f"{attrs.get('scheme', 'box')}"), fontsize=10)
     _layout(fig, attrs)
-    fig.savefig(path, dpi=120)
+    _save(fig, path, before_replace)
     plt.close(fig)
     return path

@@ -186,6 +186,8 @@ def growth_rates(params, mesh, Y):
     (chi kappa_r), 2.8e-4 high on 40).  So a lambda closer to 0 than that,
     within about h^2 of a fold, may have either sign."""
     check_stability_parameters(params)
+    if np.iscomplexobj(Y) or not np.all(np.isfinite(Y)):
+        raise ValueError("Y must be real and finite (a converged steady state)")
     Y = np.asarray(Y, dtype=float)
     if Y.shape != (mesh.nodes, ROD.n):
         raise ValueError(f"Y has shape {Y.shape}: allowed ({mesh.nodes}, {ROD.n}), one row "

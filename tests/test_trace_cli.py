@@ -525,12 +525,16 @@ def test_a_signal_during_the_plot_ends_the_run_as_one(tmp_path, monkeypatch, cap
         return draw(*a, **k)
     monkeypatch.setattr(plots, "plot_trace", signalled)
     out, png = tmp_path / "t.h5", tmp_path / "t.png"
+    png.write_bytes(b"an old figure")
     assert main(["trace", "--chi-max", "100", "--quiet", "-o", str(out), "--plot", str(png)]) == 130
     err = capsys.readouterr().err
     assert err == "twirl trace: interrupted; no partial output written; files finished " \
                   "before it are kept\n"
     with h5py.File(out) as f:  # finished before the signal: whole
         assert f["branches/connected/chi"][-1] == pytest.approx(100.0)
+    # the figure, written after it, is not renamed onto the old one
+    assert png.read_bytes() == b"an old figure"
+    assert sorted(os.listdir(tmp_path)) == ["t.h5", "t.png"]
     assert not _Signals.pending  # (main leaves no flag behind)
 
 

@@ -352,3 +352,25 @@ def test_the_linear_theory_and_the_rates_check_their_input():
     mesh = rod_mesh(rod, 20)
     with pytest.raises(ValueError, match="shape"):  # (an IndexError deep in the kernels)
         growth_rates(rod, mesh, rest_state(rod, mesh)[:5])
+    for bad in (dict(l1="0.5"), dict(l1=None), dict(chi=math.nan)):  # (TypeError, or nan)
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            linear_twist_held(**dict(dict(chi=1.0, l1=0.5), **bad))
+    Y = rest_state(rod, mesh)
+    Y[3, 3] = math.nan  # ("Factor is exactly singular" from SuperLU)
+    with pytest.raises(ValueError, match="finite"):
+        growth_rates(rod, mesh, Y)
+
+
+def test_newton_options_of_numpy_types_are_numbers():
+    # np.int64(1) was refused as "out of range" for xtol
+    rod = RodParameters(chi=10.0)
+    z = solve(rod, nodes=20).z_end
+    assert solve(rod, nodes=20, xtol=np.int64(1), max_iter=np.int64(30)).z_end == \
+        pytest.approx(z, abs=1e-8)
+
+
+def test_stop_reasons_give_the_bound_in_degrees_as_set():
+    from rodmodel.io import in_degrees
+    for deg in (95.0, 80.0, 30.0):  # (95 came out 94.9998)
+        reason = f"reached the upper bound alpha = {math.radians(deg):.6g}"
+        assert in_degrees(reason) == f"reached the upper bound alpha = {deg:g} deg"
