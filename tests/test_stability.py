@@ -112,7 +112,7 @@ def test_the_spin_drag_relaxes_the_twist_by_diffusion(chi, kappa_r, Gamma):
 def test_the_spin_drag_slows_the_whirl_of_the_folded_state(paper_rod):
     """The experiment's own spin drag (kappa_r = (a/L)^2 (ln(L/2a) + c),
     2.3e-4 for a = 0.16 cm, L = 29 cm, c = 3.19) leaves the folded state's
-    complex pair unstable at 200 rpm (chi 2200), only slower; ten times
+    complex pair unstable at 200 rpm (chi 2200), only slower; four times
     more damps it below the kappa_r = 0 rate by more."""
     lead = []
     for kappa_r in (0.0, 2.3e-4, 1e-3):
