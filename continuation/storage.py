@@ -20,22 +20,31 @@ def temporary_path(path, pid=None):
 
 
 @contextlib.contextmanager
-def atomic_h5(path, before_replace=None):
-    """``with atomic_h5(path) as f:`` an h5py.File that appears at `path` only
-    when the block finishes.  `before_replace()` is called once the file is
-    complete, just before the rename: what it raises leaves `path` as it
-    was (an interrupt that arrived while the file was written)."""
+def atomic_path(path, before_replace=None):
+    """``with atomic_path(path) as tmp:`` a name to write to that is renamed
+    onto `path` when the block finishes.  `before_replace()` is called once
+    the file is complete, just before the rename: what it raises leaves
+    `path` as it was (an interrupt that arrived while the file was
+    written), and the temporary file goes either way."""
     path = os.fspath(path)
     tmp = temporary_path(path)
     try:
-        with h5py.File(tmp, "w") as f:
-            yield f
+        yield tmp
         if before_replace is not None:
             before_replace()
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
+
+
+@contextlib.contextmanager
+def atomic_h5(path, before_replace=None):
+    """``with atomic_h5(path) as f:`` an h5py.File that appears at `path` only
+    when the block finishes (`atomic_path`)."""
+    with atomic_path(path, before_replace) as tmp:
+        with h5py.File(tmp, "w") as f:
+            yield f
 
 
 def write_branch(group, branch, param_name, stable=None):

@@ -134,19 +134,12 @@ def _between_turns(x):
 
 def _save(fig, path, before_replace=None):
     """The figure written beside `path` and renamed onto it, as the HDF5
-    files are (`continuation.storage.atomic_h5`): a signal while it is
+    files are (`continuation.storage.atomic_path`): a signal while it is
     drawn or written leaves an old figure of that name as it was, and
     `before_replace()` may raise to stop the rename."""
-    from continuation.storage import temporary_path
-    tmp = temporary_path(path)
-    try:
+    from continuation.storage import atomic_path
+    with atomic_path(path, before_replace) as tmp:
         fig.savefig(tmp, dpi=120, format=os.path.splitext(os.fspath(path))[1][1:] or None)
-        if before_replace is not None:
-            before_replace()
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def _rod_terms(attrs):
