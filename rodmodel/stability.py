@@ -155,16 +155,14 @@ def growth_rates_of(sol, check=False):
 
 def _check_on_halved(sol, on, Y, lam):
     import warnings
-
-    from .solve import solve_at
     fine = on.refined(2)
-    res = solve_at(sol.params, fine, on.transfer(Y, fine), sol.scheme)
-    if not res.converged:
-        warnings.warn(f"the stability check on the halved mesh ({fine.nodes} nodes) could "
-                      f"not be made: {res.message}", RuntimeWarning, stacklevel=3)
+    try:
+        c2, lam2, _ = _count_at(sol, fine, sol.params.chi, on.transfer(Y, fine), fine)
+    except _NotFound as e:
+        warnings.warn(f"the stability check on the halved mesh could not be made: {e}",
+                      RuntimeWarning, stacklevel=3)
         return
-    lam2 = growth_rates(sol.params, fine, res.y)
-    c1, c2 = count_unstable(lam), count_unstable(lam2)
+    c1 = count_unstable(lam)
     far = (len(lam) and len(lam2)
            and abs(lam[0] - lam2[0]) > RATES_CHECK_RTOL * max(abs(lam2[0]), 1e-12))
     if c1 != c2 or far:
@@ -268,7 +266,9 @@ def hopf_points(result, rb, progress=None):
     the mesh with every interval halved, from its state there, and the
     error is |chi_N - chi_2N| 4/3 (`chi_richardson`, chi_2N + (chi_2N -
     chi_N) / 3, beside it).  `error` says what failed, where something did."""
+    from .solve import halved_mesh_estimate
     st, b = rb.stability, rb.branch
+    on = _stability_mesh(result.params, result.mesh)
     folds_after = {f.after_point for f in b.folds}
     out = []
     idx, cnt = st["index"], st["unstable_modes"]
@@ -278,15 +278,19 @@ def hopf_points(result, rb, progress=None):
             continue
         found = dict(after_point=i, unstable_modes=(int(cnt[k]), int(cnt[k + 1])))
         try:
-            chi, Y, lam = _bisect(result, result.mesh, int(cnt[k]), (b.value[i], b.states[k]),
-                                  (b.value[j], b.states[k + 1]), progress)
+            chi, Y, lam = _bisect(result, result.mesh, on, int(cnt[k]),
+                                  (b.value[i], b.states[k]), (b.value[j], b.states[k + 1]),
+                                  progress)
             found["chi"] = chi
             found["frequency"] = _frequency(lam)
-            fine = result.mesh.refined(2)
+            # halved: the mesh of the rates (on a trace mesh finer than
+            # STABILITY_NODES both would be carried onto the same one)
+            fine = on.refined(2)
             chi2 = _bisect_near(result, fine, int(cnt[k]), b.value[i], chi,
                                 result.mesh.transfer(Y, fine), progress)
-            found["chi_error_estimate"] = abs(chi - chi2) * 4.0 / 3.0
-            found["chi_richardson"] = chi2 + (chi2 - chi) / 3.0
+            # (the rates are the box scheme's, of order 2, whatever the states')
+            err, rich = halved_mesh_estimate(dict(chi=chi), dict(chi=chi2), "box")
+            found["chi_error_estimate"], found["chi_richardson"] = err["chi"], rich["chi"]
         except _NotFound as e:
             found.setdefault("chi", float("nan"))
             found.setdefault("frequency", float("nan"))
@@ -304,42 +308,45 @@ def _frequency(lam):
     return float(np.abs(pairs[np.argmin(np.abs(pairs.real))].imag)) if len(pairs) else float("nan")
 
 
-def _count_at(result, mesh, chi, guess):
-    """(count, rates, state) of the branch through `guess` at chi on mesh."""
+def _count_at(result, mesh, chi, guess, on):
+    """(count, rates, state) of the branch through `guess` at chi, solved
+    by Newton on `mesh` (of `result`'s params and scheme) and its rates
+    made on `on` (the mesh itself, or STABILITY_NODES a finer one is
+    carried onto)."""
     from .solve import solve_at
     p = result.params.replace(chi=chi)
     res = solve_at(p, mesh, guess, result.scheme)
     if not res.converged:
         raise _NotFound(f"Newton at chi = {chi:.8g} on {mesh.nodes} nodes: {res.message}")
-    on = _stability_mesh(result.params, mesh)
     lam = growth_rates(p, on, res.y if on is mesh else mesh.transfer(res.y, on))
     return count_unstable(lam), lam, res.y
 
 
-def _bisect(result, mesh, c_lo, lo, hi, progress):
-    """Bisection on the count between (chi, state) brackets `lo` (count
-    c_lo) and `hi`: (chi, state, rates) at the end."""
+def _bisect(result, mesh, on, c_lo, lo, hi, progress):
+    """Bisection on the count (`_count_at` on mesh, rates on `on`) between
+    (chi, state) brackets `lo` (count c_lo) and `hi`: (chi, state, rates)
+    at the end."""
     (a, Ya), (z, Yz) = lo, hi
     lam, Y = None, Ya
     while abs(z - a) > HOPF_RTOL * abs(a):
         if progress is not None:
             progress()
         mid = 0.5 * (a + z)
-        c, lam, Y = _count_at(result, mesh, mid, 0.5 * (Ya + Yz))
+        c, lam, Y = _count_at(result, mesh, mid, 0.5 * (Ya + Yz), on)
         if c == c_lo:
             a, Ya = mid, Y
         else:
             z, Yz = mid, Y
     if lam is None:
-        lam = _count_at(result, mesh, 0.5 * (a + z), 0.5 * (Ya + Yz))[1]
+        lam = _count_at(result, mesh, 0.5 * (a + z), 0.5 * (Ya + Yz), on)[1]
     return 0.5 * (a + z), Y, lam
 
 
 def _bisect_near(result, mesh, c_lo, toward_lo, chi, Y, progress):
-    """The crossing on another mesh, from the state Y near it at chi: a
-    bracket widened from 1 % of chi to 15 % (the side of count c_lo lies
-    toward `toward_lo`), then `_bisect`."""
-    c, _, Y = _count_at(result, mesh, chi, Y)
+    """The crossing on another mesh (solved and its rates made there),
+    from the state Y near it at chi: a bracket widened from 1 % of chi to
+    15 % (the side of count c_lo lies toward `toward_lo`), then `_bisect`."""
+    c, _, Y = _count_at(result, mesh, chi, Y, mesh)
     # away from the side of count c_lo if chi is on it, else toward it
     sign = (1.0 if toward_lo > chi else -1.0) * (-1.0 if c == c_lo else 1.0)
     d = 0.01 * chi
@@ -347,10 +354,10 @@ def _bisect_near(result, mesh, c_lo, toward_lo, chi, Y, progress):
         other = chi + sign * d
         if other <= 0.0:
             break
-        c2, _, Y2 = _count_at(result, mesh, other, Y)
+        c2, _, Y2 = _count_at(result, mesh, other, Y, mesh)
         if c2 != c:
             lo, hi = ((chi, Y), (other, Y2)) if c == c_lo else ((other, Y2), (chi, Y))
-            return _bisect(result, mesh, c_lo, lo, hi, progress)[0]
+            return _bisect(result, mesh, mesh, c_lo, lo, hi, progress)[0]
         chi, Y, d = other, Y2, 2.0 * d
     raise _NotFound(f"the crossing was not found on the halved mesh ({mesh.nodes} nodes)")
 def runs(chi, counts):
