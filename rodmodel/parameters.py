@@ -10,11 +10,16 @@ CHI, G, GAMMA, RHO, KAPPA_R, NKINKS = range(6)
 KINK0 = 6  # then (position, angle) per kink
 
 
-def _finite(name, value):
-    # (float() took "1" and True as 1.0: a string or a flag is a caller's slip)
+def check_real(name, value):
+    """value as a float; ValueError unless it is a real number (numpy's
+    included, bool and strings not: float() took "1" and True as 1.0)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} must be a real number, got {value!r}")
-    v = float(value)
+    return float(value)
+
+
+def _finite(name, value):
+    v = check_real(name, value)
     if not math.isfinite(v):
         raise ValueError(f"{name} must be finite, got {v}")
     return v

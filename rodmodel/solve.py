@@ -1,6 +1,5 @@
 """One steady state at a requested chi, on a named branch."""
 import math
-import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -8,7 +7,7 @@ import numpy as np
 from relax import newton
 
 from .model import OBSERVABLES, observables, rest_state, rod_mesh, rod_system
-from .parameters import RodParameters
+from .parameters import RodParameters, check_real
 
 # gauss3 on 40 nodes, as for trace and phase: against gauss3 on 320 nodes
 # z_end is within 4e-11 / 4e-10 / 7e-9 at chi = 1e3 / 1e4 / 1e5 (box on
@@ -180,14 +179,6 @@ def check_int(name, value, low, high=None):
         allowed = (f"{low} <= {name} <= {high:.0g}" if high is not None
                    else f"{name} >= {low}")
         raise ValueError(f"{name} = {value!r} is out of range: allowed an integer {allowed}")
-
-
-def check_real(name, value):
-    """value as a float; ValueError unless it is a real number (numpy's
-    included, bool and strings not)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    return float(value)
 
 
 def check_nodes(nodes):
