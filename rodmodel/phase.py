@@ -189,11 +189,8 @@ def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, sc
     if not _reached(ref, math.log(chi)):
         # (a heavy rod standing against its weight turns back below chi: no
         # state at a0 to sweep from)
-        br = Branch(name=start, param_name="alpha")
-        br.stop_reason = (f"no sweep: the rod at {math.degrees(a0):g} deg did not reach chi = "
-                          f"{chi:g} from rest ({ref.stop_reason})")
-        br.start_label = ""
-        return br
+        return _no_sweep(start, f"the rod at {math.degrees(a0):g} deg did not reach chi = "
+                                f"{chi:g} from rest ({ref.stop_reason})")
     pa = rod.replace(chi=chi)
     Y0 = ref.last_state
     if start == "folded" and label_of(Y0[-1, 2], params) != "folded":
@@ -203,11 +200,8 @@ def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, sc
         try:
             Y0 = solve(pa, mesh=mesh, scheme=scheme, branch="second").state
         except (BranchNotFound, ConvergenceError) as e:
-            br = Branch(name=start, param_name="alpha")
-            br.stop_reason = (f"no sweep: no folded state at {math.degrees(a0):g} deg, "
-                              f"chi = {chi:g} ({' '.join(str(e).split())})")
-            br.start_label = ""
-            return br
+            return _no_sweep(start, f"no folded state at {math.degrees(a0):g} deg, chi = "
+                                    f"{chi:g} ({' '.join(str(e).split())})")
     cp = ContinuationProblem(rod_system(pa, mesh, scheme), pa.as_array(), KINK0 + 1,
                              name="alpha")
     obs = lambda Y, p: {k: v for k, v in observables(pa, mesh, Y).items()
@@ -218,6 +212,13 @@ def alpha_sweep(params, mesh, chi, start, alpha_min, alpha_max, chi_min=1e-2, sc
                       observe=obs, name=start, profile_stride=profile_stride,
                       progress=progress)
     br.start_label = label_of(Y0[-1, 2], params)
+    return br
+
+
+def _no_sweep(start, why):
+    """A sweep that could not start: no points, and why."""
+    br = Branch(name=start, param_name="alpha")
+    br.stop_reason, br.start_label = f"no sweep: {why}", ""
     return br
 
 
