@@ -53,17 +53,12 @@ def plot_trace(attrs, branches, path, title=None, before_replace=None):
             ax2.plot(fc, np.abs(b["folds"]["twist_held"]), "kx", ms=8, mew=2)
         st = b.get("stability")
         if st is not None:
-            # where the growth rates call unstable what the fold count calls
-            # stable: a complex pair, a whirl (README, "Stability")
-            # (an odd count beside a fold is the fold's own real rate, h^2 away)
-            n = st["unstable_modes"]
-            idx = st["index"][(n > 0) & (n % 2 == 0) & stable[st["index"]]]
+            idx = _whirls(st, stable)
             whirls = whirls or len(idx) > 0
             for ax, q in ((ax1, z), (ax2, tw)):
-                ax.plot(chi[idx], q[idx], "o", color=color, ms=3.5, mfc="none", mew=0.8)
+                ax.plot(chi[idx], q[idx], color=color, **WHIRL)
     if whirls:
-        ax1.plot([], [], "o", color="0.4", ms=3.5, mfc="none", mew=0.8,
-                 label="whirls (growth rates)")
+        ax1.plot([], [], color="0.4", label="whirls (growth rates)", **WHIRL)
     l1 = float(attrs.get("l1", 2 / 3))
     for zref, txt in [(1.0, "fully extended"), (2 * l1 - 1, "fully folded")]:
         ax1.axhline(zref, color="0.6", lw=0.8, ls=":")
@@ -130,6 +125,20 @@ def _between_turns(x):
     turns = [i + 1 for i in range(len(d) - 1) if d[i] != 0 and d[i + 1] == -d[i]]
     edges = [0] + turns + [len(x) - 1]
     return [(a, b + 1) for a, b in zip(edges[:-1], edges[1:])]
+
+
+# the marker of `_whirls`, in the trace figure and the phase sweep panel
+WHIRL = dict(marker="o", ls="none", ms=3.5, mfc="none", mew=0.8)
+
+
+def _whirls(st, stable):
+    """The stored points (`st` a stability dict, `stable` the fold count's
+    verdict per point) where the growth rates call unstable what the fold
+    count calls stable: an even count, so complex pairs, a whirl (README,
+    "Stability"); an odd count beside a fold is the fold's own real rate,
+    h^2 away."""
+    n = st["unstable_modes"]
+    return st["index"][(n > 0) & (n % 2 == 0) & stable[st["index"]]]
 
 
 def _save(fig, path, before_replace=None):
@@ -233,29 +242,23 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None, before_replace=Non
             # count, as in the trace figure); the sweep from the folded end
             # thinner
             a, z = d["alpha_deg"], d["z_end"]
+            folds = np.full(len(a), -1, dtype=np.int64)  # passed before each point
             for k, (lo, hi) in enumerate(_between_turns(a)):
                 ax2.plot(a[lo:hi], z[lo:hi], "-" if k % 2 == 0 else "--",
                          color=f"C{i}", lw=1.5 if j == 0 else 1.0,
                          label=f"chi = {chi:g}" if j == 0 and k == 0 else None)
                 turned = turned or k > 0
+                # (a turning point is the end of the stretch before it)
+                folds[lo:hi][folds[lo:hi] < 0] = k
             st = d.get("stability")
             if st is not None:
-                # the growth rates' verdict where it differs from the fold
-                # count's: an even count of unstable modes, so a complex
-                # pair, a whirl no fold count sees (README, "Stability")
-                folds = np.full(len(a), -1, dtype=np.int64)
-                for k, (lo, hi) in enumerate(_between_turns(a)):
-                    # (a turning point is the end of the stretch before it)
-                    folds[lo:hi][folds[lo:hi] < 0] = k
-                n = st["unstable_modes"]
-                idx = st["index"][(n > 0) & (n % 2 == 0) & (folds[st["index"]] % 2 == 0)]
-                ax2.plot(a[idx], z[idx], "o", color=f"C{i}", ms=3.5, mfc="none", mew=0.8)
+                idx = _whirls(st, folds % 2 == 0)
+                ax2.plot(a[idx], z[idx], color=f"C{i}", **WHIRL)
                 whirls = whirls or len(idx) > 0
     if turned:
         ax2.plot([], [], "--", color="0.4", label="unstable (fold count)")
     if whirls:
-        ax2.plot([], [], "o", color="0.4", ms=3.5, mfc="none", mew=0.8,
-                 label="whirls (growth rates)")
+        ax2.plot([], [], color="0.4", label="whirls (growth rates)", **WHIRL)
     l1 = float(attrs.get("l1", 2 / 3))
     for zref, txt in [(1.0, "fully extended"), (2 * l1 - 1, "fully folded")]:
         ax2.axhline(zref, color="0.6", lw=0.8, ls=":")
