@@ -134,6 +134,11 @@ def _cmd_solve(args):
                         progress=lambda value: _Signals.check())
         except (ConvergenceError, BranchNotFound) as e:
             sol, failed = None, e
+        else:
+            if args.stability:
+                from .stability import growth_rates_of
+                _Signals.check()
+                lam, on = growth_rates_of(sol, check=True)
     for w in caught:
         warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     if sol is None:
@@ -148,15 +153,8 @@ def _cmd_solve(args):
         record["error_estimate"] = sol.error_estimate
     if sol.richardson is not None:
         record["richardson"] = sol.richardson
-    caught = list(caught)
     if args.stability:
-        from .stability import count_unstable, growth_rates_of
-        with warnings.catch_warnings(record=True) as more:
-            warnings.simplefilter("always")
-            lam, on = growth_rates_of(sol, check=True)
-        for w in more:
-            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
-        caught += more
+        from .stability import count_unstable
         record["stability"] = dict(unstable_modes=count_unstable(lam), nodes=on,
                                    growth_rates=[[float(x.real), float(x.imag)]
                                                  for x in lam[:STABILITY_SHOWN]])
@@ -503,8 +501,13 @@ def _slope(chi, tw, lo, hi):
     return float(np.polyfit(np.log(chi[m]), np.log(np.abs(tw[m])), 1)[0])
 
 
-def _cmd_paper(args):
+def _mesh_words(params, nodes):
+    """--nodes N and the node count of its mesh, as a figure's title gives it."""
     from .model import rod_mesh
+    return f"N = {nodes} ({rod_mesh(params, nodes).nodes} nodes)"
+
+
+def _cmd_paper(args):
     from .parameters import RodParameters
     if args.jobs is None:
         args.jobs = min(2, len(os.sched_getaffinity(0)))
@@ -524,7 +527,7 @@ def _cmd_paper(args):
     from .plots import _pyplot
     _pyplot()
     from .trace import DEFAULT_TRACE_NODES, DEFAULT_TRACE_SCHEME
-    args.scheme_given = args.scheme
+    given = args.scheme  # (for Fig. 4, whose default is phase's)
     args.scheme = args.scheme or DEFAULT_TRACE_SCHEME
     params = RodParameters(chi=0.0, alpha=math.radians(87.0), l1=2 / 3, G=6.79, Gamma=1.0,
                            rho=0.5)
@@ -534,8 +537,7 @@ def _cmd_paper(args):
     h5 = os.path.join(args.output, "fig3.h5")
     png = os.path.join(args.output, "fig3.png")
     print("Fig. 3: alpha = 87 deg, l1 = 2/3, G = 6.79, Gamma = 1, rho = 1/2, "
-          f"chi = 1e-2 .. 1e4, N = {args.nodes or DEFAULT_TRACE_NODES} "
-          f"({rod_mesh(params, args.nodes or DEFAULT_TRACE_NODES).nodes} nodes), "
+          f"chi = 1e-2 .. 1e4, {_mesh_words(params, args.nodes or DEFAULT_TRACE_NODES)}, "
           f"scheme {args.scheme}")
     result = run_trace(params, args, h5, png)
     conn = result.branches[0].branch
@@ -549,7 +551,7 @@ def _cmd_paper(args):
     # (most of a diagram is its fold curve and cusp, which are serial)
     # --nodes and --scheme hold for every figure (they were Fig. 3's only)
     pa = argparse.Namespace(alpha_min=30.0, alpha_max=150.0, chi_max=1e4,
-                            nodes=args.nodes, scheme=args.scheme_given or DEFAULT_PHASE_SCHEME,
+                            nodes=args.nodes, scheme=given or DEFAULT_PHASE_SCHEME,
                             jobs=max(1, args.jobs // len(figs)),
                             error_estimate=args.error_estimate)
     with _Side(args.jobs >= 2) as side:
@@ -560,8 +562,7 @@ def _cmd_paper(args):
         for (tag, G), (h5, png), job in zip(figs, files, pending):
             print(f"\nFig. 4{' with the experiment' + chr(39) + 's gravity' if G else ''}: "
                   f"l1 = 2/3, G = {G:g}, alpha = 30 .. 150 deg, chi up to 1e4, "
-                  f"N = {args.nodes or DEFAULT_PHASE_NODES} "
-                  f"({rod_mesh(params, args.nodes or DEFAULT_PHASE_NODES).nodes} nodes), "
+                  f"{_mesh_words(params, args.nodes or DEFAULT_PHASE_NODES)}, "
                   f"scheme {pa.scheme}")
             sys.stdout.write(side.result(job))
             print(f"wrote {h5} and {png}")
