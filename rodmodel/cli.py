@@ -270,6 +270,7 @@ def run_trace(params, args, out, plot=None, quiet=False):
                   "unstable modes: " + ", ".join(
                       f"{c} for chi {a:.4g} .. {z:.4g}" for c, a, z in
                       runs(np.asarray(b.value)[st["index"]], st["unstable_modes"])))
+            print("  " + _check_line(st))
             for h in st.get("hopf", ()):
                 c0, c1 = h["unstable_modes"]
                 if "error" in h:
@@ -403,12 +404,28 @@ def run_phase(params, args, out, plot=None):
                   f"{len(st['index'])} points (on {st['nodes']} nodes), unstable modes: " +
                   ", ".join(f"{c} for alpha {a:.4g} .. {z:.4g} deg" for c, a, z in
                             runs(np.degrees(sw["alpha"][st["index"]]), st["unstable_modes"])))
+            print("  " + _check_line(st))
     for note in result.notes:
         print(f"note: {note}")
     if plot:
         from .plots import plot_phase
         plot_phase(*read_phase(out), plot, before_replace=_Signals.check)
     return result
+
+
+def _check_line(st):
+    """What the stability check on the halved mesh found (the warning
+    names the points)."""
+    ck = st["check"]
+    bad, n = len(ck["unresolved"]), len(ck["index"])
+    short = ck["runs_unchecked"]
+    if not n:
+        return (f"not checked on {ck['nodes']} nodes: no run of equal counts has a stored point "
+                f"away from its ends (more with --profile-stride)")
+    return (f"checked on {ck['nodes']} nodes inside {n} run{'s' * (n != 1)}: "
+            + ("the same counts and leading rates" if not bad else
+               f"{bad} differ (see the warning)")
+            + (f"; {short} run{'s' * (short != 1)} too short to check" if short else ""))
 
 
 def _chi_max_lines(curves, chi_max):

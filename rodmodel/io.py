@@ -77,6 +77,16 @@ def _write_stability(grp, st, name, values, degrees=False):
         hg.create_dataset("unstable_modes", data=np.array(
             [h["unstable_modes"] for h in ok], dtype=np.int64).reshape(len(ok), 2))
         hg.attrs["errors"] = "; ".join(h["error"] for h in st["hopf"] if "error" in h)
+    if "check" in st:
+        ck = st["check"]
+        cg = g.create_group("check")
+        cg.attrs["nodes"] = ck["nodes"]
+        cg.attrs["runs_unchecked"] = ck["runs_unchecked"]
+        cg.create_dataset("index", data=ck["index"])
+        cg.create_dataset("unstable_modes_halved", data=ck["unstable_modes_halved"])
+        cg.create_dataset("growth_rate_halved_re", data=ck["growth_rate_halved"].real)
+        cg.create_dataset("growth_rate_halved_im", data=ck["growth_rate_halved"].imag)
+        cg.create_dataset("unresolved", data=ck["unresolved"])
 
 
 class TraceFileError(ValueError):

@@ -314,7 +314,10 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     `rodmodel.stability` on the final mesh (or on STABILITY_NODES where it
     is finer): each sweep's ``stability``, a dict of arrays
     ``unstable_modes`` and ``growth_rate`` (complex, largest real part)
-    per point, and ``nodes``.
+    per point, and ``nodes``; and ``check``, the counts made again on the
+    halved mesh at the middle of every run of equal counts
+    (`rodmodel.stability.check_runs`), with a RuntimeWarning where they
+    differ.
 
     Returns
     -------
@@ -379,13 +382,19 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
 def _sweep_stability(out, progress=None):
     """The growth rates at every kept state of every sweep (see `phase`);
     the states are let go either way."""
-    from .stability import along
+    import warnings
+    from .stability import along, check_warning
     hook = (lambda: progress(None)) if progress is not None else None
     for s in out.sweeps:
         states, index = s.pop("states", None), s.pop("state_index", None)
         if states is not None:
             at = lambda i, s=s: out.params.replace(alpha=float(s["alpha"][i]), chi=s["chi"])
-            s["stability"] = along(out.params, out.mesh, index, states, at, hook)
+            s["stability"] = along(out.params, out.mesh, index, states, at, hook,
+                                   scheme=out.scheme, values=s["alpha"])
+            w = check_warning(s["stability"], f"the sweep at chi = {s['chi']:g} from "
+                              f"{s['start']}", "alpha", np.degrees(s["alpha"]), " deg")
+            if w is not None:
+                warnings.warn(w, RuntimeWarning, stacklevel=2)
     return out
 
 

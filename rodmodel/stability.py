@@ -210,13 +210,15 @@ def unstable_modes(params, mesh, Y):
     return count_unstable(growth_rates(params, mesh, Y))
 
 
-def along(params, mesh, index, states, params_at, progress=None):
+def along(params, mesh, index, states, params_at, progress=None, scheme=None, values=None):
     """`growth_rates` at the states of points `index` of a branch on
     `mesh` (carried onto STABILITY_NODES where it is finer), the parameters
     of point i being ``params_at(i)``: a dict of arrays `index`,
     `unstable_modes` and `growth_rate` (the rate of largest real part,
     complex), and `nodes`.  `progress()` is called before each state (it may
-    raise to stop)."""
+    raise to stop).  Given the `scheme` of the states and the branch's
+    parameter `values` at every point, also `check` (`check_runs`): the
+    counts made again on the halved mesh, once per run of equal counts."""
     on = _stability_mesh(params, mesh)
     count, lead = [], []
     for i, Y in zip(index, states):
@@ -226,21 +228,125 @@ def along(params, mesh, index, states, params_at, progress=None):
         lam = growth_rates(params_at(i), on, Y)
         count.append(count_unstable(lam))
         lead.append(lam[0])
-    return dict(index=np.array(index, dtype=np.int64),
-                unstable_modes=np.array(count, dtype=np.int64),
-                growth_rate=np.array(lead, dtype=complex), nodes=on.nodes)
+    out = dict(index=np.array(index, dtype=np.int64),
+               unstable_modes=np.array(count, dtype=np.int64),
+               growth_rate=np.array(lead, dtype=complex), nodes=on.nodes)
+    if scheme is not None:
+        out["check"] = check_runs(mesh, on, scheme, out, states, params_at, values, progress)
+    return out
+
+
+def _checkable(counts, index, values):
+    """Per run of equal counts, the stored point nearest its middle whose
+    neighbours (where the branch has them) have its count and no turn of
+    the parameter `values` between them (at a run's ends the count changes
+    with the mesh as the crossing moves, and at a fold the state at a fixed
+    parameter does); and the number of runs with no such point."""
+    out, short, start, last = [], 0, 0, len(counts) - 1
+    v = np.asarray(values, dtype=float)
+    for k in range(1, len(counts) + 1):
+        if k < len(counts) and counts[k] == counts[start]:
+            continue
+        # (the run is start .. k-1; a branch's first and last points are
+        # its ends, not crossings)
+        ok = [m for m in range(start, k)
+              if (m > start or m == 0) and (m < k - 1 or m == last)
+              and _monotone(v[index[max(m - 1, 0)]:index[min(m + 1, last)] + 1])]
+        if ok:
+            out.append(min(ok, key=lambda m: abs(2 * m - (start + k - 1))))
+        else:
+            short += 1
+        start = k
+    return out, short
+
+
+def _monotone(v):
+    d = np.diff(v)  # (one value: True)
+    return bool(np.all(d > 0) or np.all(d < 0))
+
+
+def check_runs(mesh, on, scheme, st, states, params_at, values, progress=None):
+    """The counts of `along` made again, as `growth_rates_of(check=True)`
+    does for one state, at one point inside every run of equal counts
+    (`_checkable`): its state carried by Newton (`scheme`) onto `on` with
+    every interval halved and the rates made there.  A dict of arrays
+    `index` (the points checked), `unstable_modes_halved` (-1 where Newton
+    failed there) and `growth_rate_halved`, `nodes` (of the halved mesh),
+    `unresolved`, the positions among them whose count differs, or whose
+    leading rate is off by more than RATES_CHECK_RTOL (`check_warning` says
+    it in words), and `runs_unchecked`, the runs too short to check."""
+    from .solve import solve_at
+    fine = on.refined(2)
+    pos, short = _checkable(st["unstable_modes"], st["index"], values)
+    count, lead, bad = [], [], []
+    for k, m in enumerate(pos):
+        if progress is not None:
+            progress()
+        p = params_at(int(st["index"][m]))
+        res = solve_at(p, fine, mesh.transfer(states[m], fine), scheme)
+        if not res.converged:
+            count.append(-1)
+            lead.append(complex(np.nan, np.nan))
+            bad.append(k)
+            continue
+        lam = growth_rates(p, fine, res.y)
+        count.append(count_unstable(lam))
+        lead.append(lam[0] if len(lam) else complex(np.nan, np.nan))
+        if _disagree(st["unstable_modes"][m], st["growth_rate"][m], count[-1], lam):
+            bad.append(k)
+    return dict(index=st["index"][pos], unstable_modes_halved=np.array(count, dtype=np.int64),
+                growth_rate_halved=np.array(lead, dtype=complex), nodes=fine.nodes,
+                unresolved=np.array(bad, dtype=np.int64), runs_unchecked=short)
+
+
+def _disagree(c1, lead1, c2, lam2):
+    """Whether a count c1 and leading rate lead1 differ from the count c2
+    and rates lam2 on the halved mesh (RATES_CHECK_RTOL)."""
+    if c1 != c2:
+        return True
+    return bool(len(lam2) and abs(lead1 - lam2[0]) > RATES_CHECK_RTOL * max(abs(lam2[0]), 1e-12))
+
+
+def check_warning(st, what, name, values, unit=""):
+    """The warning for a `check_runs` that found unresolved points (None
+    where it found none): `what` the branch or sweep, `name` its parameter
+    and `values` its value at every point of the branch."""
+    ck = st.get("check")
+    if ck is None or not len(ck["unresolved"]):
+        return None
+    parts = []
+    for k in ck["unresolved"]:
+        m = int(np.searchsorted(st["index"], ck["index"][k]))
+        c2 = int(ck["unstable_modes_halved"][k])
+        v = f"{name} = {float(values[int(ck['index'][k])]):.6g}{unit}"
+        if c2 < 0:
+            parts.append(f"at {v} Newton failed on {ck['nodes']} nodes")
+        else:
+            parts.append(f"at {v} {int(st['unstable_modes'][m])} unstable modes and {c2}, "
+                         f"leading rate {complex(st['growth_rate'][m]):.4g} and "
+                         f"{complex(ck['growth_rate_halved'][k]):.4g}")
+    return (f"the mesh ({st['nodes']} nodes) does not resolve the rod's dynamics along "
+            f"{what}: on it and on {ck['nodes']} nodes " + "; ".join(parts) +
+            " (ask for more --nodes)")
 
 
 def trace_stability(result, progress=None):
     """`along` every branch of a `trace` result, at its stored states
     (first, last and every `profile_stride`-th point): sets each branch's
-    `stability`, with `hopf` the located Hopf points (`hopf_points`)."""
+    `stability`, with `hopf` the located Hopf points (`hopf_points`) and
+    `check` the counts made again on the halved mesh (`check_runs`), a
+    RuntimeWarning where they differ (`check_warning`)."""
+    import warnings
     check_stability_parameters(result.params.replace(chi=result.chi_max))
     for rb in result.branches:
         b = rb.branch
         rb.stability = along(result.params, result.mesh, b.state_index, b.states,
-                             lambda i: result.params.replace(chi=b.value[i]), progress)
+                             lambda i: result.params.replace(chi=b.value[i]), progress,
+                             scheme=result.scheme, values=b.value)
         rb.stability["hopf"] = hopf_points(result, rb, progress)
+        w = check_warning(rb.stability, f"branch {rb.name}", "chi", b.value)
+        if w is not None:
+            warnings.warn(w, RuntimeWarning, stacklevel=2)
 
 
 # a Hopf point is located by bisection in chi to this (relative): each step

@@ -344,6 +344,7 @@ def test_phase_stability_along_the_sweeps(tmp_path, capsys):
                  "--sweeps", "3000", "--stability", "-o", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "sweep at chi = 3000 from folded: stability at" in printed
+    assert printed.count("checked on 82 nodes inside") == 2
     with h5py.File(out) as f:
         for start in ("extended", "folded"):
             g = f[f"alpha_sweeps/3000/from_{start}"]
@@ -356,6 +357,14 @@ def test_phase_stability_along_the_sweeps(tmp_path, capsys):
             clear = np.array([np.all(np.abs(x - g["folds/alpha_deg"][()]) > 0.05) for x in a])
             assert clear.sum() >= len(a) - 2
             assert np.array_equal((st["unstable_modes"][()] % 2)[clear], (turns % 2)[clear])
+            # a point inside every run (3 from extended: 0, 1 past the
+            # fold, 3 past the whirl's start; 2 from folded, the whirl),
+            # made again on 82 nodes with the same count
+            ck = st["check"]
+            at = ck["index"][()]
+            assert len(at) == {"extended": 3, "folded": 1}[start] and not len(ck["unresolved"])
+            assert np.array_equal(ck["unstable_modes_halved"][()], st["unstable_modes"][()][at])
+            assert np.all(np.abs(a[at][:, None] - g["folds/alpha_deg"][()][None, :]) > 0.05)
         g = f["alpha_sweeps/3000/from_folded"]
         a = g["alpha_deg"][()]
         i = int(np.argmin(np.abs(a - 92.0)))

@@ -181,7 +181,10 @@ def test_trace_stability_has_the_parity_of_the_fold_count(paper_trace):
     independent check of both: eigenvalues against det-sign folds)."""
     from rodmodel.stability import runs, trace_stability
     rod, res = paper_trace
-    trace_stability(res)
+    # (the check of the counts on the halved mesh warns of the middle
+    # sheet's graze near chi 2360: see the test after the next)
+    with pytest.warns(RuntimeWarning, match="along branch second"):
+        trace_stability(res)
     for rb in res.branches:
         st, stable = rb.stability, rb.stable()
         assert len(st["index"]) == len(rb.branch)
@@ -196,6 +199,54 @@ def test_trace_stability_has_the_parity_of_the_fold_count(paper_trace):
     assert set(res.branches[0].stability["unstable_modes"]) == {0}
 
 
+def test_the_counts_are_checked_away_from_the_ends_of_their_runs_and_from_turns():
+    """One point per run of equal counts: the nearest its middle whose
+    neighbours have its count (a branch's own first and last points are
+    ends, not crossings) and between which the parameter does not turn
+    (a fold, where a state at fixed parameter moves with the mesh)."""
+    from rodmodel.stability import _checkable
+    counts = np.array([0, 0, 0, 0, 2, 2, 1, 1, 1, 1, 1])
+    index = 2 * np.arange(11)  # every second of 21 points stored
+    values = np.concatenate([np.linspace(1, 10, 15), np.linspace(9.5, 7, 6)])  # turns at 14
+    # run 0..3: 1 (of 1 and 2, nearest 1.5); run 4..5: no inner point;
+    # run 6..10: 7 has the turn between its neighbours, 8 is the middle
+    assert _checkable(counts, index, values) == ([1, 8], 1)
+    assert _checkable(np.array([0, 3]), np.array([0, 5]), np.arange(6.0)) == ([], 2)
+    assert _checkable(np.array([0, 0]), np.array([0, 5]), np.arange(6.0)) == ([0], 0)
+
+
+def test_trace_stability_checks_its_counts_on_the_halved_mesh(paper_trace):
+    """On the paper rod's middle sheet a complex pair (frequency 0.97)
+    grazes the imaginary axis near chi 2360: real part -1e-4 on 42 nodes,
+    +2e-4 on 82, +3e-4 on 162.  The check flags that run's point (1
+    unstable mode against 3), 162 nodes side with 82 (the warning is
+    right), and every other run's point agrees."""
+    from rodmodel.solve import solve_at
+    from rodmodel.stability import check_warning, count_unstable, trace_stability
+    rod, res = paper_trace
+    if res.branches[1].stability is None:
+        trace_stability(res)
+    first = res.branches[0].stability["check"]
+    assert len(first["index"]) == 1 and not len(first["unresolved"])
+    st = res.branches[1].stability
+    ck = st["check"]
+    # the runs from chi_max: 0, 2 (the whirl), 1 (past the fold), 3
+    assert ck["nodes"] == 82 and len(ck["index"]) == 4 and list(ck["unresolved"]) == [2]
+    i = int(ck["index"][2])
+    b = res.branches[1].branch
+    chi = b.value[i]
+    assert 2000.0 < chi < 3000.0 and ck["unstable_modes_halved"][2] == 3
+    assert st["unstable_modes"][list(st["index"]).index(i)] == 1
+    fine = res.mesh.refined(4)
+    p = rod.replace(chi=chi)
+    Y = solve_at(p, fine, res.mesh.transfer(b.states[list(b.state_index).index(i)], fine),
+                 res.scheme)
+    assert Y.converged and count_unstable(growth_rates(p, fine, Y.y)) == 3
+    assert "1 unstable modes and 3" in check_warning(st, "branch second", "chi", b.value)
+    assert check_warning(res.branches[0].stability, "branch connected", "chi",
+                         res.branches[0].branch.value) is None
+
+
 def test_cli_trace_stability_is_written_only_when_asked(tmp_path, capsys):
     import h5py
 
@@ -205,9 +256,15 @@ def test_cli_trace_stability_is_written_only_when_asked(tmp_path, capsys):
     assert main(base + ["--stability", "--profile-stride", "4", "-o", str(tmp_path / "b.h5")]) == 0
     out = capsys.readouterr().out
     assert "unstable modes: 0 for chi 0.01 .. 3000" in out
+    assert out.count("checked on 82 nodes inside") == 2
     with h5py.File(tmp_path / "a.h5") as a, h5py.File(tmp_path / "b.h5") as b:
         assert "stability" not in a["branches/connected"]
         st = b["branches/second/stability"]
+        ck = st["check"]
+        assert ck.attrs["nodes"] == 82 and len(ck["index"]) == 2
+        assert np.array_equal(ck["unstable_modes_halved"][()],
+                              st["unstable_modes"][()][np.searchsorted(st["index"][()],
+                                                                       ck["index"][()])])
         assert np.array_equal(st["index"][()], b["branches/second/profiles/index"][()])
         assert np.array_equal(st["chi"][()], b["branches/second/chi"][()][st["index"][()]])
         index = st["index"][()]
