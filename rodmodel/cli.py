@@ -271,16 +271,8 @@ def run_trace(params, args, out, plot=None, quiet=False):
                       f"{c} for chi {a:.4g} .. {z:.4g}" for c, a, z in
                       runs(np.asarray(b.value)[st["index"]], st["unstable_modes"])))
             print("  " + _check_line(st))
-            for h in st.get("hopf", ()):
-                c0, c1 = h["unstable_modes"]
-                if "error" in h:
-                    print(f"  Hopf point ({c0} -> {c1} unstable modes) after point "
-                          f"{h['after_point']} not located: {h['error']}")
-                else:
-                    print(f"  Hopf point: a complex pair crosses at chi = {h['chi']:.8g} "
-                          f"({c0} -> {c1} unstable modes), frequency {h['frequency']:.4g}; "
-                          f"estimated error {h['chi_error_estimate']:.2g}, Richardson chi = "
-                          f"{h['chi_richardson']:.8g}")
+            for line in _hopf_lines(st.get("hopf", ()), "chi"):
+                print(line)
     for note in result.notes:
         print(f"note: {note}")
     if plot:
@@ -405,12 +397,31 @@ def run_phase(params, args, out, plot=None):
                   ", ".join(f"{c} for alpha {a:.4g} .. {z:.4g} deg" for c, a, z in
                             runs(np.degrees(sw["alpha"][st["index"]]), st["unstable_modes"])))
             print("  " + _check_line(st))
+            for line in _hopf_lines(st.get("hopf", ()), "alpha", " deg", math.degrees):
+                print(line)
     for note in result.notes:
         print(f"note: {note}")
     if plot:
         from .plots import plot_phase
         plot_phase(*read_phase(out), plot, before_replace=_Signals.check)
     return result
+
+
+def _hopf_lines(hopf, key, unit="", shown=float):
+    """The located Hopf points of `stability.hopf_along` (parameter `key`,
+    printed as `shown` of it with `unit`), and those that were not."""
+    out = []
+    for h in hopf:
+        c0, c1 = h["unstable_modes"]
+        if "error" in h:
+            out.append(f"  Hopf point ({c0} -> {c1} unstable modes) after point "
+                       f"{h['after_point']} not located: {h['error']}")
+        else:
+            out.append(f"  Hopf point: a complex pair crosses at {key} = {shown(h[key]):.8g}{unit} "
+                       f"({c0} -> {c1} unstable modes), frequency {h['frequency']:.4g}; "
+                       f"estimated error {shown(h[key + '_error_estimate']):.2g}{unit}, "
+                       f"Richardson {key} = {shown(h[key + '_richardson']):.8g}{unit}")
+    return out
 
 
 def _check_line(st):

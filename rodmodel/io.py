@@ -70,8 +70,11 @@ def _write_stability(grp, st, name, values, degrees=False):
         # (located ones only; what failed goes to the attribute `errors`)
         ok = [h for h in st["hopf"] if "error" not in h]
         hg = g.create_group("hopf")
-        for key in ("chi", "chi_error_estimate", "chi_richardson", "frequency"):
-            hg.create_dataset(key, data=np.array([h[key] for h in ok], dtype=float))
+        key = "alpha" if degrees else name  # (the keys of stability.hopf_along)
+        for suffix in ("", "_error_estimate", "_richardson"):
+            at = np.array([h[key + suffix] for h in ok], dtype=float)
+            hg.create_dataset(name + suffix, data=np.degrees(at) if degrees else at)
+        hg.create_dataset("frequency", data=np.array([h["frequency"] for h in ok], dtype=float))
         hg.create_dataset("after_point", data=np.array([h["after_point"] for h in ok],
                                                        dtype=np.int64))
         hg.create_dataset("unstable_modes", data=np.array(

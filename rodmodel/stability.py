@@ -25,6 +25,9 @@ in real part for all of them is stability.  Dense linear algebra on the
 rates (C = U W^T, and the nonzero eigenvalues of J^-1 U W^T are those of
 W^T J^-1 U): meant for meshes of up to a few hundred nodes.
 """
+import math
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
@@ -157,7 +160,8 @@ def _check_on_halved(sol, on, Y, lam):
     import warnings
     fine = on.refined(2)
     try:
-        c2, lam2, _ = _count_at(sol, fine, sol.params.chi, on.transfer(Y, fine), fine)
+        path = Path(lambda v: sol.params.replace(chi=v), sol.scheme)
+        c2, lam2, _ = _count_at(path, fine, sol.params.chi, on.transfer(Y, fine), fine)
     except _NotFound as e:
         warnings.warn(f"the stability check on the halved mesh could not be made: {e}",
                       RuntimeWarning, stacklevel=3)
@@ -359,46 +363,70 @@ COMPLEX_MIN = 1e-8
 
 def hopf_points(result, rb, progress=None):
     """Where a complex pair of growth rates crosses the imaginary axis
-    between two consecutive stored points of branch `rb` (its count of
-    unstable modes changes by two, and no fold lies between): located by
-    bisection in chi on that count, each midpoint solved by Newton from the
-    mean of the states at the bracket's ends.  A list of dicts `chi`,
-    `frequency` (|Im lambda| of the pair there), `after_point` (the stored
-    point before it), `unstable_modes` (the counts on either side) and
-    `chi_error_estimate`: the rates are second order in h (the box Jacobian
-    of `growth_rates`), and a pair that crosses slowly moves its crossing
-    by percents (the paper rod's whirl ends at chi 7764.8 on 42 nodes,
-    7644.6 on 82 and about 7612 on 162), so the point is located again on
+    between two consecutive stored points of branch `rb` of a trace
+    (`hopf_along` in chi): a list of dicts `chi`, `frequency`,
+    `after_point`, `unstable_modes`, `chi_error_estimate` and
+    `chi_richardson` (or `error`).  The paper rod's whirl ends at chi
+    7764.8 on 42 nodes, 7644.6 on 82 and about 7612 on 162: a pair that
+    crosses slowly moves its crossing by percents, hence the estimate."""
+    b = rb.branch
+    path = Path(lambda v: result.params.replace(chi=v), result.scheme)
+    return hopf_along(path, result.mesh, rb.stability, b.value, b.states, progress)
+
+
+@dataclass(frozen=True)
+class Path:
+    """The parameter along a branch: ``at(v)`` the rod at value v, its
+    states solved with `scheme`; `name` the parameter's (messages and the
+    keys of `hopf_along`), v kept within (lo, hi)."""
+    at: object
+    scheme: str
+    name: str = "chi"
+    lo: float = 0.0
+    hi: float = math.inf
+
+
+def hopf_along(path, mesh, st, values, states, progress=None):
+    """Where a complex pair of growth rates crosses the imaginary axis
+    between two consecutive stored points of a branch on `mesh` whose
+    parameter (`path`) has `values` at every point, `st` its `along` and
+    `states` the stored ones: where the count of unstable modes changes by
+    two and the parameter does not turn between them (no fold).  Located
+    by bisection on that count, each midpoint solved by Newton from the
+    mean of the states at the bracket's ends.  A list of dicts: `<name>`
+    (of `path`), `frequency` (|Im lambda| of the pair there), `after_point`
+    (the stored point before it), `unstable_modes` (the counts on either
+    side), and `<name>_error_estimate`: the rates are second order in h
+    (the box Jacobian of `growth_rates`), so the point is located again on
     the mesh with every interval halved, from its state there, and the
-    error is |chi_N - chi_2N| 4/3 (`chi_richardson`, chi_2N + (chi_2N -
-    chi_N) / 3, beside it).  `error` says what failed, where something did."""
+    error is |v_N - v_2N| 4/3 (`<name>_richardson`, v_2N + (v_2N - v_N) /
+    3, beside it).  `error` says what failed, where something did."""
     from .solve import halved_mesh_estimate
-    st, b = rb.stability, rb.branch
-    on = _stability_mesh(result.params, result.mesh)
-    folds_after = {f.after_point for f in b.folds}
+    on = _stability_mesh(path.at(values[0]), mesh)
+    v = np.asarray(values, dtype=float)
+    key = path.name
     out = []
     idx, cnt = st["index"], st["unstable_modes"]
     for k in range(len(idx) - 1):
         i, j = int(idx[k]), int(idx[k + 1])
-        if abs(int(cnt[k + 1]) - int(cnt[k])) != 2 or any(i <= a < j for a in folds_after):
+        if abs(int(cnt[k + 1]) - int(cnt[k])) != 2 or not _monotone(v[i:j + 1]):
             continue
         found = dict(after_point=i, unstable_modes=(int(cnt[k]), int(cnt[k + 1])))
         try:
-            chi, Y, lam = _bisect(result, result.mesh, on, int(cnt[k]),
-                                  (b.value[i], b.states[k]), (b.value[j], b.states[k + 1]),
-                                  progress)
-            found["chi"] = chi
+            x, Y, lam = _bisect(path, mesh, on, int(cnt[k]), (v[i], states[k]),
+                                (v[j], states[k + 1]), progress)
+            found[key] = x
             found["frequency"] = _frequency(lam)
-            # halved: the mesh of the rates (on a trace mesh finer than
+            # halved: the mesh of the rates (on a mesh finer than
             # STABILITY_NODES both would be carried onto the same one)
             fine = on.refined(2)
-            chi2 = _bisect_near(result, fine, int(cnt[k]), b.value[i], chi,
-                                result.mesh.transfer(Y, fine), progress)
+            x2 = _bisect_near(path, fine, int(cnt[k]), v[i], x, mesh.transfer(Y, fine),
+                              progress)
             # (the rates are the box scheme's, of order 2, whatever the states')
-            err, rich = halved_mesh_estimate(dict(chi=chi), dict(chi=chi2), "box")
-            found["chi_error_estimate"], found["chi_richardson"] = err["chi"], rich["chi"]
+            err, rich = halved_mesh_estimate(dict(v=x), dict(v=x2), "box")
+            found[f"{key}_error_estimate"], found[f"{key}_richardson"] = err["v"], rich["v"]
         except _NotFound as e:
-            found.setdefault("chi", float("nan"))
+            found.setdefault(key, float("nan"))
             found.setdefault("frequency", float("nan"))
             found["error"] = str(e)
         out.append(found)
@@ -414,58 +442,61 @@ def _frequency(lam):
     return float(np.abs(pairs[np.argmin(np.abs(pairs.real))].imag)) if len(pairs) else float("nan")
 
 
-def _count_at(result, mesh, chi, guess, on):
-    """(count, rates, state) of the branch through `guess` at chi, solved
-    by Newton on `mesh` (of `result`'s params and scheme) and its rates
-    made on `on` (the mesh itself, or STABILITY_NODES a finer one is
-    carried onto)."""
+def _count_at(path, mesh, x, guess, on):
+    """(count, rates, state) of the branch through `guess` at the value x
+    of `path`, solved by Newton on `mesh` and its rates made on `on` (the
+    mesh itself, or STABILITY_NODES a finer one is carried onto)."""
     from .solve import solve_at
-    p = result.params.replace(chi=chi)
-    res = solve_at(p, mesh, guess, result.scheme)
+    p = path.at(x)
+    res = solve_at(p, mesh, guess, path.scheme)
     if not res.converged:
-        raise _NotFound(f"Newton at chi = {chi:.8g} on {mesh.nodes} nodes: {res.message}")
+        raise _NotFound(f"Newton at {path.name} = {x:.8g} on {mesh.nodes} nodes: "
+                        f"{res.message}")
     lam = growth_rates(p, on, res.y if on is mesh else mesh.transfer(res.y, on))
     return count_unstable(lam), lam, res.y
 
 
-def _bisect(result, mesh, on, c_lo, lo, hi, progress):
+def _bisect(path, mesh, on, c_lo, lo, hi, progress):
     """Bisection on the count (`_count_at` on mesh, rates on `on`) between
-    (chi, state) brackets `lo` (count c_lo) and `hi`: (chi, state, rates)
-    at the end."""
+    (value, state) brackets `lo` (count c_lo) and `hi`: (value, state,
+    rates) at the end."""
     (a, Ya), (z, Yz) = lo, hi
     lam, Y = None, Ya
     while abs(z - a) > HOPF_RTOL * abs(a):
         if progress is not None:
             progress()
         mid = 0.5 * (a + z)
-        c, lam, Y = _count_at(result, mesh, mid, 0.5 * (Ya + Yz), on)
+        c, lam, Y = _count_at(path, mesh, mid, 0.5 * (Ya + Yz), on)
         if c == c_lo:
             a, Ya = mid, Y
         else:
             z, Yz = mid, Y
     if lam is None:
-        lam = _count_at(result, mesh, 0.5 * (a + z), 0.5 * (Ya + Yz), on)[1]
+        lam = _count_at(path, mesh, 0.5 * (a + z), 0.5 * (Ya + Yz), on)[1]
     return 0.5 * (a + z), Y, lam
 
 
-def _bisect_near(result, mesh, c_lo, toward_lo, chi, Y, progress):
+def _bisect_near(path, mesh, c_lo, toward_lo, x, Y, progress):
     """The crossing on another mesh (solved and its rates made there),
-    from the state Y near it at chi: a bracket widened from 1 % of chi to
-    15 % (the side of count c_lo lies toward `toward_lo`), then `_bisect`."""
-    c, _, Y = _count_at(result, mesh, chi, Y, mesh)
-    # away from the side of count c_lo if chi is on it, else toward it
-    sign = (1.0 if toward_lo > chi else -1.0) * (-1.0 if c == c_lo else 1.0)
-    d = 0.01 * chi
-    for _ in range(4):  # (out to 15 % of chi)
-        other = chi + sign * d
-        if other <= 0.0:
+    from the state Y near it at the value x: a bracket widened from 1 % of
+    x to 15 % (the side of count c_lo lies toward `toward_lo`; within the
+    bounds of `path`), then `_bisect`."""
+    c, _, Y = _count_at(path, mesh, x, Y, mesh)
+    # away from the side of count c_lo if x is on it, else toward it
+    sign = (1.0 if toward_lo > x else -1.0) * (-1.0 if c == c_lo else 1.0)
+    d = 0.01 * abs(x)
+    for _ in range(4):  # (out to 15 % of x)
+        other = x + sign * d
+        if not path.lo < other < path.hi:
             break
-        c2, _, Y2 = _count_at(result, mesh, other, Y, mesh)
+        c2, _, Y2 = _count_at(path, mesh, other, Y, mesh)
         if c2 != c:
-            lo, hi = ((chi, Y), (other, Y2)) if c == c_lo else ((other, Y2), (chi, Y))
-            return _bisect(result, mesh, mesh, c_lo, lo, hi, progress)[0]
-        chi, Y, d = other, Y2, 2.0 * d
+            lo, hi = ((x, Y), (other, Y2)) if c == c_lo else ((other, Y2), (x, Y))
+            return _bisect(path, mesh, mesh, c_lo, lo, hi, progress)[0]
+        x, Y, d = other, Y2, 2.0 * d
     raise _NotFound(f"the crossing was not found on the halved mesh ({mesh.nodes} nodes)")
+
+
 def runs(chi, counts):
     """Consecutive stored points with the same count of unstable modes:
     (count, first chi, last chi) in the order traced."""
