@@ -327,7 +327,7 @@ def _cmd_trace(args):
 
 def _cmd_plot(args):
     import h5py
-    from .io import read_phase, read_trace
+    from .io import read_hopf_curves, read_phase, read_trace
     from .plots import plot_phase, plot_trace
     _check_plot(args.output, "-o")
     if os.path.abspath(args.output) == os.path.abspath(args.input):
@@ -338,7 +338,8 @@ def _cmd_plot(args):
     except (OSError, ValueError):
         kind = ""
     if kind == "twirl phase":
-        plot_phase(*read_phase(args.input), args.output, before_replace=_Signals.check)
+        plot_phase(*read_phase(args.input), args.output, before_replace=_Signals.check,
+                   hopf=read_hopf_curves(args.input))
     else:
         attrs, branches = read_trace(args.input)
         plot_trace(attrs, branches, args.output, before_replace=_Signals.check)
@@ -348,7 +349,7 @@ def _cmd_plot(args):
 
 def run_phase(params, args, out, plot=None):
     """Phase diagram, written atomically to `out`, optionally plotted."""
-    from .io import read_phase, write_phase
+    from .io import read_hopf_curves, read_phase, write_phase
     from .phase import phase
     _Signals.check()
     result = phase(params, alpha_min=math.radians(args.alpha_min),
@@ -359,7 +360,8 @@ def run_phase(params, args, out, plot=None):
                    progress=lambda v: _Signals.check(),
                    error_estimate=getattr(args, "error_estimate", False),
                    rtol=getattr(args, "rtol", None),
-                   stability=getattr(args, "stability", False))
+                   stability=getattr(args, "stability", False),
+                   hopf_curves=getattr(args, "hopf_curves", False))
     _Signals.check()
     write_phase(out, result, before_replace=_Signals.check)
     if result.rtol is not None:
@@ -399,11 +401,21 @@ def run_phase(params, args, out, plot=None):
             print("  " + _check_line(st))
             for line in _hopf_lines(st.get("hopf", ()), "alpha", " deg", math.degrees):
                 print(line)
+    for k, cv in enumerate(result.hopf_curves or ()):
+        a, c = np.degrees(cv.alpha), cv.chi
+        print(f"hopf_curve_{k} from alpha = {math.degrees(cv.seed[0]):.8g} deg, chi = "
+              f"{cv.seed[1]:g} ({cv.unstable_modes[0]} -> {cv.unstable_modes[1]} unstable "
+              f"modes): {len(a)} points, alpha {a.min():.4g} .. {a.max():.4g} deg, chi "
+              f"{c.min():.4g} .. {c.max():.4g}; ends: {cv.stop_reasons[0]}; "
+              f"{cv.stop_reasons[1]}")
+        for chi, alpha in cv.crossings:
+            print(f"  crosses chi = {chi:g} at alpha = {math.degrees(alpha):.8g} deg")
     for note in result.notes:
         print(f"note: {note}")
     if plot:
         from .plots import plot_phase
-        plot_phase(*read_phase(out), plot, before_replace=_Signals.check)
+        plot_phase(*read_phase(out), plot, before_replace=_Signals.check,
+                   hopf=read_hopf_curves(out))
     return result
 
 
@@ -727,6 +739,9 @@ def build_parser():
     p.add_argument("--stability", action="store_true",
                    help="growth rates at every point of every sweep from the rod's dynamics "
                    "(see the README, \"Stability\")")
+    p.add_argument("--hopf-curves", action="store_true",
+                   help="the curves in (alpha, chi) through the sweeps' Hopf points where "
+                   "a stable state starts to whirl (implies --stability)")
     p.set_defaults(func=_cmd_phase, alpha=90.0)
 
     p = sub.add_parser("plot", help="figures of a trace file")

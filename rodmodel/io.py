@@ -193,6 +193,8 @@ def write_phase(path, result, before_replace=None):
                 for k in ("chi", "z_end"):
                     all_.create_dataset(f"{k}_error_estimate",
                                         data=np.array([e.error[k] for e in ests], float))
+        if result.hopf_curves is not None:
+            _write_hopf_curves(f.create_group("hopf_curves"), result.hopf_curves)
         s = f.create_group("alpha_sweeps")
         for sw in result.sweeps:
             grp = s.require_group(f"{sw['chi']:g}").create_group(f"from_{sw['start']}")
@@ -244,6 +246,30 @@ def read_phase(path):
                     sweeps[float(chi)][b]["stability"] = _datasets(
                         path, v["stability"], ("index", "unstable_modes"))
     return attrs, curves, cusp, sweeps
+
+
+def _write_hopf_curves(g, curves):
+    for k, cv in enumerate(curves):
+        c = g.create_group(f"hopf_curve_{k}")
+        c.create_dataset("alpha_deg", data=np.degrees(cv.alpha))
+        for name in ("chi", "frequency", "z_end", "twist_held"):
+            c.create_dataset(name, data=getattr(cv, name))
+        c.create_dataset("crossing_chi", data=np.array([x[0] for x in cv.crossings], float))
+        c.create_dataset("crossing_alpha_deg",
+                         data=np.degrees(np.array([x[1] for x in cv.crossings], float)))
+        c.attrs.update(seed_alpha_deg=math.degrees(cv.seed[0]), seed_chi=cv.seed[1],
+                       unstable_modes=np.array(cv.unstable_modes, dtype=np.int64),
+                       stop_reason_first=cv.stop_reasons[0], stop_reason_last=cv.stop_reasons[1])
+
+
+def read_hopf_curves(path):
+    """The Hopf curves of a phase file (`phase --hopf-curves`): name ->
+    dict of its datasets; empty where it has none."""
+    with h5py.File(path, "r") as f:
+        if "hopf_curves" not in f:
+            return {}
+        return {k: _datasets(path, v, ("alpha_deg", "chi", "frequency"))
+                for k, v in f["hopf_curves"].items()}
 
 
 def _datasets(path, group, names):

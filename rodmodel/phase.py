@@ -265,12 +265,13 @@ class PhaseResult:
     cusp_estimates: list = field(default_factory=list)
     scheme: str = "box"
     rtol: float = None
+    hopf_curves: list = None  # of `rodmodel.hopf.HopfCurve`, when asked for
 
 
 def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_max=1e4,
           nodes=None, sweeps=None, jobs=1, seed_alpha=math.pi / 2,
           chi_floor=CHI_FLOOR, mesh=None, progress=None, error_estimate=False, scheme=None,
-          rtol=None, stability=False):
+          rtol=None, stability=False, hopf_curves=False):
     """Fold curves, cusp and alpha sweeps of the rod `params` (its alpha and
     chi are ignored).
 
@@ -319,6 +320,13 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     (`rodmodel.stability.check_runs`), with a RuntimeWarning where they
     differ.
 
+    With `hopf_curves` (and so `stability`), the Hopf curve
+    (`rodmodel.hopf.hopf_curve`) through every Hopf point of the sweeps
+    where a stable state starts to whirl (0 unstable modes on one side),
+    continued both ways within (alpha_min, alpha_max) x (chi_floor,
+    chi_max); a Hopf point that a curve already passes through (at its
+    sweep's chi, to 1e-6 rad) starts none.
+
     Returns
     -------
     PhaseResult
@@ -360,13 +368,15 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     check_scheme(scheme)
     check_mesh(mesh, params)
     check_int("jobs", jobs, 1)
+    stability = stability or hopf_curves
     run = (params, alpha_min, alpha_max, chi_max, sweeps, jobs, seed_alpha, chi_floor, progress,
            bool(stability))
     if rtol is not None:
         check_rtol(rtol)
         if mesh is not None:
             raise ValueError("mesh and rtol exclude each other: rtol chooses the mesh")
-        return _sweep_stability(_phase_to_rtol(run, scheme, rtol), progress)
+        out = _sweep_stability(_phase_to_rtol(run, scheme, rtol), progress)
+        return _hopf_curves(out, chi_floor, progress) if hopf_curves else out
     default = nodes is None and mesh is None
     mesh = mesh if mesh is not None else rod_mesh(
         params, DEFAULT_PHASE_NODES if nodes is None else nodes)
@@ -376,7 +386,34 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
         _estimate(out)
     elif default:
         _check_default(out)
-    return _sweep_stability(out, progress)
+    out = _sweep_stability(out, progress)
+    return _hopf_curves(out, chi_floor, progress) if hopf_curves else out
+
+
+# a Hopf point this close (rad) to where a curve crosses its sweep's chi
+# lies on that curve
+SAME_HOPF_RAD = 1e-6
+
+
+def _hopf_curves(out, chi_floor, progress=None):
+    """`out.hopf_curves`: the curves through the sweeps' Hopf points where
+    a stable state starts to whirl (see `phase`)."""
+    from .hopf import hopf_curve
+    hook = (lambda: progress(None)) if progress is not None else None
+    seeds = [(sw["chi"], h) for sw in out.sweeps
+             for h in (sw.get("stability") or {}).get("hopf", ())
+             if "error" not in h and min(h["unstable_modes"]) == 0]
+    chis = sorted({sw["chi"] for sw in out.sweeps})
+    out.hopf_curves = []
+    bounds = ((out.alpha_min, out.alpha_max), (chi_floor, out.chi_max))
+    for chi, h in seeds:
+        if any(c == chi and abs(a - h["alpha"]) < SAME_HOPF_RAD
+               for cv in out.hopf_curves for c, a in cv.crossings + [cv.seed[::-1]]):
+            continue
+        out.hopf_curves.append(hopf_curve(
+            out.params, out.mesh, out.scheme, h["alpha"], chi, h["state"], h["frequency"],
+            h["unstable_modes"], bounds, [c for c in chis if c != chi], hook))
+    return out
 
 
 def _sweep_stability(out, progress=None):

@@ -182,10 +182,11 @@ def _inside(a, chi, chi_max):
     return 0.5 * (lo + hi), at
 
 
-def plot_phase(attrs, curves, cusp, sweeps, path, title=None, before_replace=None):
+def plot_phase(attrs, curves, cusp, sweeps, path, title=None, before_replace=None, hopf=None):
     """Fig. 4 of the paper: left the (alpha, chi) plane with the fold curves
-    (dashed), the bistable region shaded and the cusp; right z_end against
-    alpha at several chi from the sweeps."""
+    (dashed), the bistable region shaded and the cusp, and any Hopf curves
+    (`hopf`, of `io.read_hopf_curves`: dotted); right z_end against alpha at
+    several chi from the sweeps."""
     plt = _pyplot()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.4))
     chi_max = float(attrs.get("chi_max", 1e4))
@@ -206,6 +207,9 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None, before_replace=Non
                      label="bistable" if name == shaded[0] else None)
         ax1.plot(a, chi, "--", color="k", lw=1.5, label="fold curve" if name.endswith("_0")
                  else None)
+    for k, h in enumerate((hopf or {}).values()):
+        ax1.plot(h["alpha_deg"], h["chi"], ":", color="C3", lw=2.0,
+                 label="Hopf curve (a stable state starts to whirl)" if k == 0 else None)
     if cusp:
         more = len(cusp["all"]["chi"]) - 1 if "all" in cusp else 0
         label = f"cusp ({cusp['alpha_deg']:.2f} deg, chi = {cusp['chi']:.0f})"
@@ -216,9 +220,11 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None, before_replace=Non
     ax1.set_yscale("log")
     ax1.set_xlim(amin, amax)
     ax1.set_ylim(min([c["chi"].min() for c in curves.values()] + [chi_max]) / 3, chi_max)
-    ylo = ax1.get_ylim()[0]
-    ax1.text(amin + 0.12 * (amax - amin), ylo * 2, "extends", fontsize=12)
-    ax1.text(amax - 0.25 * (amax - amin), ylo * 2, "folds", fontsize=12)
+    ylo, yhi = ax1.get_ylim()
+    # (above the legend, which Hopf curves make taller)
+    yt = ylo * (yhi / ylo) ** 0.32 if hopf else ylo * 2
+    ax1.text(amin + 0.12 * (amax - amin), yt, "extends", fontsize=12)
+    ax1.text(amax - 0.25 * (amax - amin), yt, "folds", fontsize=12)
     if shaded:
         c = curves[shaded[0]]
         ax1.text(*_inside(c["alpha_deg"], c["chi"], chi_max), "bistable", ha="center",
@@ -230,7 +236,7 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None, before_replace=Non
     ax1.set_ylabel(r"$\chi$")
     ax1.set_title("(a) phase diagram")
     if curves or cusp:
-        ax1.legend(fontsize=8, loc="lower right")
+        ax1.legend(fontsize=7 if hopf else 8, loc="lower right")
     else:
         ax1.text(0.5, 0.5, f"no fold curve up to chi = {chi_max:g}", transform=ax1.transAxes,
                  ha="center", fontsize=10, color="0.3")

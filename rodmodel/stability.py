@@ -417,6 +417,7 @@ def hopf_along(path, mesh, st, values, states, progress=None):
                                 (v[j], states[k + 1]), progress)
             found[key] = x
             found["frequency"] = _frequency(lam)
+            found["state"] = Y  # (for a Hopf curve through it: not written to files)
             # halved: the mesh of the rates (on a mesh finer than
             # STABILITY_NODES both would be carried onto the same one)
             fine = on.refined(2)
