@@ -184,6 +184,11 @@ def _walk(rod, start, direction, lo, hi, other_chi, crossings, progress):
             return pts + _land(rod, x, lam, Y, t, xp, lo, hi, out), _bound_reason(xp, lo, hi, out)
         n = g / np.hypot(*g)
         r = rod.correct(xp, n, Y, lam, np.hypot(*g), ds)
+        if r is not None and np.any((r[0] < lo) | (r[0] > hi)):
+            # (corrected across a bound the prediction was inside of)
+            out = (r[0] < lo) | (r[0] > hi)
+            return pts + _land(rod, x, lam, Y, t, r[0], lo, hi, out), \
+                _bound_reason(r[0], lo, hi, out)
         if r is not None:
             step = float(np.max(np.abs(r[2] - Y))) / ds
             if moved is not None and step > JUMP * moved or \
@@ -227,8 +232,9 @@ def _land(rod, x, lam, Y, t, xp, lo, hi, out):
     crossed: g = 0 along that bound, from where the tangent meets it."""
     i = int(np.argmax(out))
     v = lo[i] if xp[i] < lo[i] else hi[i]
-    s = (v - x[i]) / t[i]
-    xb = x + s * t
+    # (a tangent along the bound: the corrector crossed it, start at x)
+    s = (v - x[i]) / t[i] if abs(t[i]) > 1e-12 else 0.0
+    xb = x + min(max(s, -2.0 * DS_MAX), 2.0 * DS_MAX) * t
     xb[i] = v
     n = np.zeros(2)
     n[1 - i] = 1.0

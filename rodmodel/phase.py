@@ -410,9 +410,13 @@ def _hopf_curves(out, chi_floor, progress=None):
         if any(c == chi and abs(a - h["alpha"]) < SAME_HOPF_RAD
                for cv in out.hopf_curves for c, a in cv.crossings + [cv.seed[::-1]]):
             continue
-        out.hopf_curves.append(hopf_curve(
-            out.params, out.mesh, out.scheme, h["alpha"], chi, h["state"], h["frequency"],
-            h["unstable_modes"], bounds, [c for c in chis if c != chi], hook))
+        try:
+            out.hopf_curves.append(hopf_curve(
+                out.params, out.mesh, out.scheme, h["alpha"], chi, h["state"], h["frequency"],
+                h["unstable_modes"], bounds, [c for c in chis if c != chi], hook))
+        except RuntimeError as e:
+            out.notes.append(f"the Hopf point at alpha = {math.degrees(h['alpha']):.8g} deg, "
+                             f"chi = {chi:g} starts no Hopf curve: {e}")
     return out
 
 
