@@ -200,7 +200,8 @@ def _walk(rod, start, direction, lo, hi, other_chi, crossings, progress):
             if ds < DS_MIN:
                 return pts, (f"the sheet of states ends near alpha = "
                              f"{math.degrees(x[0]):.6g} deg, chi = {math.exp(x[1]):.6g} "
-                             f"(the curve meets a fold curve there)")
+                             f"(steps below {DS_MIN:g}: where a Hopf curve meets a fold "
+                             f"curve)")
             continue
         x_new, lam_new, Y_new = r
         for c in other_chi:
@@ -232,6 +233,8 @@ def _land(rod, x, lam, Y, t, xp, lo, hi, out):
     crossed: g = 0 along that bound, from where the tangent meets it."""
     i = int(np.argmax(out))
     v = lo[i] if xp[i] < lo[i] else hi[i]
+    if abs(x[i] - v) <= 1e-12 * max(1.0, abs(v)):
+        return []  # x is on it already (a seed on the bound)
     # (a tangent along the bound: the corrector crossed it, start at x)
     s = (v - x[i]) / t[i] if abs(t[i]) > 1e-12 else 0.0
     xb = x + min(max(s, -2.0 * DS_MAX), 2.0 * DS_MAX) * t
