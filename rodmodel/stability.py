@@ -13,7 +13,9 @@ MODEL.md's balances become
     M' = -d3 x F + chi kappa_r d3 (d3.zhat + d2.dd1/dt),
 
 and every other equation stays as it is (no inertia; with kappa_r = 0 the
-twist has no drag, so it follows the shape at once).  On the box scheme
+twist has no drag, so it follows the shape at once).  Time is in units of
+1/omega, as in the steady velocity zhat x r, so the rates are in units of
+the motor's rate (the frame's turn is the +-i of the straight rod).  On the box scheme
 that adds -h chi Xi(d3_mid) (dr/dt_j + dr/dt_{j+1}) / 2 to the force rows
 of interval j, and -h chi kappa_r d3_mid d2_mid . (dd1/dt_j +
 dd1/dt_{j+1}) / 2 to its moment rows: a matrix C, and a perturbation
