@@ -82,6 +82,9 @@ class Branch:
     steps_rejected: int = 0
     last_state: np.ndarray = None
     last_tangent: tuple = None
+    # the continuation variable(s) at the last point: None where the
+    # corrector failed at the start and there is none
+    last_lam: object = None
 
     def __len__(self):
         return len(self.lam)

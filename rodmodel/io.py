@@ -48,11 +48,13 @@ def write_trace(path, result, before_replace=None):
 
 
 def in_degrees(reason):
-    """A stop reason of a continuation in alpha, whose bounds the library
-    gives in radians, with them in degrees (as everything else in a file)."""
-    # (to 5 digits: the library's radians have 6, and 95 deg came out 94.9998)
-    return re.sub(r"bound alpha = ([-+.e0-9]+)",
-                  lambda m: f"bound alpha = {math.degrees(float(m.group(1))):.5g} deg", reason)
+    """A stop reason of a continuation in alpha, whose values the library
+    gives in radians (its bounds, where its corrector failed), with them in
+    degrees (as everything else in a file and on the command line)."""
+    # (to 5 digits: the library's radians have 6, and 95 deg came out
+    # 94.9998; a number already followed by "deg" is left alone)
+    return re.sub(r"\balpha = ([-+]?\d[\d.e+-]*)(?=[^\d.e+-]|$)(?! deg)",
+                  lambda m: f"alpha = {math.degrees(float(m.group(1))):.5g} deg", reason)
 
 
 def _write_stability(grp, st, name, values, degrees=False):

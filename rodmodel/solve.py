@@ -708,14 +708,14 @@ def _solve_with_connected(params, nodes, branch, mesh, chi_start, scheme, newton
         if guess is None:
             guess = rest_state(params, mesh)
     else:
-        from .trace import connected_branch, default_options, label_of, other_state
+        from .trace import _reached, connected_branch, default_options, label_of, other_state
         # the path's folds are only counted (a pilot whose path turns is
         # checked), not located: 8 of them on the way to chi = 1e4 at
         # alpha 45, l1 0.4, kappa_r 0.1 on gauss3/60 (10 on 34 nodes)
         br = connected_branch(params, mesh, min(chi_start, chi), chi,
                               default_options(locate_folds=False), scheme=scheme,
                               progress=hook)
-        if abs(br.last_lam - math.log(chi)) > 1e-12 * max(1.0, abs(math.log(chi))):
+        if not _reached(br, math.log(chi)):
             # where the branch turned back below chi, say so: the stop
             # reason alone ("reached the lower bound") hides why
             top = max(br.value) if br.value else None
@@ -768,7 +768,7 @@ def _rest_under_gravity(params, mesh, scheme, newton_options):
     raising the weight from zero is the same on every mesh."""
     from continuation import ContinuationProblem, continuation
     from .parameters import G as G_INDEX
-    from .trace import default_options
+    from .trace import _reached, default_options
     p0 = params.replace(G=0.0)
     r0 = solve_at(p0, mesh, rest_state(p0, mesh), scheme, **newton_options)
     if not r0.converged:
@@ -783,7 +783,7 @@ def _rest_under_gravity(params, mesh, scheme, newton_options):
     opts = default_options(lam_min=lo, lam_max=hi, ds=1.0, ds_max=5.0,
                            dlam_max=max(1.0, abs(G) / 4.0))
     br = continuation(cp, r0.y, 0.0, opts, direction=1 if G > 0 else -1)
-    if br.last_state is None or abs(br.last_lam - G) > 1e-12 * max(1.0, abs(G)):
+    if br.last_state is None or not _reached(br, G):
         return None
     return br.last_state
 

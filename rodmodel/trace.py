@@ -144,7 +144,7 @@ def _with_bounds(opts, lo, hi):
 
 
 def _reached(br, lam):
-    return abs(br.last_lam - lam) <= 1e-12 * max(1.0, abs(lam))
+    return br.last_lam is not None and abs(br.last_lam - lam) <= 1e-12 * max(1.0, abs(lam))
 
 
 def connected_branch(params, mesh, chi_min, chi_max, opts=None, observe=None, stride=0,
@@ -198,9 +198,10 @@ def other_state(params, mesh, chi, want, chi_min=1e-2, opts=None, hook=None, sch
                             direction=1 if params.alpha > alpha_far else -1,
                             progress=hook("search alpha"), name="search")
     if not _reached(alpha_br, params.alpha):
+        from .io import in_degrees
         return None, (f"the {want} state does not reach alpha = "
                       f"{math.degrees(params.alpha):g} deg at chi = {chi:g} "
-                      f"({alpha_br.stop_reason})")
+                      f"({in_degrees(alpha_br.stop_reason)})")
     return alpha_br.last_state, None
 
 

@@ -369,3 +369,23 @@ def test_a_search_in_alpha_that_runs_out_of_steps_says_what_would_help():
                            "at chi = 10000")
     assert note.endswith("(step budget (100 steps) used); a larger max_steps "
                          "(twirl trace --max-steps) may get there")
+
+
+def test_a_start_the_corrector_cannot_take_leaves_no_last_point():
+    """Campaign 6, D2: a continuation whose corrector fails at its first
+    point returns an empty branch with no last value, and the second-state
+    search says so (BranchNotFound, its stop reason in degrees) where it
+    raised AttributeError (`Branch.last_lam` unset)."""
+    from rodmodel import BranchNotFound, solve
+    from rodmodel.trace import _reached
+    rod = RodParameters(chi=3471.3, alpha=math.radians(30), l1=0.31, G=-3.0, Gamma=0.19,
+                        rho=0.9, kappa_r=0.0207)
+    mesh = rod_mesh(rod, 16)
+    far = np.full((mesh.nodes, 15), np.nan)  # no Newton step can start from this
+    from rodmodel.parameters import CHI
+    cp = ContinuationProblem(rod_system(rod, mesh), rod.as_array(), CHI, log=True, name="chi")
+    br = continuation(cp, far, math.log(rod.chi), default_options())
+    assert len(br) == 0 and br.last_lam is None and not _reached(br, math.log(rod.chi))
+    assert br.stop_reason.startswith("corrector failed at the start")
+    with pytest.raises(BranchNotFound, match=r"corrector failed at the start \(alpha = 150 deg\)"):
+        solve(rod, nodes=16, branch="second")
