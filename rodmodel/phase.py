@@ -25,7 +25,7 @@ from .model import observables, rod_mesh, rod_system
 from .parameters import CHI, KINK0
 from .solve import (DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, BranchNotFound, ConvergenceError,
                     check_int, check_mesh, check_nodes, check_real, check_rtol, check_scheme,
-                    relative, solve, unresolved)
+                    beneath_roundoff, relative, roundoff_note, solve, unresolved)
 from .trace import (_reached, _rtol_solution, _trace_from_rest, default_options, fold_tol_for,
                     label_of, run_to_rtol, trace)
 
@@ -459,7 +459,7 @@ def _phase_to_rtol(run, scheme, rtol):
     def checked(mesh):
         out = _phase_on(run, mesh, scheme, fold_tol)
         _estimate(out)
-        return out, _worst_relative(out)
+        return out, _worst_relative(out, rtol=rtol)
     out, where = run_to_rtol(checked, mesh, rtol, scheme)
     if where is None:
         out.notes.append(f"rtol = {rtol:g}: no cusp or fold to check; the mesh is the one "
@@ -467,20 +467,22 @@ def _phase_to_rtol(run, scheme, rtol):
     return out
 
 
-def _worst_relative(out, floor=0.0):
+def _worst_relative(out, floor=0.0, rtol=None):
     """The largest estimated relative error of a diagram and where it is
-    (None where nothing was estimated; relative to max(|value|, floor))."""
+    (None where nothing was estimated; relative to max(|value|, floor));
+    with `rtol`, a note of each value whose target lies beneath round-off
+    (`beneath_roundoff`)."""
     def of(est, keys, where):
-        return [(relative(est.error[k], est.coarse[k], floor), f"{k} {where}") for k in keys]
+        return [(est.error[k], est.coarse[k], f"{k} {where}") for k in keys]
     seen = []
     for c, est in zip(out.cusps, out.cusp_estimates):
         if est is not None:
             seen += of(est, ("alpha", "chi", "z_end"), "of the cusp")
     for cv in out.fold_curves:
         if cv.seed_estimate:
-            seen += [(relative(cv.seed_estimate["chi"], cv.seed.value, floor),
+            seen += [(cv.seed_estimate["chi"], cv.seed.value,
                       f"chi of the seed fold of {cv.name}"),
-                     (relative(cv.seed_estimate["z_end"], cv.seed.values["z_end"], floor),
+                     (cv.seed_estimate["z_end"], cv.seed.values["z_end"],
                       f"z_end at the seed fold of {cv.name}")]
         for e in cv.ends:
             seen += of(e, ("alpha", "z_end"), f"where {cv.name} meets chi_max")
@@ -488,7 +490,11 @@ def _worst_relative(out, floor=0.0):
         for e in sw.get("fold_estimates") or ():
             if e is not None:
                 seen += of(e, ("alpha", "z_end"), f"at a fold of the sweep at chi = {sw['chi']:g}")
-    return max(seen, key=lambda x: x[0]) if seen else (0.0, None)
+    if rtol is not None:
+        out.notes += [roundoff_note(what, v, rtol) for _, v, what in seen
+                      if beneath_roundoff(v, rtol, floor)]
+    return max(((relative(e, v, floor), what) for e, v, what in seen),
+               key=lambda x: x[0]) if seen else (0.0, None)
 
 
 def _estimate(out):

@@ -140,6 +140,22 @@ def target_relative(err, sol):
 ROUNDOFF = 1e-14
 
 
+def beneath_roundoff(value, rtol, floor=0.0):
+    """Whether a relative target rtol on `value` (relative to max(|value|,
+    floor)) asks for an absolute error below ROUNDOFF where the value itself
+    is above it: such a target can be neither met nor checked (z_end =
+    -5.1e-9 at rtol 1e-8 asks for 5e-17; its estimate, 8.5e-15, counted as
+    round-off, and rtol said nothing)."""
+    return abs(value) > ROUNDOFF and rtol * max(abs(value), floor) < ROUNDOFF
+
+
+def roundoff_note(what, value, rtol):
+    """What `beneath_roundoff` found, in words."""
+    return (f"rtol = {rtol:g} cannot be met for {what} = {value:.3g}: it asks for an absolute "
+            f"error of {rtol * abs(value):.1e}, below the round-off of the state (about "
+            f"{ROUNDOFF:g}), so only the absolute error is known")
+
+
 def relative(err, value, floor=0.0):
     """err relative to |value|, or to `floor` where |value| is smaller; 0
     for an err at round-off (ROUNDOFF)."""
@@ -576,11 +592,16 @@ class _RtolRun:
             a, b = c, self.on(c, c.mesh.refined(2))
         else:
             diff, err, rel = self.estimate(a, b)
+        import warnings
         if rel > rtol:
-            import warnings
             warnings.warn(f"rtol = {rtol:g} not met at chi = {self.params.chi:g}: estimated "
                           f"relative error {rel:.1e} on {b.mesh.nodes} nodes after {RTOL_ROUNDS} "
                           f"rounds", RuntimeWarning, stacklevel=4)
+        for k in TARGETED:
+            v = getattr(b, k)
+            if beneath_roundoff(v, rtol, FLOORS.get(k, 0.0)):
+                warnings.warn(roundoff_note(k, v, rtol) + f" (estimated {err[k]:.1e})",
+                              RuntimeWarning, stacklevel=4)
         b.error_estimate = err
         b.rtol = rtol
         return b

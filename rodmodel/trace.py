@@ -26,9 +26,10 @@ from .model import observables as _observables
 from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
 from .solve import (CHI_START, DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, FLOORS, TARGETED,
-                    ConvergenceError, check_int, check_mesh, check_nodes, check_real, check_rtol,
-                    check_scheme, halved_mesh_estimate, relative, same_state, scaled_for,
-                    scheme_for, solve, solve_at, solve_to_rtol, unresolved)
+                    ConvergenceError, beneath_roundoff, check_int, check_mesh, check_nodes,
+                    check_real, check_rtol, check_scheme, halved_mesh_estimate, relative,
+                    roundoff_note, same_state, scaled_for, scheme_for, solve, solve_at,
+                    solve_to_rtol, unresolved)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -367,7 +368,7 @@ def _trace_to_rtol(run, scheme, rtol):
         _check_end(out, sol)
         _estimate_folds(out)
         _estimate_ends(out)
-        return out, _worst_relative(out)
+        return out, _worst_relative(out, rtol=rtol)
     return run_to_rtol(checked, sol.mesh, rtol, sol.scheme)[0]
 
 
@@ -482,16 +483,20 @@ def _estimate_ends(out):
         rb.end_values = {k: coarse[k] for k in TARGETED}
 
 
-def _worst_relative(out, floor=0.0):
+def _worst_relative(out, floor=0.0, rtol=None):
     """The largest estimated relative error of a trace and where it is
-    (relative to max(|value|, floor))."""
+    (relative to max(|value|, floor)); with `rtol`, a note of each value
+    whose target lies beneath round-off (`beneath_roundoff`)."""
     worst, where = 0.0, "none estimated"
 
     def see(err, value, what, key=None):
         nonlocal worst, where
-        rel = relative(err, value, max(floor, FLOORS.get(key, 0.0)))
+        at = max(floor, FLOORS.get(key, 0.0))
+        rel = relative(err, value, at)
         if rel > worst:
             worst, where = rel, what
+        if rtol is not None and beneath_roundoff(value, rtol, at):
+            out.notes.append(roundoff_note(what, value, rtol))
     for rb in out.branches:
         for f in rb.branch.folds:
             if f.error_estimate:

@@ -153,7 +153,25 @@ def test_rtol_is_met_at_once_where_the_observables_are_zero_by_symmetry(recwarn)
     res = trace(flat.replace(chi=0.0), 500.0, rtol=1e-6)
     assert res.mesh.nodes < 100
     assert abs(res.branches[0].end_values["z_end"]) < 1e-15
-    assert not [w for w in recwarn if "not met" in str(w.message)]
+    assert not [w for w in recwarn if "not met" in str(w.message)
+                or "cannot be met" in str(w.message)]
+    assert not [n for n in res.notes if "cannot be met" in n]
+
+
+def test_rtol_says_when_a_value_is_too_small_for_its_relative_target():
+    """Campaign 6, D3: z_end = -5.1e-9 (a rod whose end passes near the
+    motor's plane, not zero by symmetry) at rtol 1e-8 asks for 5e-17,
+    beneath round-off: its estimate (8.5e-15, the true error) counted as
+    round-off and rtol was silent about a relative error of 1.7e-6.  Now
+    it warns, and the absolute error is what the estimate says."""
+    rod = RodParameters(chi=5.0, alpha=math.radians(139.60963326645), l1=0.4, G=2.0,
+                        Gamma=0.7, rho=0.8)
+    with pytest.warns(RuntimeWarning, match="rtol = 1e-08 cannot be met for z_end"):
+        sol = solve(rod, rtol=1e-8)
+    assert 1e-9 < abs(sol.z_end) < 1e-8
+    ref = solve(rod, nodes=400, scheme="gauss4")
+    assert abs(sol.z_end - ref.z_end) < 3.0 * sol.error_estimate["z_end"] + 1e-16
+    assert abs(sol.z_end - ref.z_end) > 1e-8 * abs(ref.z_end)  # the target is not met
 
 
 @pytest.fixture(scope="module")
