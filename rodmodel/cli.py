@@ -665,7 +665,8 @@ def build_parser():
                    f"(default {DEFAULT_NODES}, and "
                    "a check on the halved mesh that warns when it does not resolve the rod)")
     p.add_argument("--branch", choices=("connected", "second"), default="connected",
-                   help="the branch through rest, or the other stable state (default connected)")
+                   help="the branch through rest, or the other state the fold count calls stable "
+                   "(default connected)")
     p.add_argument("--scheme", choices=SCHEMES, default=None,
                    help=f"box (order 2), gauss2 (4), gauss3 (6) or gauss4 (8); default "
                    f"{DEFAULT_SCHEME}, or the choice of --rtol")

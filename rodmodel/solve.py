@@ -230,8 +230,9 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
     continuation (the equilibrium connected to the weightless rod); above, the
     branch is followed from chi_start by pseudo-arclength continuation in
     log chi (through folds, if it has any) and the state is taken where it
-    reaches chi.  ``branch="second"``: the other stable state at chi
-    (folded if the connected one extends, and the reverse), found by
+    reaches chi.  ``branch="second"``: the other state at chi that the
+    fold count calls stable (folded if the connected one extends, and the
+    reverse; the dynamics may not agree: `rodmodel.stability`), found by
     continuation in alpha from a rod that is unambiguously so (see
     `rodmodel.trace`).  The result is polished by Newton at fixed chi,
     whose history is reported.  On a mesh of more than 2 SEQUENCE_PILOT
