@@ -34,6 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
+from relax import newton
 from relax.problem import nodes_at
 from relax.staircase import staircase_to_sparse
 
@@ -169,9 +170,7 @@ def _check_on_halved(sol, on, Y, lam):
                       RuntimeWarning, stacklevel=3)
         return
     c1 = count_unstable(lam)
-    far = (len(lam) and len(lam2)
-           and abs(lam[0] - lam2[0]) > RATES_CHECK_RTOL * max(abs(lam2[0]), 1e-12))
-    if c1 != c2 or far:
+    if _disagree(c1, lam[0] if len(lam) else complex(np.nan, np.nan), c2, lam2):
         warnings.warn(f"the mesh ({on.nodes} nodes) does not resolve the rod's dynamics: "
                       f"{c1} unstable modes there and {c2} on {fine.nodes} nodes, leading "
                       f"rate {lam[0]:.4g} and {lam2[0]:.4g} (ask for more --nodes)",
@@ -183,8 +182,9 @@ def growth_rates(params, mesh, Y):
     at `params` that the mesh resolves (`resolved_rate`), largest real
     part first.
 
-    J and C are those of the box scheme at Y: a second-order approximation
-    of the rod's linearization (the clamped straight rod's slowest rate,
+    J and C are those of the box scheme at its own steady state nearest Y
+    (`box_equilibrium`): a second-order approximation of the rod's
+    linearization (the clamped straight rod's slowest rate,
     -beta_1^4 / chi with beta_1 = 1.8751, comes out 4e-4 high on 40 nodes,
     1e-4 on 80; with spin drag, the twist's slowest, -Gamma (pi/2)^2 /
     (chi kappa_r), 2.8e-4 high on 40).  So a lambda closer to 0 than that,
@@ -196,6 +196,7 @@ def growth_rates(params, mesh, Y):
     if Y.shape != (mesh.nodes, ROD.n):
         raise ValueError(f"Y has shape {Y.shape}: allowed ({mesh.nodes}, {ROD.n}), one row "
                          f"of the {ROD.n} unknowns per node of the mesh")
+    Y = box_equilibrium(params, mesh, Y)
     _, Lb, S, T, Rb = rod_system(params, mesh, "box").linearize(Y, params.as_array())
     J = staircase_to_sparse(Lb, S, T, Rb).tocsc()
     U, Wt = rate_factors(params, mesh, Y)
@@ -209,6 +210,26 @@ def growth_rates(params, mesh, Y):
     h = nodes_at(ROD, mesh, params.as_array())[1]
     lam = lam[np.abs(lam) <= resolved_rate(params, h[h > 0].min())]
     return lam[np.argsort(-lam.real)]
+
+
+def box_equilibrium(params, mesh, Y):
+    """The box scheme's steady state on `mesh` nearest Y (Newton from Y):
+    the rates are the box scheme's own linearization, and at a state of
+    another scheme its residual is not zero.  There its Jacobian made the
+    rates of a soft, twisted rod (chi 1762, alpha 74.18, l1 0.41, G 28.7,
+    Gamma 0.195, rho 1.23, gauss3 on 42 nodes) 0.0052 +- 0.885i, where its
+    own equilibrium gives 0.0335 and finer meshes converge to 0.032 (test
+    campaign 6).  Y itself where Newton does not converge (a RuntimeWarning;
+    near a fold the box scheme's may lie on the other side)."""
+    res = newton(rod_system(params, mesh, "box"), Y, params.as_array())
+    if res.converged:
+        return res.y
+    import warnings
+    warnings.warn(f"the box scheme, whose rates these are, has no steady state near this one "
+                  f"on {mesh.nodes} nodes ({res.message}; so within about h^2 of a fold, where "
+                  f"its own fold lies elsewhere): its rates are made at the state itself, less "
+                  f"accurately", RuntimeWarning, stacklevel=3)
+    return Y
 
 
 def unstable_modes(params, mesh, Y):
@@ -307,10 +328,19 @@ def check_runs(mesh, on, scheme, st, states, params_at, values, progress=None):
 
 def _disagree(c1, lead1, c2, lam2):
     """Whether a count c1 and leading rate lead1 differ from the count c2
-    and rates lam2 on the halved mesh (RATES_CHECK_RTOL)."""
+    and rates lam2 on the halved mesh: the counts, or the real or the
+    imaginary part by more than RATES_CHECK_RTOL of itself (or of a
+    hundredth of |lambda|, where it is smaller).  Parts apart: compared as
+    one number, the frame's turn (+-i) hid a growth rate 5x off (0.0052 and
+    0.0268 passed as 2.5 % of 0.89)."""
     if c1 != c2:
         return True
-    return bool(len(lam2) and abs(lead1 - lam2[0]) > RATES_CHECK_RTOL * max(abs(lam2[0]), 1e-12))
+    if not len(lam2):
+        return False
+    l2 = lam2[0]
+    floor = 0.01 * abs(l2)
+    return bool(abs(lead1.real - l2.real) > RATES_CHECK_RTOL * max(abs(l2.real), floor)
+                or abs(lead1.imag - l2.imag) > RATES_CHECK_RTOL * max(abs(l2.imag), floor))
 
 
 def check_warning(st, what, name, values, unit=""):

@@ -15,7 +15,7 @@ G0 = RodParameters(chi=3000.0, alpha=math.radians(122.6), G=0.0)
 @pytest.fixture(scope="module")
 def whirl_onset():
     """The curve where the folded state starts to whirl, through alpha
-    about 122.66 deg at chi 3000 (where the folded state is the only one,
+    about 122.68 deg at chi 3000 (where the folded state is the only one,
     so `solve` finds it), between the bounds alpha 100 deg and chi 5000."""
     s = solve(G0)
     bounds = ((math.radians(100.0), math.radians(140.0)), (1000.0, 5000.0))
@@ -68,7 +68,7 @@ def test_cli_phase_hopf_curves(tmp_path, capsys, whirl_onset):
     assert main(["phase", "--alpha-min", "100", "--alpha-max", "140", "--chi-max", "5000",
                  "--sweeps", "3000", "--hopf-curves", "-o", str(out), "--plot", str(png)]) == 0
     printed = capsys.readouterr().out
-    assert "hopf_curve_0 from alpha = 122.66" in printed
+    assert "hopf_curve_0 from alpha = 122.68" in printed
     assert "ends: reached the bound alpha = 100 deg; reached the bound chi = 5000" in printed
     with h5py.File(out) as f:
         assert list(f["hopf_curves"]) == ["hopf_curve_0"]

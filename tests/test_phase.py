@@ -342,7 +342,7 @@ def test_phase_stability_along_the_sweeps(tmp_path, capsys):
     from rodmodel.cli import main
     from rodmodel.stability import growth_rates, trace_stability
     out = tmp_path / "p.h5"
-    assert main(["phase", "--alpha-min", "85", "--alpha-max", "105", "--chi-max", "3000",
+    assert main(["phase", "--alpha-min", "83", "--alpha-max", "105", "--chi-max", "3000",
                  "--sweeps", "3000", "--stability", "-o", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "sweep at chi = 3000 from folded: stability at" in printed
@@ -377,17 +377,18 @@ def test_phase_stability_along_the_sweeps(tmp_path, capsys):
     assert lam[0].real == pytest.approx(lead.real, rel=1e-5)
     assert abs(lam[0].imag) == pytest.approx(abs(lead.imag), rel=1e-5)
     # Where the count changes by two between points with no turn of alpha
-    # between, a complex pair crosses: located by bisection in alpha.  On
-    # the middle sheet it lies at 86.02 deg (1 -> 3); a trace in chi at
-    # that alpha, an independent path to the same point of the Hopf curve,
-    # finds its own crossing at chi = 3000 (to 4e-10 on 2026-12-21)
-    assert "Hopf point: a complex pair crosses at alpha = 86.02" in printed
+    # between, a complex pair crosses: bracketed in alpha.  On the middle
+    # sheet it lies at 84.24 deg on 42 nodes (1 -> 3; estimated error 1.6
+    # deg, Richardson 85.83); a trace in chi at that alpha, an independent
+    # path to the same point of the Hopf curve, finds its own crossing at
+    # chi = 3000
+    assert "Hopf point: a complex pair crosses at alpha = 84.2" in printed
     with h5py.File(out) as f:
         h = f["alpha_sweeps/3000/from_extended/stability/hopf"]
         (alpha,), (err,) = h["alpha_deg"][()], h["alpha_deg_error_estimate"][()]
         assert h["unstable_modes"][()].tolist() == [[1, 3]] and h.attrs["errors"] == ""
         assert len(f["alpha_sweeps/3000/from_folded/stability/hopf/alpha_deg"]) == 0
-    assert 85.0 < alpha < 86.3 and 0.01 < err < 1.0
+    assert 83.0 < alpha < 85.0 and 0.5 < err < 3.0
     res = trace(G0.replace(chi=0.0, alpha=math.radians(alpha)), 3500.0, profile_stride=1)
     trace_stability(res)
     at = [x["chi"] for x in res.branches[1].stability["hopf"] if x["unstable_modes"] == (1, 3)]

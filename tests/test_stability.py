@@ -56,7 +56,9 @@ def test_the_fold_moves_one_growth_rate_through_zero(paper_trace):
     b, stable = second.branch, second.stable()
     seen = {True: [], False: []}
     for i, Y in zip(b.state_index, b.states):
-        if 1950.0 < b.value[i] < 2600.0:  # clear of the fold
+        # clear of the fold, and below the saddle's own narrow whirl (a second
+        # pair unstable for chi 2346 .. 2554 on 42 nodes, 2312 .. 2531 by Richardson)
+        if 1950.0 < b.value[i] < 2300.0:
             lam = growth_rates(rod.replace(chi=b.value[i]), res.mesh, Y)
             grow = lam[lam.real > 0]
             seen[bool(stable[i])].append(grow)
@@ -181,9 +183,9 @@ def test_trace_stability_has_the_parity_of_the_fold_count(paper_trace):
     independent check of both: eigenvalues against det-sign folds)."""
     from rodmodel.stability import runs, trace_stability
     rod, res = paper_trace
-    # (the check of the counts on the halved mesh warns of the middle
-    # sheet's graze near chi 2360: see the test after the next)
-    with pytest.warns(RuntimeWarning, match="along branch second"):
+    # (the three stored states within 1.2 % of the fold have no box steady
+    # state near them on 42 nodes: the box scheme's own fold lies above)
+    with pytest.warns(RuntimeWarning, match="has no steady state near this one"):
         trace_stability(res)
     for rb in res.branches:
         st, stable = rb.stability, rb.stable()
@@ -195,7 +197,9 @@ def test_trace_stability_has_the_parity_of_the_fold_count(paper_trace):
     chi = np.asarray(res.branches[1].branch.value)
     counts = [c for c, _, _ in runs(chi[res.branches[1].stability["index"]],
                                     res.branches[1].stability["unstable_modes"])]
-    assert counts == [0, 2, 1, 3]  # from chi_max down to the fold, and back up
+    # from chi_max down to the fold, and back up: the saddle's own narrow
+    # whirl (1 -> 3 -> 1) near chi 2350 .. 2550, then its wider one
+    assert counts == [0, 2, 1, 3, 1, 3]
     assert set(res.branches[0].stability["unstable_modes"]) == {0}
 
 
@@ -216,11 +220,15 @@ def test_the_counts_are_checked_away_from_the_ends_of_their_runs_and_from_turns(
 
 
 def test_trace_stability_checks_its_counts_on_the_halved_mesh(paper_trace):
-    """On the paper rod's middle sheet a complex pair (frequency 0.97)
-    grazes the imaginary axis near chi 2360: real part -1e-4 on 42 nodes,
-    +2e-4 on 82, +3e-4 on 162.  The check flags that run's point (1
-    unstable mode against 3), 162 nodes side with 82 (the warning is
-    right), and every other run's point agrees."""
+    """One point inside every run of equal counts is made again on the
+    halved mesh.  On the paper rod's middle sheet a complex pair (frequency
+    0.97) is unstable only for chi 2346 .. 2554 on 42 nodes (the rates at
+    the box scheme's own steady state; at the gauss3 state itself 42 nodes
+    missed it, and 82 and 162 found it): its two stored points have 3
+    unstable modes, and the one at chi 2363 has 3 on 162 nodes too (the
+    other, at 2539, lies past the window's Richardson end, 2531).  That run
+    is too short to check (no point inside it); the other five runs'
+    checks agree."""
     from rodmodel.solve import solve_at
     from rodmodel.stability import check_warning, count_unstable, trace_stability
     rod, res = paper_trace
@@ -230,21 +238,20 @@ def test_trace_stability_checks_its_counts_on_the_halved_mesh(paper_trace):
     assert len(first["index"]) == 1 and not len(first["unresolved"])
     st = res.branches[1].stability
     ck = st["check"]
-    # the runs from chi_max: 0, 2 (the whirl), 1 (past the fold), 3
-    assert ck["nodes"] == 82 and len(ck["index"]) == 4 and list(ck["unresolved"]) == [2]
-    i = int(ck["index"][2])
+    assert ck["nodes"] == 82 and len(ck["index"]) == 5 and not len(ck["unresolved"])
+    assert ck["runs_unchecked"] == 1
+    assert np.array_equal(ck["unstable_modes_halved"],
+                          st["unstable_modes"][np.searchsorted(st["index"], ck["index"])])
+    assert check_warning(st, "branch second", "chi", b_value := res.branches[1].branch.value) \
+        is None
     b = res.branches[1].branch
-    chi = b.value[i]
-    assert 2000.0 < chi < 3000.0 and ck["unstable_modes_halved"][2] == 3
-    assert st["unstable_modes"][list(st["index"]).index(i)] == 1
-    fine = res.mesh.refined(4)
-    p = rod.replace(chi=chi)
-    Y = solve_at(p, fine, res.mesh.transfer(b.states[list(b.state_index).index(i)], fine),
-                 res.scheme)
+    graze = [k for k, j in enumerate(st["index"]) if 2346.0 < b_value[j] < 2554.0]
+    assert len(graze) == 2 and all(st["unstable_modes"][k] == 3 for k in graze)
+    fine, k = res.mesh.refined(4), graze[0]
+    p = rod.replace(chi=b.value[st["index"][k]])
+    assert 2350.0 < p.chi < 2380.0
+    Y = solve_at(p, fine, res.mesh.transfer(b.states[k], fine), res.scheme)
     assert Y.converged and count_unstable(growth_rates(p, fine, Y.y)) == 3
-    assert "1 unstable modes and 3" in check_warning(st, "branch second", "chi", b.value)
-    assert check_warning(res.branches[0].stability, "branch connected", "chi",
-                         res.branches[0].branch.value) is None
 
 
 def test_cli_trace_stability_is_written_only_when_asked(tmp_path, capsys):
@@ -336,17 +343,27 @@ def test_trace_locates_the_hopf_point_where_the_whirl_ends(paper_trace):
 
 
 def test_solve_stability_checks_its_rates_on_the_halved_mesh(paper_rod):
-    """With a soft twist (Gamma 0.3, rho 2) the folded state's leading
-    rate is 0.149 on 42 nodes and 0.040 on 82, the same count on both: the
-    check warns; for the paper's rod (0.118 and 0.115) it is silent."""
+    """With strong spin drag and a soft twist (kappa_r 1, Gamma 0.2, rho 3,
+    chi 100) 42 and 82 nodes count 2 and 8 unstable modes: the check
+    warns.  For the paper's rod, and with a soft twist (Gamma 0.3, rho 2),
+    it is silent, and rightly: the leading rate on 42 nodes is within 3 %
+    of that on 162 (0.1062 and 0.1084 with the soft twist; at the gauss3
+    state itself, before the rates were made at the box scheme's own
+    steady state, 0.149, and 0.037 on 82 nodes, which the check compared
+    as one complex number with the frame's turn)."""
     import warnings
 
     from rodmodel.stability import growth_rates_of
-    soft = solve(paper_rod.replace(chi=3000.0, Gamma=0.3, rho=2.0), branch="second")
+    drag = solve(paper_rod.replace(chi=100.0, alpha=math.radians(87.09), G=0.0, kappa_r=1.0,
+                                   Gamma=0.2, rho=3.0))
     with pytest.warns(RuntimeWarning, match="does not resolve the rod's dynamics"):
-        growth_rates_of(soft, check=True)
-    s = solve(paper_rod.replace(chi=3000.0), branch="second")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        lam, nodes = growth_rates_of(s, check=True)
-    assert nodes == 42 and lam[0].real == pytest.approx(0.118, abs=0.002)
+        growth_rates_of(drag, check=True)
+    for rod, lead in ((paper_rod.replace(chi=3000.0), 0.1146),
+                      (paper_rod.replace(chi=3000.0, Gamma=0.3, rho=2.0), 0.1062)):
+        s = solve(rod, branch="second")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            lam, nodes = growth_rates_of(s, check=True)
+        assert nodes == 42 and lam[0].real == pytest.approx(lead, abs=0.001)
+        fine = solve(rod, nodes=160, branch="second")
+        assert lam[0].real == pytest.approx(growth_rates_of(fine)[0][0].real, rel=0.03)
