@@ -149,8 +149,7 @@ def growth_rates_of(sol, check=False):
     is a warning that the mesh does not resolve the rod's dynamics (with
     strong spin drag and a soft twist, kappa_r 1, Gamma 0.2, rho 3 at chi
     100: 11 unstable modes on 42 nodes, 8 on 82, rates of 1e4 to 2e6 that
-    belong to no rod; Gamma 0.3, rho 2 on the folded paper rod: the same
-    count, but the leading rate 0.149 on 42 nodes and 0.037 on 82)."""
+    belong to no rod)."""
     on = _stability_mesh(sol.params, sol.mesh)
     Y = sol.state if on is sol.mesh else sol.mesh.transfer(sol.state, on)
     lam = growth_rates(sol.params, on, Y)
@@ -385,7 +384,7 @@ def trace_stability(result, progress=None):
             warnings.warn(w, RuntimeWarning, stacklevel=2)
 
 
-# a Hopf point is located by bisection in chi to this (relative): each step
+# a Hopf point is bracketed in chi to this (relative): each trial
 # is a Newton solve and a set of rates, some 20 ms on 42 nodes
 HOPF_RTOL = 1e-9
 # |Im lambda| above this is a complex pair (the real ones come out with
@@ -399,7 +398,7 @@ def hopf_points(result, rb, progress=None):
     (`hopf_along` in chi): a list of dicts `chi`, `frequency`,
     `after_point`, `unstable_modes`, `chi_error_estimate` and
     `chi_richardson` (or `error`).  The paper rod's whirl ends at chi
-    7764.8 on 42 nodes, 7644.6 on 82 and about 7612 on 162: a pair that
+    7702.3 on 42 nodes, 7628.0 on 82 (Richardson 7603.0): a pair that
     crosses slowly moves its crossing by percents, hence the estimate."""
     b = rb.branch
     path = Path(lambda v: result.params.replace(chi=v), result.scheme)
@@ -424,7 +423,7 @@ def hopf_along(path, mesh, st, values, states, progress=None):
     parameter (`path`) has `values` at every point, `st` its `along` and
     `states` the stored ones: where the count of unstable modes changes by
     two and the parameter does not turn between them (no fold).  Located
-    by bisection on that count, each midpoint solved by Newton from the
+    by bracketing on that count (`_bisect`), each trial solved by Newton from the
     mean of the states at the bracket's ends.  A list of dicts: `<name>`
     (of `path`), `frequency` (|Im lambda| of the pair there), `after_point`
     (the stored point before it), `unstable_modes` (the counts on either
