@@ -470,8 +470,8 @@ class _NotFound(RuntimeError):
 
 
 def _frequency(lam):
-    pairs = lam[np.abs(lam.imag) > COMPLEX_MIN]
-    return float(np.abs(pairs[np.argmin(np.abs(pairs.real))].imag)) if len(pairs) else float("nan")
+    pair = _nearest_pair(lam)
+    return float(abs(pair.imag)) if pair is not None else float("nan")
 
 
 def _count_at(path, mesh, x, guess, on):
@@ -489,9 +489,9 @@ def _count_at(path, mesh, x, guess, on):
 
 
 def _nearest_pair(lam):
-    """Re of the complex pair nearest the imaginary axis (None if none)."""
+    """The rate of a complex pair nearest the imaginary axis (None if none)."""
     pairs = lam[np.abs(lam.imag) > COMPLEX_MIN]
-    return float(pairs.real[np.argmin(np.abs(pairs.real))]) if len(pairs) else None
+    return complex(pairs[np.argmin(np.abs(pairs.real))]) if len(pairs) else None
 
 
 def _bisect(path, mesh, on, c_lo, lo, hi, progress):
@@ -516,7 +516,8 @@ def _bisect(path, mesh, on, c_lo, lo, hi, progress):
             w = min(max(ga / (ga - gz), tol), 1.0 - tol)
         x = a + w * (z - a)
         c, lam, Y = _count_at(path, mesh, x, (1.0 - w) * Ya + w * Yz, on)
-        g = _nearest_pair(lam)
+        pair = _nearest_pair(lam)
+        g = None if pair is None else pair.real
         if c == c_lo:
             a, Ya, ga = x, Y, g
             if kept > 0 and gz is not None:
