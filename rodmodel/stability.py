@@ -169,11 +169,18 @@ def _check_on_halved(sol, on, Y, lam):
                       RuntimeWarning, stacklevel=3)
         return
     c1 = count_unstable(lam)
-    if _disagree(c1, lam[0] if len(lam) else complex(np.nan, np.nan), c2, lam2):
+    none = complex(np.nan, np.nan)
+    lead1, lead2 = (lam[0] if len(lam) else none), (lam2[0] if len(lam2) else none)
+    if _disagree(c1, lead1, c2, lam2):
+        # (a state on more nodes than STABILITY_NODES had its rates made
+        # there: more nodes would not change them)
+        more = ("ask for more --nodes" if on is sol.mesh else
+                f"its rates are made on at most {on.nodes} nodes, so more --nodes "
+                f"cannot help")
         warnings.warn(f"the mesh ({on.nodes} nodes) does not resolve the rod's dynamics: "
                       f"{c1} unstable modes there and {c2} on {fine.nodes} nodes, leading "
-                      f"rate {lam[0]:.4g} and {lam2[0]:.4g} (ask for more --nodes)",
-                      RuntimeWarning, stacklevel=3)
+                      f"rate {lead1:.4g} and {lead2:.4g} ({more})", RuntimeWarning,
+                      stacklevel=3)
 
 
 def growth_rates(params, mesh, Y):

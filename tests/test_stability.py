@@ -367,3 +367,15 @@ def test_solve_stability_checks_its_rates_on_the_halved_mesh(paper_rod):
         assert nodes == 42 and lam[0].real == pytest.approx(lead, abs=0.001)
         fine = solve(rod, nodes=160, branch="second")
         assert lam[0].real == pytest.approx(growth_rates_of(fine)[0][0].real, rel=0.03)
+
+def test_the_check_says_when_more_nodes_cannot_help(paper_rod, monkeypatch):
+    """A state on more nodes than STABILITY_NODES has its rates made on
+    that many: where the check then warns, "ask for more --nodes" would
+    send the user round in circles (campaign 6)."""
+    import rodmodel.stability as st
+    drag = solve(paper_rod.replace(chi=100.0, alpha=math.radians(87.09), G=0.0, kappa_r=1.0,
+                                   Gamma=0.2, rho=3.0))
+    monkeypatch.setattr(st, "STABILITY_NODES", 20)  # so the 42-node state is carried to 22
+    with pytest.warns(RuntimeWarning, match="at most 22 nodes, so more --nodes cannot help"):
+        lam, nodes = st.growth_rates_of(drag, check=True)
+    assert nodes == 22
