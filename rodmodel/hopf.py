@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .model import observables
-from .stability import COMPLEX_MIN, _stability_mesh, count_unstable, growth_rates
+from .stability import COMPLEX_MIN, _NotFound, _rates_at, _stability_mesh
 
 DS0, DS_MIN, DS_MAX = 0.05, 1e-4, 0.1  # steps in (alpha rad, log chi)
 FD_STEP = 1e-6  # of the forward differences of g
@@ -68,23 +68,20 @@ class _Rod:
         return self.params.replace(alpha=float(x[0]), chi=math.exp(float(x[1])))
 
     def pair(self, x, Y, ref):
-        """(Re lambda, lambda, state, count) at x from the state Y, lambda
-        the rate of positive imaginary part nearest `ref`; None where
-        Newton fails or no pair is there."""
-        from .solve import solve_at
+        """(Re lambda, lambda, state) at x from the state Y, lambda the rate
+        of positive imaginary part nearest `ref`; None where Newton fails
+        or no pair is there."""
         if not 0.0 < x[0] < math.pi:
             return None
-        p = self.at(x)
-        res = solve_at(p, self.mesh, Y, self.scheme)
-        if not res.converged:
+        try:
+            lam, Yx = _rates_at(self.at(x), self.scheme, self.mesh, Y, self.on, "a curve point")
+        except _NotFound:
             return None
-        Yr = res.y if self.on is self.mesh else self.mesh.transfer(res.y, self.on)
-        lam = growth_rates(p, self.on, Yr)
         up = lam[lam.imag > COMPLEX_MIN]
         if not len(up):
             return None
         lam_c = up[np.argmin(np.abs(up - ref))]
-        return lam_c.real, lam_c, res.y, count_unstable(lam)
+        return lam_c.real, lam_c, Yx
 
     def gradient(self, x, Y, ref, g0):
         out = np.empty(2)
@@ -97,11 +94,11 @@ class _Rod:
             out[i] = (r[0] - g0) / FD_STEP
         return out
 
-    def correct(self, xp, n, Y, ref, slope, reach):
+    def correct(self, xp, n, Y, ref, slope, reach, r0=None):
         """g = 0 on the line xp + sigma n, |sigma| <= reach, by secant from
-        sigma = 0 (the second guess from the slope of g along n): (x,
-        lambda, state) or None."""
-        s0, r0 = 0.0, self.pair(xp, Y, ref)
+        sigma = 0 (the second guess from the slope of g along n; `r0` the
+        `pair` at xp where it is known): (x, lambda, state) or None."""
+        s0, r0 = 0.0, r0 if r0 is not None else self.pair(xp, Y, ref)
         if r0 is None:
             return None
         s1 = -r0[0] / slope
@@ -119,6 +116,19 @@ class _Rod:
             s0, r0, s1 = s1, r1, s1 - r1[0] * (s1 - s0) / d
         return None
 
+    def on_axis(self, x, free, Y, ref, reach):
+        """g = 0 along the coordinate `free` through x, the other held
+        (where the seed, a bound or another sweep's chi fixes it): `correct`
+        along that axis with the slope of g there, from the state Y and the
+        pair nearest `ref`, within `reach`; (x, lambda, state) or None."""
+        r = self.pair(x, Y, ref)
+        g = None if r is None else self.gradient(x, r[2], r[1], r[0])
+        if g is None or g[free] == 0.0:
+            return None
+        n = np.zeros(2)
+        n[free] = 1.0
+        return self.correct(x, n, r[2], r[1], g[free], reach, r0=r)
+
 
 def hopf_curve(params, mesh, scheme, alpha, chi, Y, frequency, counts, bounds,
                other_chi=(), progress=None):
@@ -133,14 +143,10 @@ def hopf_curve(params, mesh, scheme, alpha, chi, Y, frequency, counts, bounds,
     rod = _Rod(params, mesh, scheme)
     lo = np.array([bounds[0][0], math.log(bounds[1][0])])
     hi = np.array([bounds[0][1], math.log(bounds[1][1])])
-    x0 = np.array([alpha, math.log(chi)])
-    r = rod.pair(x0, Y, 1j * frequency)
-    g = None if r is None else rod.gradient(x0, r[2], r[1], r[0])
-    # (the point corrected in alpha at its chi: a seed located by bisection
+    # (the point corrected in alpha at its chi: a seed located by bracketing
     # on the count is a Hopf point to its tolerance, one given by hand need
     # not be)
-    start = None if g is None or g[0] == 0.0 else rod.correct(
-        x0, np.array([1.0, 0.0]), r[2], r[1], g[0], DS_MAX)
+    start = rod.on_axis(np.array([alpha, math.log(chi)]), 0, Y, 1j * frequency, DS_MAX)
     if start is None:
         raise RuntimeError(f"no Hopf point of a pair near frequency {frequency:.4g} at "
                            f"alpha = {math.degrees(alpha):.8g} deg, chi = {chi:.8g}")
@@ -239,15 +245,7 @@ def _land(rod, x, lam, Y, t, xp, lo, hi, out):
     s = (v - x[i]) / t[i] if abs(t[i]) > 1e-12 else 0.0
     xb = x + min(max(s, -2.0 * DS_MAX), 2.0 * DS_MAX) * t
     xb[i] = v
-    n = np.zeros(2)
-    n[1 - i] = 1.0
-    r = rod.pair(xb, Y, lam)
-    if r is None:
-        return []
-    g = rod.gradient(xb, r[2], r[1], r[0])
-    if g is None or g[1 - i] == 0.0:
-        return []
-    r = rod.correct(xb, n, r[2], r[1], g[1 - i], DS_MAX)
+    r = rod.on_axis(xb, 1 - i, Y, lam, DS_MAX)
     return [] if r is None else [r]
 
 
@@ -256,12 +254,5 @@ def _on_chi(rod, u, x0, x1, lam, Y0, Y1):
     = u: g = 0 along alpha at that chi, from the chord's alpha."""
     w = (u - x0[1]) / (x1[1] - x0[1])
     xc = np.array([x0[0] + w * (x1[0] - x0[0]), u])
-    Yc = (1.0 - w) * Y0 + w * Y1
-    r = rod.pair(xc, Yc, lam)
-    if r is None:
-        return None
-    g = rod.gradient(xc, r[2], r[1], r[0])
-    if g is None or g[0] == 0.0:
-        return None
-    r = rod.correct(xc, np.array([1.0, 0.0]), r[2], r[1], g[0], abs(x1[0] - x0[0]) + DS_MIN)
+    r = rod.on_axis(xc, 0, (1.0 - w) * Y0 + w * Y1, lam, abs(x1[0] - x0[0]) + DS_MIN)
     return None if r is None else float(r[0][0])

@@ -429,12 +429,11 @@ def _sweep_stability(out, progress=None):
     for s in out.sweeps:
         states, index = s.pop("states", None), s.pop("state_index", None)
         if states is not None:
-            at = lambda i, s=s: out.params.replace(alpha=float(s["alpha"][i]), chi=s["chi"])
-            s["stability"] = st = along(out.params, out.mesh, index, states, at, hook,
-                                        scheme=out.scheme, values=s["alpha"])
+            path = Path(lambda v, s=s: out.params.replace(alpha=float(v), chi=s["chi"]),
+                        out.scheme, "alpha", 0.0, math.pi)
+            s["stability"] = st = along(out.params, out.mesh, path, index, states, s["alpha"],
+                                        hook, check=True)
             if len(index):
-                path = Path(lambda v, s=s: out.params.replace(alpha=v, chi=s["chi"]),
-                            out.scheme, "alpha", 0.0, math.pi)
                 st["hopf"] = hopf_along(path, out.mesh, st, s["alpha"], states, hook)
             w = check_warning(s["stability"], f"the sweep at chi = {s['chi']:g} from "
                               f"{s['start']}", "alpha", np.degrees(s["alpha"]), " deg")

@@ -162,8 +162,8 @@ def _check_on_halved(sol, on, Y, lam):
     import warnings
     fine = on.refined(2)
     try:
-        path = Path(lambda v: sol.params.replace(chi=v), sol.scheme)
-        c2, lam2, _ = _count_at(path, fine, sol.params.chi, on.transfer(Y, fine), fine)
+        c2, lam2, _ = _count_at(chi_path(sol.params, sol.scheme), fine, sol.params.chi,
+                                on.transfer(Y, fine), fine)
     except _NotFound as e:
         warnings.warn(f"the stability check on the halved mesh could not be made: {e}",
                       RuntimeWarning, stacklevel=3)
@@ -172,15 +172,18 @@ def _check_on_halved(sol, on, Y, lam):
     none = complex(np.nan, np.nan)
     lead1, lead2 = (lam[0] if len(lam) else none), (lam2[0] if len(lam2) else none)
     if _disagree(c1, lead1, c2, lam2):
-        # (a state on more nodes than STABILITY_NODES had its rates made
-        # there: more nodes would not change them)
-        more = ("ask for more --nodes" if on is sol.mesh else
-                f"its rates are made on at most {on.nodes} nodes, so more --nodes "
-                f"cannot help")
         warnings.warn(f"the mesh ({on.nodes} nodes) does not resolve the rod's dynamics: "
                       f"{c1} unstable modes there and {c2} on {fine.nodes} nodes, leading "
-                      f"rate {lead1:.4g} and {lead2:.4g} ({more})", RuntimeWarning,
-                      stacklevel=3)
+                      f"rate {lead1:.4g} and {lead2:.4g} ({_more_nodes(on is not sol.mesh, on.nodes)})",
+                      RuntimeWarning, stacklevel=3)
+
+
+def _more_nodes(carried, nodes):
+    """What to do about rates a mesh of `nodes` does not resolve: more
+    nodes, unless the states were `carried` onto it from a finer mesh (more
+    than STABILITY_NODES), where more nodes would not change them."""
+    return ("ask for more --nodes" if not carried else
+            f"its rates are made on at most {nodes} nodes, so more --nodes cannot help")
 
 
 def growth_rates(params, mesh, Y):
@@ -243,14 +246,14 @@ def unstable_modes(params, mesh, Y):
     return count_unstable(growth_rates(params, mesh, Y))
 
 
-def along(params, mesh, index, states, params_at, progress=None, scheme=None, values=None):
-    """`growth_rates` at the states of points `index` of a branch on
-    `mesh` (carried onto STABILITY_NODES where it is finer), the parameters
-    of point i being ``params_at(i)``: a dict of arrays `index`,
-    `unstable_modes` and `growth_rate` (the rate of largest real part,
-    complex), and `nodes`.  `progress()` is called before each state (it may
-    raise to stop).  Given the `scheme` of the states and the branch's
-    parameter `values` at every point, also `check` (`check_runs`): the
+def along(params, mesh, path, index, states, values, progress=None, check=False):
+    """`growth_rates` at the states of points `index` of a branch of the
+    rod `params` on `mesh` (carried onto STABILITY_NODES where it is
+    finer), whose parameter (`path`) has `values` at every point: a dict of
+    arrays `index`, `unstable_modes` and `growth_rate` (the rate of largest
+    real part, complex), `nodes` and `carried` (whether the states were
+    carried onto a coarser mesh).  `progress()` is called before each state
+    (it may raise to stop).  With `check`, also `check` (`check_runs`): the
     counts made again on the halved mesh, once per run of equal counts."""
     on = _stability_mesh(params, mesh)
     count, lead = [], []
@@ -258,14 +261,15 @@ def along(params, mesh, index, states, params_at, progress=None, scheme=None, va
         if progress is not None:
             progress()
         Y = Y if on is mesh else mesh.transfer(Y, on)
-        lam = growth_rates(params_at(i), on, Y)
+        lam = growth_rates(path.at(values[i]), on, Y)
         count.append(count_unstable(lam))
         lead.append(lam[0])
     out = dict(index=np.array(index, dtype=np.int64),
                unstable_modes=np.array(count, dtype=np.int64),
-               growth_rate=np.array(lead, dtype=complex), nodes=on.nodes)
-    if scheme is not None:
-        out["check"] = check_runs(mesh, on, scheme, out, states, params_at, values, progress)
+               growth_rate=np.array(lead, dtype=complex), nodes=on.nodes,
+               carried=on is not mesh)
+    if check:
+        out["check"] = check_runs(mesh, on, path, out, states, values, progress)
     return out
 
 
@@ -298,31 +302,30 @@ def _monotone(v):
     return bool(np.all(d > 0) or np.all(d < 0))
 
 
-def check_runs(mesh, on, scheme, st, states, params_at, values, progress=None):
+def check_runs(mesh, on, path, st, states, values, progress=None):
     """The counts of `along` made again, as `growth_rates_of(check=True)`
     does for one state, at one point inside every run of equal counts
-    (`_checkable`): its state carried by Newton (`scheme`) onto `on` with
-    every interval halved and the rates made there.  A dict of arrays
+    (`_checkable`): its state carried by Newton onto `on` with every
+    interval halved and the rates made there (`_rates_at`).  A dict of arrays
     `index` (the points checked), `unstable_modes_halved` (-1 where Newton
     failed there) and `growth_rate_halved`, `nodes` (of the halved mesh),
     `unresolved`, the positions among them whose count differs, or whose
     leading rate is off by more than RATES_CHECK_RTOL (`check_warning` says
     it in words), and `runs_unchecked`, the runs too short to check."""
-    from .solve import solve_at
     fine = on.refined(2)
     pos, short = _checkable(st["unstable_modes"], st["index"], values)
     count, lead, bad = [], [], []
     for k, m in enumerate(pos):
         if progress is not None:
             progress()
-        p = params_at(int(st["index"][m]))
-        res = solve_at(p, fine, mesh.transfer(states[m], fine), scheme)
-        if not res.converged:
+        try:
+            lam = _count_at(path, fine, values[st["index"][m]],
+                            mesh.transfer(states[m], fine), fine)[1]
+        except _NotFound:
             count.append(-1)
             lead.append(complex(np.nan, np.nan))
             bad.append(k)
             continue
-        lam = growth_rates(p, fine, res.y)
         count.append(count_unstable(lam))
         lead.append(lam[0] if len(lam) else complex(np.nan, np.nan))
         if _disagree(st["unstable_modes"][m], st["growth_rate"][m], count[-1], lam):
@@ -369,7 +372,7 @@ def check_warning(st, what, name, values, unit=""):
                          f"{complex(ck['growth_rate_halved'][k]):.4g}")
     return (f"the mesh ({st['nodes']} nodes) does not resolve the rod's dynamics along "
             f"{what}: on it and on {ck['nodes']} nodes " + "; ".join(parts) +
-            " (ask for more --nodes)")
+            f" ({_more_nodes(st['carried'], st['nodes'])})")
 
 
 def trace_stability(result, progress=None):
@@ -380,12 +383,13 @@ def trace_stability(result, progress=None):
     RuntimeWarning where they differ (`check_warning`)."""
     import warnings
     check_stability_parameters(result.params.replace(chi=result.chi_max))
+    path = chi_path(result.params, result.scheme)
     for rb in result.branches:
         b = rb.branch
-        rb.stability = along(result.params, result.mesh, b.state_index, b.states,
-                             lambda i: result.params.replace(chi=b.value[i]), progress,
-                             scheme=result.scheme, values=b.value)
-        rb.stability["hopf"] = hopf_points(result, rb, progress)
+        rb.stability = along(result.params, result.mesh, path, b.state_index, b.states,
+                             b.value, progress, check=True)
+        rb.stability["hopf"] = hopf_along(path, result.mesh, rb.stability, b.value, b.states,
+                                          progress)
         w = check_warning(rb.stability, f"branch {rb.name}", "chi", b.value)
         if w is not None:
             warnings.warn(w, RuntimeWarning, stacklevel=2)
@@ -399,19 +403,6 @@ HOPF_RTOL = 1e-9
 COMPLEX_MIN = 1e-8
 
 
-def hopf_points(result, rb, progress=None):
-    """Where a complex pair of growth rates crosses the imaginary axis
-    between two consecutive stored points of branch `rb` of a trace
-    (`hopf_along` in chi): a list of dicts `chi`, `frequency`,
-    `after_point`, `unstable_modes`, `chi_error_estimate` and
-    `chi_richardson` (or `error`).  The paper rod's whirl ends at chi
-    7702.3 on 42 nodes, 7628.0 on 82 (Richardson 7603.0): a pair that
-    crosses slowly moves its crossing by percents, hence the estimate."""
-    b = rb.branch
-    path = Path(lambda v: result.params.replace(chi=v), result.scheme)
-    return hopf_along(path, result.mesh, rb.stability, b.value, b.states, progress)
-
-
 @dataclass(frozen=True)
 class Path:
     """The parameter along a branch: ``at(v)`` the rod at value v, its
@@ -422,6 +413,11 @@ class Path:
     name: str = "chi"
     lo: float = 0.0
     hi: float = math.inf
+
+
+def chi_path(params, scheme):
+    """The `Path` of a branch in chi of the rod `params`."""
+    return Path(lambda v: params.replace(chi=v), scheme)
 
 
 def hopf_along(path, mesh, st, values, states, progress=None):
@@ -438,7 +434,10 @@ def hopf_along(path, mesh, st, values, states, progress=None):
     (the box Jacobian of `growth_rates`), so the point is located again on
     the mesh with every interval halved, from its state there, and the
     error is |v_N - v_2N| 4/3 (`<name>_richardson`, v_2N + (v_2N - v_N) /
-    3, beside it).  `error` says what failed, where something did."""
+    3, beside it).  `error` says what failed, where something did.  The
+    paper rod's whirl ends at chi 7702.3 on 42 nodes, 7628.0 on 82
+    (Richardson 7603.0): a pair that crosses slowly moves its crossing by
+    percents, hence the estimate."""
     from .solve import halved_mesh_estimate
     on = _stability_mesh(path.at(values[0]), mesh)
     v = np.asarray(values, dtype=float)
@@ -481,18 +480,23 @@ def _frequency(lam):
     return float(abs(pair.imag)) if pair is not None else float("nan")
 
 
+def _rates_at(p, scheme, mesh, guess, on, where):
+    """(rates, state) of the steady state of the rod `p` through `guess`,
+    solved by Newton (`scheme`) on `mesh` and its rates made on `on` (the
+    mesh itself, or STABILITY_NODES a finer one is carried onto); _NotFound
+    naming `where` if Newton fails."""
+    from .solve import solve_at
+    res = solve_at(p, mesh, guess, scheme)
+    if not res.converged:
+        raise _NotFound(f"Newton at {where} on {mesh.nodes} nodes: {res.message}")
+    return growth_rates(p, on, res.y if on is mesh else mesh.transfer(res.y, on)), res.y
+
+
 def _count_at(path, mesh, x, guess, on):
     """(count, rates, state) of the branch through `guess` at the value x
-    of `path`, solved by Newton on `mesh` and its rates made on `on` (the
-    mesh itself, or STABILITY_NODES a finer one is carried onto)."""
-    from .solve import solve_at
-    p = path.at(x)
-    res = solve_at(p, mesh, guess, path.scheme)
-    if not res.converged:
-        raise _NotFound(f"Newton at {path.name} = {x:.8g} on {mesh.nodes} nodes: "
-                        f"{res.message}")
-    lam = growth_rates(p, on, res.y if on is mesh else mesh.transfer(res.y, on))
-    return count_unstable(lam), lam, res.y
+    of `path` (`_rates_at`)."""
+    lam, Y = _rates_at(path.at(x), path.scheme, mesh, guess, on, f"{path.name} = {x:.8g}")
+    return count_unstable(lam), lam, Y
 
 
 def _nearest_pair(lam):
