@@ -375,8 +375,7 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
         check_rtol(rtol)
         if mesh is not None:
             raise ValueError("mesh and rtol exclude each other: rtol chooses the mesh")
-        out = _sweep_stability(_phase_to_rtol(run, scheme, rtol), progress)
-        return _hopf_curves(out, chi_floor, progress) if hopf_curves else out
+        return _dynamics(_phase_to_rtol(run, scheme, rtol), chi_floor, progress, hopf_curves)
     default = nodes is None and mesh is None
     mesh = mesh if mesh is not None else rod_mesh(
         params, DEFAULT_PHASE_NODES if nodes is None else nodes)
@@ -386,8 +385,16 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
         _estimate(out)
     elif default:
         _check_default(out)
-    out = _sweep_stability(out, progress)
-    return _hopf_curves(out, chi_floor, progress) if hopf_curves else out
+    return _dynamics(out, chi_floor, progress, hopf_curves)
+
+
+def _dynamics(out, chi_floor, progress, hopf_curves):
+    """The sweeps' growth rates (`_sweep_stability`; their states are let
+    go either way) and, with `hopf_curves`, the curves through their Hopf
+    points (`_hopf_curves`); `progress(None)` before each solve."""
+    hook = (lambda: progress(None)) if progress is not None else None
+    out = _sweep_stability(out, hook)
+    return _hopf_curves(out, chi_floor, hook) if hopf_curves else out
 
 
 # a Hopf point this close (rad) to where a curve crosses its sweep's chi
@@ -395,11 +402,10 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
 SAME_HOPF_RAD = 1e-6
 
 
-def _hopf_curves(out, chi_floor, progress=None):
+def _hopf_curves(out, chi_floor, hook=None):
     """`out.hopf_curves`: the curves through the sweeps' Hopf points where
     a stable state starts to whirl (see `phase`)."""
     from .hopf import hopf_curve
-    hook = (lambda: progress(None)) if progress is not None else None
     seeds = [(sw["chi"], h) for sw in out.sweeps
              for h in (sw.get("stability") or {}).get("hopf", ())
              if "error" not in h and min(h["unstable_modes"]) == 0]
@@ -420,12 +426,11 @@ def _hopf_curves(out, chi_floor, progress=None):
     return out
 
 
-def _sweep_stability(out, progress=None):
+def _sweep_stability(out, hook=None):
     """The growth rates at every kept state of every sweep (see `phase`);
     the states are let go either way."""
     import warnings
     from .stability import Path, along, check_warning, hopf_along
-    hook = (lambda: progress(None)) if progress is not None else None
     for s in out.sweeps:
         states, index = s.pop("states", None), s.pop("state_index", None)
         if states is not None:
