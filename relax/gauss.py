@@ -343,3 +343,83 @@ class GaussSystem(System):
         act = self.active
         rows[act] = E[act]  # (the doubled nodes' rows are with_edges')
         return out
+
+    def uncondensed(self, Y, p):
+        """The collocation equations before condensation, linearized at the
+        node values Y with their stages solved: for a caller that needs the
+        stages as unknowns of their own (the rates of a time-dependent
+        problem that this one is the steady state of act at the stage
+        points, and condensing them out would make the eigenvalue problem
+        nonlinear in the rate).
+
+        Unknowns: the node values (n per node, as in the staircase), then
+        the stage values of every interval of nonzero width in order (s n
+        each).  Rows: the staircase's, with an interval's condensed block
+        relation replaced by Y_{j+1} - Y_j - h sum_i b_i f(Y_ji), then the
+        stage equations Y_ji - Y_j - h sum_l a_il f(Y_jl), in the order of
+        the stage unknowns (so a stage's row and column offsets agree).
+        Returns ``(A, stages)``: A the CSR Jacobian, and `stages` a dict of
+        `offset` (the first row and column of each interval's stages, -1 at
+        a doubled node), `h`, `values` (M - 1, s, n) and `points`
+        (M - 1, s) of the stages, the tableau `A`, `b`, and `banded`, the
+        unknowns in mesh order (each node, then its interval's stages): A
+        permuted so is banded, which a sparse LU in its natural order
+        factors with little fill (the order above, node values first, fills
+        in under any of SuperLU's orderings: 4 ms against 18 to 900 ms on
+        42 nodes and 3 stages)."""
+        import scipy.sparse as sparse
+        Y = np.ascontiguousarray(Y, dtype=float)
+        R = self.residual(Y, p)  # (solves the stages of every interval)
+        if not np.all(np.isfinite(R)):
+            raise StageError("the stage equations could not be solved at Y")
+        n, M, s, nl = self.n, self.M, self.stages, self.n_left
+        h = self._nodes(p)[1]
+        act = np.flatnonzero(self.active)
+        Ys = self._Ys.copy()
+        sp = self._sp.copy()
+        m = len(act) * s
+        J = np.empty((m, n, n))
+        self.problem.rhs(sp[act].reshape(m), Ys[act].reshape(m, n), p, np.empty((m, n)), J,
+                         True)
+        J = J.reshape(len(act), s, n, n)
+        offset = np.full(M - 1, -1, dtype=np.int64)
+        offset[act] = n * M + s * n * np.arange(len(act))
+        rows, cols, vals = [], [], []
+
+        def put(r0, c0, blk):
+            # blk (..., a, b) at rows r0 + (0..a) and columns c0 + (0..b),
+            # r0 and c0 arrays of the leading shape
+            r0, c0 = np.asarray(r0), np.asarray(c0)
+            a, b = blk.shape[-2:]
+            rows.append(np.broadcast_to(r0[..., None, None] + np.arange(a)[:, None],
+                                        blk.shape).ravel())
+            cols.append(np.broadcast_to(c0[..., None, None] + np.arange(b), blk.shape).ravel())
+            vals.append(blk.ravel())
+
+        El, Lb, Er, Rb, pairs = self.edges(Y, p)
+        put(0, 0, Lb)
+        put(nl + n * (M - 1), n * (M - 1), Rb)
+        for j, _, S, T in pairs:
+            put(nl + n * j, n * j, S)
+            put(nl + n * j, n * (j + 1), T)
+        eye = np.broadcast_to(np.eye(n), (len(act), n, n))
+        r, o, hj = nl + n * act, offset[act], h[act]
+        put(r, n * act, -eye)
+        put(r, n * (act + 1), eye)
+        # (k, i): interval k's node relation on its stage i, and stage i's
+        # rows on node j; (k, i, q): stage i's rows on stage q
+        iq = np.arange(s)
+        put(r[:, None], o[:, None] + n * iq, -hj[:, None, None, None] * self.b[:, None, None] * J)
+        put(o[:, None] + n * iq, np.broadcast_to((n * act)[:, None], (len(act), s)),
+            np.broadcast_to(-np.eye(n), (len(act), s, n, n)))
+        blk = -hj[:, None, None, None, None] * self.A[None, :, :, None, None] * J[:, None]
+        blk[:, iq, iq] += np.eye(n)
+        put(o[:, None, None] + n * iq[:, None], o[:, None, None] + n * iq[None, :], blk)
+        N = n * M + m * n
+        A = sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows),
+                                                      np.concatenate(cols))), shape=(N, N))
+        banded = np.concatenate([np.arange(n * j, n * j + n) if j == M - 1 or offset[j] < 0
+                                 else np.r_[n * j:n * j + n, offset[j]:offset[j] + s * n]
+                                 for j in range(M)])
+        return A.tocsr(), dict(offset=offset, h=h, values=Ys, points=sp, A=self.A, b=self.b,
+                               banded=banded)

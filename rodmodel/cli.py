@@ -14,7 +14,6 @@ from relax import SCHEMES
 from ._processes import _Side, _Signals
 from .model import OBSERVABLES
 
-STABILITY_SHOWN = 4  # growth rates printed by solve --stability, largest real part first
 
 
 class _Parser(argparse.ArgumentParser):
@@ -154,10 +153,10 @@ def _cmd_solve(args):
     if sol.richardson is not None:
         record["richardson"] = sol.richardson
     if args.stability:
-        from .stability import count_unstable
+        from .stability import SHOWN_RATES, count_unstable
         record["stability"] = dict(unstable_modes=count_unstable(lam), nodes=on,
                                    growth_rates=[[float(x.real), float(x.imag)]
-                                                 for x in lam[:STABILITY_SHOWN]])
+                                                 for x in lam[:SHOWN_RATES]])
     record["warnings"] = [" ".join(str(w.message).split()) for w in caught]
     if args.json:
         print(json.dumps(record))
@@ -429,10 +428,11 @@ def _hopf_lines(hopf, key, unit="", shown=float):
             out.append(f"  Hopf point ({c0} -> {c1} unstable modes) after point "
                        f"{h['after_point']} not located: {h['error']}")
         else:
+            rich = (f", Richardson {key} = {shown(h[key + '_richardson']):.8g}{unit}"
+                    if key + "_richardson" in h else "")
             out.append(f"  Hopf point: a complex pair crosses at {key} = {shown(h[key]):.8g}{unit} "
                        f"({c0} -> {c1} unstable modes), frequency {h['frequency']:.4g}; "
-                       f"estimated error {shown(h[key + '_error_estimate']):.2g}{unit}, "
-                       f"Richardson {key} = {shown(h[key + '_richardson']):.8g}{unit}")
+                       f"estimated error {shown(h[key + '_error_estimate']):.2g}{unit}{rich}")
     return out
 
 

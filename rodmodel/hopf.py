@@ -12,9 +12,10 @@ box's bounds, where the pair turns real (its frequency falls below
 FREQUENCY_MIN: it meets a fold curve, a Bogdanov-Takens point), or where
 the sheet of states ends (Newton fails as the steps shrink below DS_MIN:
 the curve meets the sheet's fold curve and turns back in the plane, which
-a continuation in (alpha, chi) cannot follow).  The rates are the box
-scheme's on the states' mesh (`stability.growth_rates`), second order
-in h.
+a continuation in (alpha, chi) cannot follow).  The pair is the states'
+scheme's own on their mesh, followed by inverse iteration from the last
+point's (`stability._pair_at`, `rates.rate_near`): of order 2s for s
+Gauss stages, 2 for box states.
 """
 import math
 from dataclasses import dataclass, field
@@ -22,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .model import observables
-from .stability import COMPLEX_MIN, _NotFound, _rates_at, _stability_mesh
+from .stability import COMPLEX_MIN, _NotFound, _pair_at, _stability_mesh
 
 DS0, DS_MIN, DS_MAX = 0.05, 1e-4, 0.1  # steps in (alpha rad, log chi)
 FD_STEP = 1e-6  # of the forward differences of g
@@ -74,13 +75,12 @@ class _Rod:
         if not 0.0 < x[0] < math.pi:
             return None
         try:
-            lam, Yx = _rates_at(self.at(x), self.scheme, self.mesh, Y, self.on, "a curve point")
+            lam_c, Yx = _pair_at(self.at(x), self.scheme, self.mesh, Y, self.on, ref,
+                                 "a curve point")
         except _NotFound:
             return None
-        up = lam[lam.imag > COMPLEX_MIN]
-        if not len(up):
+        if lam_c.imag <= COMPLEX_MIN:
             return None
-        lam_c = up[np.argmin(np.abs(up - ref))]
         return lam_c.real, lam_c, Yx
 
     def gradient(self, x, Y, ref, g0):

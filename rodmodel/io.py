@@ -73,7 +73,11 @@ def _write_stability(grp, st, name, values, degrees=False):
         ok = [h for h in st["hopf"] if "error" not in h]
         hg = g.create_group("hopf")
         key = "alpha" if degrees else name  # (the keys of stability.hopf_along)
+        # (Richardson values for box states only: the rates of Gauss ones
+        # are of order 2s, `rates.refine`)
         for suffix in ("", "_error_estimate", "_richardson"):
+            if not all(key + suffix in h for h in ok):
+                continue
             at = np.array([h[key + suffix] for h in ok], dtype=float)
             hg.create_dataset(name + suffix, data=np.degrees(at) if degrees else at)
         hg.create_dataset("frequency", data=np.array([h["frequency"] for h in ok], dtype=float))

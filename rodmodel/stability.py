@@ -40,6 +40,7 @@ from relax.staircase import staircase_to_sparse
 
 from ._blas import serial_blas
 from .model import ROD, rod_mesh, rod_system
+from .solve import ORDERS
 
 # |nu| below this, relative to the largest, is a constraint direction (nu = 0
 # to round-off) or a mode so stiff that its sign is round-off too
@@ -138,6 +139,9 @@ def check_stability_parameters(params, chi_name="chi"):
 # the count of unstable modes, and the leading rate to this (relative), on
 # the mesh and on the halved one, or `growth_rates_of(check=True)` warns
 RATES_CHECK_RTOL = 0.1
+# the leading rates `growth_rates_of` makes of the states' scheme's order
+# (`rates.refine`), the ones `twirl solve --stability` prints
+SHOWN_RATES = 4
 
 
 def growth_rates_of(sol, check=False):
@@ -152,7 +156,7 @@ def growth_rates_of(sol, check=False):
     belong to no rod)."""
     on = _stability_mesh(sol.params, sol.mesh)
     Y = sol.state if on is sol.mesh else sol.mesh.transfer(sol.state, on)
-    lam = growth_rates(sol.params, on, Y)
+    lam = growth_rates(sol.params, on, Y, sol.scheme, SHOWN_RATES)
     if check:
         _check_on_halved(sol, on, Y, lam)
     return lam, on.nodes
@@ -186,18 +190,25 @@ def _more_nodes(carried, nodes):
             f"its rates are made on at most {nodes} nodes, so more --nodes cannot help")
 
 
-def growth_rates(params, mesh, Y):
-    """The finite lambda of the steady state Y (on `mesh`, of any scheme)
-    at `params` that the mesh resolves (`resolved_rate`), largest real
-    part first.
+def growth_rates(params, mesh, Y, scheme="box", leading=0, converged=False):
+    """The finite lambda of the steady state Y (on `mesh`) at `params`
+    that the mesh resolves (`resolved_rate`), largest real part first.
 
     J and C are those of the box scheme at its own steady state nearest Y
     (`box_equilibrium`): a second-order approximation of the rod's
     linearization (the clamped straight rod's slowest rate,
     -beta_1^4 / chi with beta_1 = 1.8751, comes out 4e-4 high on 40 nodes,
     1e-4 on 80; with spin drag, the twist's slowest, -Gamma (pi/2)^2 /
-    (chi kappa_r), 2.8e-4 high on 40).  So a lambda closer to 0 than that,
-    within about h^2 of a fold, may have either sign."""
+    (chi kappa_r), 2.8e-4 high on 40).  With a Gauss `scheme` (that of the
+    states), those that matter (`rates.targets`: the leading rate, the
+    complex pairs and the real rate near the axis; with `leading`, the
+    first that many) are then that scheme's own, of its order
+    2s (`rates.refine`; the paper rod's whirl at chi 3000 on 42 nodes:
+    0.11463 by the box scheme, 0.1149908034 by gauss3, 3e-9 off), and so
+    are the count's signs (`converged`: Y is that scheme's steady state on
+    `mesh` already).  A lambda closer to 0 than the error of its
+    scheme, within about h^2 (box) or h^2s of a fold, may have either
+    sign."""
     check_stability_parameters(params)
     if np.iscomplexobj(Y) or not np.all(np.isfinite(Y)):
         raise ValueError("Y must be real and finite (a converged steady state)")
@@ -205,7 +216,31 @@ def growth_rates(params, mesh, Y):
     if Y.shape != (mesh.nodes, ROD.n):
         raise ValueError(f"Y has shape {Y.shape}: allowed ({mesh.nodes}, {ROD.n}), one row "
                          f"of the {ROD.n} unknowns per node of the mesh")
-    Y = box_equilibrium(params, mesh, Y)
+    if scheme not in ORDERS:
+        raise ValueError(f"scheme = {scheme!r} is not one of {tuple(ORDERS)}")
+    if scheme == "box":
+        return _box_rates(params, mesh, box_equilibrium(params, mesh, Y))
+    # (where the box scheme has no steady state near Y, the scheme's own
+    # rates, all of them: `rates.refine`)
+    res = newton(rod_system(params, mesh, "box"), Y, params.as_array())
+    lam = _box_rates(params, mesh, res.y) if res.converged else None
+    from .rates import refine
+    try:
+        return _resolved(params, mesh, refine(params, mesh, Y, scheme, lam, leading, converged))
+    except RuntimeError as e:
+        import warnings
+        if lam is None:
+            warnings.warn(f"neither the box scheme nor {scheme} has a steady state near this "
+                          f"one on {mesh.nodes} nodes ({e}): its rates are the box scheme's "
+                          f"at the state itself, less accurately", RuntimeWarning, stacklevel=2)
+            return _box_rates(params, mesh, Y)
+        warnings.warn(f"the growth rates stay the box scheme's (second order): {e}",
+                      RuntimeWarning, stacklevel=2)
+        return lam
+
+
+def _box_rates(params, mesh, Y):
+    """The box scheme's rates at Y (`growth_rates`)."""
     _, Lb, S, T, Rb = rod_system(params, mesh, "box").linearize(Y, params.as_array())
     J = staircase_to_sparse(Lb, S, T, Rb).tocsc()
     U, Wt = rate_factors(params, mesh, Y)
@@ -215,10 +250,18 @@ def growth_rates(params, mesh, Y):
     with serial_blas():
         nu = np.linalg.eigvals(Wt @ splu(J).solve(U.toarray()))
     nu = nu[np.abs(nu) > NU_FLOOR * np.abs(nu).max()]
-    lam = -1.0 / nu
+    return _resolved(params, mesh, -1.0 / nu)
+
+
+def _resolved(params, mesh, lam):
+    """The rates `lam` the mesh resolves (`resolved_rate`), largest real
+    part first."""
     h = nodes_at(ROD, mesh, params.as_array())[1]
     lam = lam[np.abs(lam) <= resolved_rate(params, h[h > 0].min())]
-    return lam[np.argsort(-lam.real)]
+    # (of a pair, the rate of positive imaginary part first: the order of
+    # equal real parts is otherwise round-off's, and a check that compared
+    # the leading rates of two meshes saw -200i against +202i)
+    return lam[np.lexsort((-lam.imag, -lam.real))]
 
 
 def box_equilibrium(params, mesh, Y):
@@ -261,7 +304,8 @@ def along(params, mesh, path, index, states, values, progress=None, check=False)
         if progress is not None:
             progress()
         Y = Y if on is mesh else mesh.transfer(Y, on)
-        lam = growth_rates(path.at(values[i]), on, Y)
+        # (a branch's own states: the scheme's steady states on its mesh)
+        lam = growth_rates(path.at(values[i]), on, Y, path.scheme, converged=on is mesh)
         count.append(count_unstable(lam))
         lead.append(lam[0])
     out = dict(index=np.array(index, dtype=np.int64),
@@ -348,8 +392,10 @@ def _disagree(c1, lead1, c2, lam2):
         return False
     l2 = lam2[0]
     floor = 0.01 * abs(l2)
+    # (|Im|: either rate of a pair may lead)
     return bool(abs(lead1.real - l2.real) > RATES_CHECK_RTOL * max(abs(l2.real), floor)
-                or abs(lead1.imag - l2.imag) > RATES_CHECK_RTOL * max(abs(l2.imag), floor))
+                or abs(abs(lead1.imag) - abs(l2.imag)) > RATES_CHECK_RTOL * max(abs(l2.imag),
+                                                                                floor))
 
 
 def check_warning(st, what, name, values, unit=""):
@@ -426,18 +472,21 @@ def hopf_along(path, mesh, st, values, states, progress=None):
     parameter (`path`) has `values` at every point, `st` its `along` and
     `states` the stored ones: where the count of unstable modes changes by
     two and the parameter does not turn between them (no fold).  Located
-    by bracketing on that count (`_bisect`), each trial solved by Newton from the
-    mean of the states at the bracket's ends.  A list of dicts: `<name>`
-    (of `path`), `frequency` (|Im lambda| of the pair there), `after_point`
-    (the stored point before it), `unstable_modes` (the counts on either
-    side), and `<name>_error_estimate`: the rates are second order in h
-    (the box Jacobian of `growth_rates`), so the point is located again on
-    the mesh with every interval halved, from its state there, and the
-    error is |v_N - v_2N| 4/3 (`<name>_richardson`, v_2N + (v_2N - v_N) /
-    3, beside it).  `error` says what failed, where something did.  The
-    paper rod's whirl ends at chi 7702.3 on 42 nodes, 7628.0 on 82
-    (Richardson 7603.0): a pair that crosses slowly moves its crossing by
-    percents, hence the estimate."""
+    by regula falsi on the real part of the pair (`_bisect`), each trial
+    solved by Newton from the weighted mean of the states at the bracket's
+    ends.  A list of dicts: `<name>` (of `path`), `frequency` (|Im lambda|
+    of the pair there), `after_point` (the stored point before it),
+    `unstable_modes` (the counts on either side), and
+    `<name>_error_estimate`: the point located again on the mesh with
+    every interval halved, from its state there (`_located_near`), and the
+    error |v_N - v_2N| 2^p / (2^p - 1), p the order of the rates (that of
+    the states' scheme, `rates.refine`: 2s for s Gauss stages; the box
+    scheme's 2, with `<name>_richardson`, v_2N + (v_2N - v_N) / 3,
+    beside it).  `error` says what failed, where something did.  The
+    paper rod's whirl ends at chi 7603.6785 on 42 nodes with gauss3 states
+    (estimated error 4e-4); with box rates it was 7702.3 on 42 nodes and
+    7628.0 on 82 (Richardson 7603.0): a pair that crosses slowly moves its
+    crossing by percents at second order."""
     from .solve import halved_mesh_estimate
     on = _stability_mesh(path.at(values[0]), mesh)
     v = np.asarray(values, dtype=float)
@@ -450,19 +499,22 @@ def hopf_along(path, mesh, st, values, states, progress=None):
             continue
         found = dict(after_point=i, unstable_modes=(int(cnt[k]), int(cnt[k + 1])))
         try:
-            x, Y, lam = _bisect(path, mesh, on, int(cnt[k]), (v[i], states[k]),
-                                (v[j], states[k + 1]), progress)
+            x, Y, pair = _bisect(path, mesh, on, int(cnt[k]), (v[i], states[k]),
+                                 (v[j], states[k + 1]), progress, c_hi=int(cnt[k + 1]))
             found[key] = x
-            found["frequency"] = _frequency(lam)
+            found["frequency"] = float(abs(pair.imag)) if pair is not None else float("nan")
             found["state"] = Y  # (for a Hopf curve through it: not written to files)
             # halved: the mesh of the rates (on a mesh finer than
             # STABILITY_NODES both would be carried onto the same one)
             fine = on.refined(2)
-            x2 = _bisect_near(path, fine, int(cnt[k]), v[i], x, mesh.transfer(Y, fine),
-                              progress)
-            # (the rates are the box scheme's, of order 2, whatever the states')
-            err, rich = halved_mesh_estimate(dict(v=x), dict(v=x2), "box")
-            found[f"{key}_error_estimate"], found[f"{key}_richardson"] = err["v"], rich["v"]
+            x2 = _located_near(path, fine, int(cnt[k]), v[i], x, mesh.transfer(Y, fine),
+                               pair, progress)
+            # (the crossing pair is a target of `rates.refine`: of the
+            # states' scheme's order)
+            err, rich = halved_mesh_estimate(dict(v=x), dict(v=x2), path.scheme)
+            found[f"{key}_error_estimate"] = err["v"]
+            if rich is not None:
+                found[f"{key}_richardson"] = rich["v"]
         except _NotFound as e:
             found.setdefault(key, float("nan"))
             found.setdefault("frequency", float("nan"))
@@ -475,21 +527,43 @@ class _NotFound(RuntimeError):
     pass
 
 
-def _frequency(lam):
-    pair = _nearest_pair(lam)
-    return float(abs(pair.imag)) if pair is not None else float("nan")
-
-
 def _rates_at(p, scheme, mesh, guess, on, where):
     """(rates, state) of the steady state of the rod `p` through `guess`,
     solved by Newton (`scheme`) on `mesh` and its rates made on `on` (the
     mesh itself, or STABILITY_NODES a finer one is carried onto); _NotFound
     naming `where` if Newton fails."""
+    Y = _solved(p, scheme, mesh, guess, where)
+    if on is mesh:
+        return growth_rates(p, on, Y, scheme, converged=True), Y
+    return growth_rates(p, on, mesh.transfer(Y, on), scheme), Y
+
+
+def _solved(p, scheme, mesh, guess, where):
     from .solve import solve_at
     res = solve_at(p, mesh, guess, scheme)
     if not res.converged:
         raise _NotFound(f"Newton at {where} on {mesh.nodes} nodes: {res.message}")
-    return growth_rates(p, on, res.y if on is mesh else mesh.transfer(res.y, on)), res.y
+    return res.y
+
+
+def _pair_at(p, scheme, mesh, guess, on, ref, where):
+    """(rate, state): the steady state as `_rates_at` solves it, and its
+    rate nearest `ref` (`rates.rate_near`: one LU where all the rates are
+    the box scheme's spectrum and an LU per leading rate; all of them
+    where inverse iteration does not settle)."""
+    from .rates import rate_near
+    Y = _solved(p, scheme, mesh, guess, where)
+    Yon = Y if on is mesh else mesh.transfer(Y, on)
+    try:
+        x = rate_near(p, on, Yon, scheme, ref, converged=on is mesh)
+    except RuntimeError as e:
+        raise _NotFound(f"the rates at {where} on {on.nodes} nodes: {e}") from None
+    if x is None:
+        lam = growth_rates(p, on, Yon, scheme, converged=on is mesh)
+        if not len(lam):
+            raise _NotFound(f"no rates at {where} on {on.nodes} nodes")
+        x = complex(lam[np.argmin(np.abs(lam - ref))])
+    return x, Y
 
 
 def _count_at(path, mesh, x, guess, on):
@@ -505,7 +579,104 @@ def _nearest_pair(lam):
     return complex(pairs[np.argmin(np.abs(pairs.real))]) if len(pairs) else None
 
 
-def _bisect(path, mesh, on, c_lo, lo, hi, progress):
+def _upper(x):
+    return complex(x.real, abs(x.imag))
+
+
+def _crossing_pair(lam, fewer):
+    """The rate (Im > 0) of the pair that crosses the axis, of all the
+    rates `lam` on the side of the crossing with `fewer` unstable modes
+    (the stable pair nearest the axis) or more (the unstable one): the
+    pair nearest the axis may be another, stable on both sides (the paper
+    rod's -0.0047 +- 0.9965i at chi 6880, where the whirl's is 0.0128 +-
+    0.7354i)."""
+    up = lam[lam.imag > COMPLEX_MIN]
+    side = up[up.real <= 0.0] if fewer else up[up.real > 0.0]
+    if not len(side):
+        return None
+    return complex(side[np.argmax(side.real)] if fewer else side[np.argmin(side.real)])
+
+
+def _bisect(path, mesh, on, c_lo, lo, hi, progress, c_hi=None):
+    """Between (value, state) brackets `lo` (count c_lo) and `hi` (count
+    c_hi): (value, state, rate of the pair) where the pair crossing
+    (`_crossing_pair` at both ends) crosses the axis.  Regula falsi
+    (Illinois: the end kept twice has its value halved) on its real part,
+    the pair followed from the bracket's ends by inverse iteration
+    (`_pair_at`; one LU a trial, where all the rates took the box
+    spectrum and an LU per leading rate).  The counts at the final
+    bracket's ends are made again; where they are not c_lo and c_hi, or
+    the ends have no such pair, or it is lost (it turns real), bracketing
+    on the count (`_bisect_count`)."""
+    (a, Ya), (z, Yz) = lo, hi
+    if c_hi is None:
+        return _by_count(path, mesh, on, c_lo, lo, hi, progress)
+    pa = _crossing_pair(_count_at(path, mesh, a, Ya, on)[1], c_lo < c_hi)
+    pz = _crossing_pair(_count_at(path, mesh, z, Yz, on)[1], c_hi < c_lo)
+    if pa is None or pz is None:
+        return _by_count(path, mesh, on, c_lo, lo, hi, progress)
+    ga, gz = pa.real, pz.real
+    Y, lam, kept = Ya, pa, 0
+    while abs(z - a) > HOPF_RTOL * abs(a):
+        if progress is not None:
+            progress()
+        tol = HOPF_RTOL * abs(a) / abs(z - a)
+        w = min(max(ga / (ga - gz), tol), 1.0 - tol) if tol < 0.1 else 0.5
+        x = a + w * (z - a)
+        lam, Y = _pair_at(path.at(x), path.scheme, mesh, (1.0 - w) * Ya + w * Yz, on,
+                          (1.0 - w) * pa + w * pz, f"{path.name} = {x:.8g}")
+        if lam.imag <= COMPLEX_MIN:
+            return _by_count(path, mesh, on, c_lo, lo, hi, progress)
+        g = lam.real
+        if (g <= 0.0) == (ga <= 0.0):
+            a, Ya, pa, ga = x, Y, lam, g
+            if kept > 0:
+                gz *= 0.5
+            kept = max(kept, 0) + 1
+        else:
+            z, Yz, pz, gz = x, Y, lam, g
+            if kept < 0:
+                ga *= 0.5
+            kept = min(kept, 0) - 1
+    if (_count_at(path, mesh, a, Ya, on)[0], _count_at(path, mesh, z, Yz, on)[0]) != \
+            (c_lo, c_hi):
+        return _by_count(path, mesh, on, c_lo, lo, hi, progress)
+    return 0.5 * (a + z), Y, lam
+
+
+def _by_count(path, mesh, on, c_lo, lo, hi, progress):
+    x, Y, lam = _bisect_count(path, mesh, on, c_lo, lo, hi, progress)
+    return x, Y, _nearest_pair(lam)
+
+
+def _secant_near(path, mesh, x, Y, pair, progress):
+    """The crossing of the pair near `pair` on another mesh, from the state
+    Y near it at the value x: secant on its real part, followed by inverse
+    iteration (`_pair_at`), within 15 % of x and the bounds of `path`;
+    None where it leaves them or the pair is lost."""
+    ref = _upper(pair)
+    where = "the crossing on the halved mesh"
+    lam0, Y = _pair_at(path.at(x), path.scheme, mesh, Y, mesh, ref, where)
+    x0, g0 = x, lam0.real
+    x1 = x * (1.0 + 1e-4)
+    for _ in range(12):
+        if progress is not None:
+            progress()
+        if not (path.lo < x1 < path.hi and abs(x1 - x) <= 0.15 * abs(x)):
+            return None
+        lam1, Y = _pair_at(path.at(x1), path.scheme, mesh, Y, mesh, lam0, where)
+        if lam1.imag <= COMPLEX_MIN:
+            return None
+        g1 = lam1.real
+        if abs(x1 - x0) <= HOPF_RTOL * abs(x1) or g1 == 0.0:
+            return x1
+        if g1 == g0:
+            return None
+        x0, g0, x1, lam0 = x1, g1, x1 - g1 * (x1 - x0) / (g1 - g0), lam1
+    return None
+
+
+def _bisect_count(path, mesh, on, c_lo, lo, hi, progress):
     """Bracketing on the count (`_count_at` on mesh, rates on `on`) between
     (value, state) brackets `lo` (count c_lo) and `hi`: (value, state,
     rates) at the end.  Each trial is a bisection until the real part of
@@ -560,9 +731,19 @@ def _bisect_near(path, mesh, c_lo, toward_lo, x, Y, progress):
         c2, _, Y2 = _count_at(path, mesh, other, Y, mesh)
         if c2 != c:
             lo, hi = ((x, Y), (other, Y2)) if c == c_lo else ((other, Y2), (x, Y))
-            return _bisect(path, mesh, mesh, c_lo, lo, hi, progress)[0]
+            return _bisect_count(path, mesh, mesh, c_lo, lo, hi, progress)[0]
         x, Y, d = other, Y2, 2.0 * d
     raise _NotFound(f"the crossing was not found on the halved mesh ({mesh.nodes} nodes)")
+
+
+def _located_near(path, mesh, c_lo, toward_lo, x, Y, pair, progress):
+    """The crossing of the pair `pair` at x on another mesh: by secant
+    (`_secant_near`), or where that fails by bracketing (`_bisect_near`)."""
+    try:
+        out = _secant_near(path, mesh, x, Y, pair, progress)
+    except _NotFound:
+        out = None
+    return out if out is not None else _bisect_near(path, mesh, c_lo, toward_lo, x, Y, progress)
 
 
 def runs(chi, counts):

@@ -15,7 +15,7 @@ G0 = RodParameters(chi=3000.0, alpha=math.radians(122.6), G=0.0)
 @pytest.fixture(scope="module")
 def whirl_onset():
     """The curve where the folded state starts to whirl, through alpha
-    about 122.68 deg at chi 3000 (where the folded state is the only one,
+    122.6786 deg at chi 3000 (where the folded state is the only one,
     so `solve` finds it), between the bounds alpha 100 deg and chi 5000."""
     s = solve(G0)
     bounds = ((math.radians(100.0), math.radians(140.0)), (1000.0, 5000.0))
@@ -42,7 +42,7 @@ def test_the_hopf_curve_runs_from_bound_to_bound_through_its_seed(whirl_onset):
 def test_a_trace_in_chi_crosses_the_hopf_curve_where_it_says(whirl_onset):
     """Where the curve crosses chi = 2000 (located on it by secant in
     alpha), a trace in chi at that alpha, an independent path (continuation
-    in chi, bisection on the count of unstable modes), finds its Hopf
+    in chi, regula falsi on the crossing pair's real part), finds its Hopf
     point, 0 -> 2 unstable modes, at chi = 2000."""
     ((chi, alpha),) = whirl_onset.crossings
     assert chi == 2000.0 and 100.0 < math.degrees(alpha) < 122.6
@@ -55,7 +55,7 @@ def test_a_trace_in_chi_crosses_the_hopf_curve_where_it_says(whirl_onset):
 
 def test_cli_phase_hopf_curves(tmp_path, capsys, whirl_onset):
     """`phase --hopf-curves`: the sweep from the folded end at chi 3000
-    finds the whirl's onset by bisection on the count in alpha, and the
+    finds the whirl's onset by regula falsi in alpha, and the
     curve through it is written, printed and drawn.  The seed agrees with
     the fixture's, corrected by secant on Re lambda from 122.6 deg, to
     1e-6 deg; so does the whole curve, traced alike between the same
@@ -68,7 +68,7 @@ def test_cli_phase_hopf_curves(tmp_path, capsys, whirl_onset):
     assert main(["phase", "--alpha-min", "100", "--alpha-max", "140", "--chi-max", "5000",
                  "--sweeps", "3000", "--hopf-curves", "-o", str(out), "--plot", str(png)]) == 0
     printed = capsys.readouterr().out
-    assert "hopf_curve_0 from alpha = 122.68" in printed
+    assert "hopf_curve_0 from alpha = 122.6786 deg" in printed
     assert "ends: reached the bound alpha = 100 deg; reached the bound chi = 5000" in printed
     with h5py.File(out) as f:
         assert list(f["hopf_curves"]) == ["hopf_curve_0"]

@@ -373,22 +373,23 @@ def test_phase_stability_along_the_sweeps(tmp_path, capsys):
         lead = complex(g["stability/growth_rate_re"][i], g["stability/growth_rate_im"][i])
     rod = G0.replace(chi=3000.0, alpha=math.radians(a[i]))
     s = solve(rod, nodes=40, branch="second")
-    lam = growth_rates(rod, s.mesh, s.state)
+    lam = growth_rates(rod, s.mesh, s.state, s.scheme)
     assert lam[0].real == pytest.approx(lead.real, rel=1e-5)
     assert abs(lam[0].imag) == pytest.approx(abs(lead.imag), rel=1e-5)
     # Where the count changes by two between points with no turn of alpha
-    # between, a complex pair crosses: bracketed in alpha.  On the middle
-    # sheet it lies at 84.24 deg on 42 nodes (1 -> 3; estimated error 1.6
-    # deg, Richardson 85.83); a trace in chi at that alpha, an independent
-    # path to the same point of the Hopf curve, finds its own crossing at
-    # chi = 3000
-    assert "Hopf point: a complex pair crosses at alpha = 84.2" in printed
+    # between, a complex pair crosses: located in alpha.  On the middle
+    # sheet it lies at 85.752855 deg on 42 nodes (1 -> 3; estimated error
+    # 1.2e-6 deg, the rates of gauss3's order 6; the box rates put it at
+    # 84.24 deg, Richardson 85.83); a trace in chi at that alpha, an
+    # independent path to the same point of the Hopf curve, finds its own
+    # crossing at chi = 3000
+    assert "Hopf point: a complex pair crosses at alpha = 85.75285" in printed
     with h5py.File(out) as f:
         h = f["alpha_sweeps/3000/from_extended/stability/hopf"]
         (alpha,), (err,) = h["alpha_deg"][()], h["alpha_deg_error_estimate"][()]
         assert h["unstable_modes"][()].tolist() == [[1, 3]] and h.attrs["errors"] == ""
         assert len(f["alpha_sweeps/3000/from_folded/stability/hopf/alpha_deg"]) == 0
-    assert 83.0 < alpha < 85.0 and 0.5 < err < 3.0
+    assert 85.7 < alpha < 85.8 and 0.0 < err < 1e-4
     res = trace(G0.replace(chi=0.0, alpha=math.radians(alpha)), 3500.0, profile_stride=1)
     trace_stability(res)
     at = [x["chi"] for x in res.branches[1].stability["hopf"] if x["unstable_modes"] == (1, 3)]

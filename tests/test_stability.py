@@ -181,11 +181,15 @@ def test_trace_stability_has_the_parity_of_the_fold_count(paper_trace):
     is even exactly where the fold count says stable: each fold moves one
     real rate through zero, complex pairs come two at a time (an
     independent check of both: eigenvalues against det-sign folds)."""
+    import warnings
+
     from rodmodel.stability import runs, trace_stability
     rod, res = paper_trace
     # (the three stored states within 1.2 % of the fold have no box steady
-    # state near them on 42 nodes: the box scheme's own fold lies above)
-    with pytest.warns(RuntimeWarning, match="has no steady state near this one"):
+    # state near them on 42 nodes, the box scheme's own fold lying above:
+    # there the rates are all gauss3's, and silent)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
         trace_stability(res)
     for rb in res.branches:
         st, stable = rb.stability, rb.stable()
@@ -222,13 +226,12 @@ def test_the_counts_are_checked_away_from_the_ends_of_their_runs_and_from_turns(
 def test_trace_stability_checks_its_counts_on_the_halved_mesh(paper_trace):
     """One point inside every run of equal counts is made again on the
     halved mesh.  On the paper rod's middle sheet a complex pair (frequency
-    0.97) is unstable only for chi 2346 .. 2554 on 42 nodes (the rates at
-    the box scheme's own steady state; at the gauss3 state itself 42 nodes
-    missed it, and 82 and 162 found it): its two stored points have 3
-    unstable modes, and the one at chi 2363 has 3 on 162 nodes too (the
-    other, at 2539, lies past the window's Richardson end, 2531).  That run
-    is too short to check (no point inside it); the other five runs'
-    checks agree."""
+    0.97) is unstable only for chi 2312.36 .. 2531.30 (the Hopf points on
+    42 nodes, gauss3 rates; the box rates put them at 2346 .. 2554, their
+    Richardson values at 2312.23 .. 2531.31): of the stored points only
+    the one at chi 2363 lies inside, with 3 unstable modes, and its
+    neighbours at 2215 and 2539 outside, with 1, as on 162 nodes.  That run is too short
+    to check (no point inside it); the other five runs' checks agree."""
     from rodmodel.solve import solve_at
     from rodmodel.stability import check_warning, count_unstable, trace_stability
     rod, res = paper_trace
@@ -245,13 +248,20 @@ def test_trace_stability_checks_its_counts_on_the_halved_mesh(paper_trace):
     assert check_warning(st, "branch second", "chi", b_value := res.branches[1].branch.value) \
         is None
     b = res.branches[1].branch
-    graze = [k for k, j in enumerate(st["index"]) if 2346.0 < b_value[j] < 2554.0]
-    assert len(graze) == 2 and all(st["unstable_modes"][k] == 3 for k in graze)
-    fine, k = res.mesh.refined(4), graze[0]
-    p = rod.replace(chi=b.value[st["index"][k]])
-    assert 2350.0 < p.chi < 2380.0
-    Y = solve_at(p, fine, res.mesh.transfer(b.states[k], fine), res.scheme)
-    assert Y.converged and count_unstable(growth_rates(p, fine, Y.y)) == 3
+    lo, hi = sorted(h["chi"] for h in st["hopf"] if h["unstable_modes"] in ((1, 3), (3, 1))
+                    and h["chi"] < 3000.0)
+    assert lo == pytest.approx(2312.36, abs=0.01) and hi == pytest.approx(2531.30, abs=0.01)
+    inside = [k for k, j in enumerate(st["index"]) if lo < b_value[j] < hi]
+    assert len(inside) == 1 and st["unstable_modes"][inside[0]] == 3
+    near = [inside[0] - 1, inside[0], inside[0] + 1]  # (its neighbours on the sheet)
+    assert [round(b_value[st["index"][k]]) for k in near] == [2215, 2363, 2539]
+    assert [st["unstable_modes"][k] for k in near] == [1, 3, 1]
+    fine = res.mesh.refined(4)
+    for k in near:
+        p = rod.replace(chi=b.value[st["index"][k]])
+        Y = solve_at(p, fine, res.mesh.transfer(b.states[k], fine), res.scheme)
+        assert Y.converged
+        assert count_unstable(growth_rates(p, fine, Y.y, res.scheme)) == st["unstable_modes"][k]
 
 
 def test_cli_trace_stability_is_written_only_when_asked(tmp_path, capsys):
@@ -314,12 +324,13 @@ def test_the_trace_figure_marks_whirls_the_fold_count_does_not_see(tmp_path, mon
 
 def test_trace_locates_the_hopf_point_where_the_whirl_ends(paper_trace):
     """The folded state's complex pair crosses the imaginary axis between
-    stored points 8634 and 7764: located by bisection on the trace's mesh
-    (42 nodes), and its error estimated from the halved mesh (the rates are
-    second order).  Checked against states solved afresh: on 42 nodes the
-    pair's real part changes sign across the located chi; on 162 nodes the
-    crossing lies where the estimate puts it (chi_N - error, within a third
-    of the error)."""
+    stored points 8634 and 7764: located by regula falsi on the trace's
+    mesh (42 nodes, gauss3 states and so rates of order 6), and its error
+    estimated from the halved mesh.  Checked against states solved
+    afresh: on 42 nodes the pair's real part changes sign across the
+    located chi; on 160 nodes the crossing, located here by secant on the
+    pair's real part, lies within a factor 3 of the estimate (at 7603.68;
+    the box rates put it at 7702.3 on 42 nodes, Richardson 7603.0)."""
     from rodmodel.stability import COMPLEX_MIN, trace_stability
     rod, res = paper_trace
     if res.branches[1].stability is None:
@@ -327,55 +338,84 @@ def test_trace_locates_the_hopf_point_where_the_whirl_ends(paper_trace):
     hopf = [h for h in res.branches[1].stability["hopf"] if h["unstable_modes"] == (0, 2)]
     (h,) = hopf
     assert "error" not in h and 7000.0 < h["chi"] < 8634.0
+    assert "chi_richardson" not in h  # (box states only)
     err = h["chi_error_estimate"]
-    assert 0.005 * h["chi"] < err < 0.05 * h["chi"]
+    assert 1e-9 * h["chi"] < err < 1e-6 * h["chi"]
 
     def pair(chi, nodes):
         s = solve(rod.replace(chi=chi), nodes=nodes, branch="second")
-        lam = growth_rates(s.params, s.mesh, s.state)
+        lam = growth_rates(s.params, s.mesh, s.state, s.scheme)
         pairs = lam[np.abs(lam.imag) > COMPLEX_MIN]
         return pairs[np.argmin(np.abs(pairs.real))]
-    below, above = pair(h["chi"] * (1 - 1e-4), 40), pair(h["chi"] * (1 + 1e-4), 40)
+    d = 1e-6 * h["chi"]
+    below, above = pair(h["chi"] - d, 40), pair(h["chi"] + d, 40)
     assert below.real > 0 > above.real
-    assert abs(below.imag) == pytest.approx(h["frequency"], rel=1e-3)
-    fine = h["chi"] - err  # where the crossing on finer meshes should be
-    assert pair(fine - err / 3, 160).real > 0 > pair(fine + err / 3, 160).real
+    assert abs(below.imag) == pytest.approx(h["frequency"], rel=1e-5)
+    x0, x1 = h["chi"] - d, h["chi"] + d
+    g0, g1 = pair(x0, 160).real, pair(x1, 160).real
+    for _ in range(6):
+        x0, g0, x1 = x1, g1, x1 - g1 * (x1 - x0) / (g1 - g0)
+        g1 = pair(x1, 160).real
+        if abs(x1 - x0) < 1e-10 * x1:
+            break
+    assert abs(x1 - x0) < 1e-10 * x1
+    assert err / 3 < abs(h["chi"] - x1) < 3 * err
+
+
+SPIN_DRAG = dict(chi=1e5, alpha=math.pi / 2, G=0.0, kappa_r=0.01)
 
 
 def test_solve_stability_checks_its_rates_on_the_halved_mesh(paper_rod):
-    """With strong spin drag and a soft twist (kappa_r 1, Gamma 0.2, rho 3,
-    chi 100) 42 and 82 nodes count 2 and 8 unstable modes: the check
-    warns.  For the paper's rod, and with a soft twist (Gamma 0.3, rho 2),
-    it is silent, and rightly: the leading rate on 42 nodes is within 3 %
-    of that on 162 (0.1062 and 0.1084 with the soft twist; at the gauss3
-    state itself, before the rates were made at the box scheme's own
-    steady state, 0.149, and 0.037 on 82 nodes, which the check compared
-    as one complex number with the frame's turn)."""
+    """With spin drag at chi 1e5 (kappa_r 0.01, alpha 90, G 0) 42 and 82
+    nodes count 24 and 52 unstable modes, rates up to 4e4 that belong to
+    no rod: the check warns.  With strong spin drag and a soft twist
+    (kappa_r 1, Gamma 0.2, rho 3, chi 100), where the box rates counted
+    11 and 8, the gauss3 rates (all of them: the box scheme has no steady
+    state near these) count 6 on 42 and 162 nodes, leading rate 189.8 and
+    191.87 (on 42 nodes the steady state itself is 30 % off in y_end),
+    and the check is silent.  For the paper's
+    rod, and with a soft twist (Gamma 0.3, rho 2), it is silent too, and
+    rightly: the leading rate on 42 nodes is that on 160 to 1e-6 (the box
+    rates: 0.1146 and 0.1062 on 42 nodes, within 3 % of those on 162)."""
     import warnings
 
-    from rodmodel.stability import growth_rates_of
-    drag = solve(paper_rod.replace(chi=100.0, alpha=math.radians(87.09), G=0.0, kappa_r=1.0,
-                                   Gamma=0.2, rho=3.0))
-    with pytest.warns(RuntimeWarning, match="does not resolve the rod's dynamics"):
-        growth_rates_of(drag, check=True)
-    for rod, lead in ((paper_rod.replace(chi=3000.0), 0.1146),
-                      (paper_rod.replace(chi=3000.0, Gamma=0.3, rho=2.0), 0.1062)):
+    from rodmodel.stability import count_unstable, growth_rates_of
+    spin = solve(paper_rod.replace(**SPIN_DRAG))
+    with pytest.warns(RuntimeWarning, match="does not resolve the rod's dynamics: 24 unstable "
+                                            "modes there and 52 on 82 nodes"):
+        growth_rates_of(spin, check=True)
+    rod = paper_rod.replace(chi=100.0, alpha=math.radians(87.09), G=0.0, kappa_r=1.0,
+                            Gamma=0.2, rho=3.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (the default mesh's own accuracy warning)
+        drag = solve(rod)
+        fine = solve(rod, nodes=162)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lam, nodes = growth_rates_of(drag, check=True)
+    lam_fine = growth_rates_of(fine)[0]
+    assert nodes == 42 and count_unstable(lam) == count_unstable(lam_fine) == 6
+    assert lam[0].real == pytest.approx(lam_fine[0].real, rel=0.02)
+    for rod, lead in ((paper_rod.replace(chi=3000.0), 0.11499080),
+                      (paper_rod.replace(chi=3000.0, Gamma=0.3, rho=2.0), None)):
         s = solve(rod, branch="second")
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             lam, nodes = growth_rates_of(s, check=True)
-        assert nodes == 42 and lam[0].real == pytest.approx(lead, abs=0.001)
+        assert nodes == 42
+        if lead is not None:
+            assert lam[0].real == pytest.approx(lead, abs=1e-8)
         fine = solve(rod, nodes=160, branch="second")
-        assert lam[0].real == pytest.approx(growth_rates_of(fine)[0][0].real, rel=0.03)
+        assert lam[0] == pytest.approx(growth_rates_of(fine)[0][0], rel=1e-6)
+
 
 def test_the_check_says_when_more_nodes_cannot_help(paper_rod, monkeypatch):
     """A state on more nodes than STABILITY_NODES has its rates made on
     that many: where the check then warns, "ask for more --nodes" would
     send the user round in circles (campaign 6)."""
     import rodmodel.stability as st
-    drag = solve(paper_rod.replace(chi=100.0, alpha=math.radians(87.09), G=0.0, kappa_r=1.0,
-                                   Gamma=0.2, rho=3.0))
-    monkeypatch.setattr(st, "STABILITY_NODES", 20)  # so the 42-node state is carried to 22
-    with pytest.warns(RuntimeWarning, match="at most 22 nodes, so more --nodes cannot help"):
-        lam, nodes = st.growth_rates_of(drag, check=True)
-    assert nodes == 22
+    spin = solve(paper_rod.replace(**SPIN_DRAG), nodes=82)
+    monkeypatch.setattr(st, "STABILITY_NODES", 40)  # so the 82-node state is carried to 42
+    with pytest.warns(RuntimeWarning, match="at most 42 nodes, so more --nodes cannot help"):
+        lam, nodes = st.growth_rates_of(spin, check=True)
+    assert nodes == 42

@@ -1,0 +1,168 @@
+"""Growth rates of the collocation schemes' own linearization (rodmodel/rates.py)
+and the uncondensed collocation equations they come from (relax/gauss.py)."""
+import math
+
+import numpy as np
+import pytest
+
+from relax import Mesh
+from relax.gauss import GaussSystem
+from rodmodel import RodParameters, solve
+from rodmodel.model import ROD, rest_state, rod_mesh, rod_system
+from rodmodel.rates import _Pencil, refine, targets
+from rodmodel.solve import solve_at
+from rodmodel.stability import _resolved, count_unstable, growth_rates
+
+BETA = (1.875104068711961, 4.694091132974175)  # cos(b) cosh(b) = -1
+PAPER = RodParameters(chi=3000.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
+
+
+def test_the_uncondensed_jacobian_is_that_of_its_equations():
+    """`GaussSystem.uncondensed` against central differences of the
+    collocation equations it stands for (node relations, stage equations,
+    the edges' rows), at a converged state with its stages: the residual
+    is zero there, and J d matches to the differences' error."""
+    p = PAPER.replace(kappa_r=1e-3, Gamma=0.7, rho=1.5)
+    s = solve(p, nodes=22, scheme="gauss3", branch="second")
+    system = rod_system(p, s.mesh, "gauss3")
+    pa = p.as_array()
+    A, st = system.uncondensed(s.state, pa)
+    n, M, nl, q = ROD.n, s.mesh.nodes, ROD.n_left, 3
+    act = np.flatnonzero(st["offset"] >= 0)
+    assert A.shape == (n * M + len(act) * q * n,) * 2
+    assert sorted(st["banded"]) == list(range(A.shape[0]))
+
+    def equations(x):
+        Y = x[:n * M].reshape(M, n)
+        R = np.zeros(A.shape[0])
+        El, _, Er, _, pairs = system.edges(Y, pa)
+        R[:nl], R[nl + n * (M - 1):n * M] = El, Er
+        for j, E, _, _ in pairs:
+            R[nl + n * j:nl + n * (j + 1)] = E
+        for j in act:
+            o, h = st["offset"][j], st["h"][j]
+            W = x[o:o + q * n].reshape(q, n)
+            f = np.empty((q, n))
+            ROD.rhs(st["points"][j], W, pa, f, np.empty((q, n, n)), False)
+            R[nl + n * j:nl + n * (j + 1)] = Y[j + 1] - Y[j] - h * st["b"] @ f
+            R[o:o + q * n] = (W - Y[j] - h * st["A"] @ f).ravel()
+        return R
+
+    x0 = np.concatenate([s.state.ravel()] + [st["values"][j].ravel() for j in act])
+    assert np.abs(equations(x0)).max() < 1e-12
+    d = np.random.default_rng(1).standard_normal(x0.size)
+    e = 1e-6
+    fd = (equations(x0 + e * d) - equations(x0 - e * d)) / (2 * e)
+    assert np.abs(A @ d - fd).max() < 1e-7 * np.abs(fd).max()
+
+
+def test_one_stage_is_the_box_scheme():
+    """The box scheme is the one-stage Gauss method: the pencil of
+    GaussSystem(stages=1) at a box steady state has the box scheme's rates
+    (`rate_factors` at the interval midpoints) to round-off."""
+    s = solve(PAPER, nodes=42, scheme="box", branch="second")
+    box = growth_rates(s.params, s.mesh, s.state)
+    one = _resolved(s.params, s.mesh, _Pencil(s.params, s.mesh, s.state, "box").all_rates())
+    assert len(one) == len(box) and np.allclose(one, box, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("scheme,order", [("gauss2", 4), ("gauss3", 6)])
+def test_the_straight_rod_relaxes_as_the_cantilever_at_the_order_of_the_scheme(scheme, order):
+    """Straight along z the rod's transverse w = x + i y obeys w_t =
+    -w''''/chi - i w: lambda = -beta_k^4 / chi -+ i.  The first two pairs
+    (shown, so carried by inverse iteration, or all rates made where it
+    cannot) converge at order 2s on 6, 12 and 24 intervals a leg; the box
+    rates they start from at order 2."""
+    chi = 10.0
+    rod = RodParameters(chi=chi, alpha=0.0)
+    errs = []
+    for nodes in (12, 24, 48):
+        mesh = rod_mesh(rod, nodes)
+        lam = growth_rates(rod, mesh, rest_state(rod, mesh), scheme, leading=4)
+        assert np.allclose(np.abs(lam[:4].imag), 1.0, atol=1e-12)
+        errs.append([abs(lam[2 * k].real + b ** 4 / chi) / (b ** 4 / chi)
+                     for k, b in enumerate(BETA)])
+    errs = np.array(errs)
+    seen = np.log2(errs[:-1] / errs[1:])
+    assert np.all(np.abs(seen[-1] - order) < 0.1), seen
+    assert np.all(errs[-1] < 10.0 ** (-order / 2 - 1)), errs
+
+
+@pytest.mark.parametrize("scheme,order", [("gauss2", 4), ("gauss3", 6)])
+def test_the_whirl_rate_converges_at_the_order_of_the_scheme(scheme, order):
+    """The paper rod folded at chi 3000: the leading rate (the whirl's
+    pair, 0.1149908 + 0.5144062i) on 12, 24, 48 and 96 intervals; the
+    finest pair's observed order within 0.2 of 2s (gauss2: 3.6, 3.9;
+    gauss3: 5.7, 6.0), where the box rates on the same meshes would be
+    second order."""
+    ref = solve(PAPER, nodes=200, scheme="gauss4", branch="second")
+    lead = []
+    for k in (4, 8, 16, 32):
+        m = Mesh(PAPER.breaks, [2, 1]).refined(k)
+        Y = solve_at(PAPER, m, ref.mesh.transfer(ref.state, m), scheme)
+        assert Y.converged
+        lead.append(growth_rates(PAPER, m, Y.y, scheme)[0])
+    d = np.abs(np.diff(lead))
+    seen = np.log2(d[:-1] / d[1:])
+    assert abs(seen[-1] - order) < 0.2, seen
+    assert lead[-1] == pytest.approx(0.1149908 + 0.5144062j, abs=2e-7)
+
+
+def test_the_carried_rates_are_the_dense_ones():
+    """`refine` carries the box rates that matter (`targets`) by inverse
+    iteration: they equal the nearest of all of the pencil's rates
+    (dense), for the paper rod's folded state and a rod with spin drag,
+    anisotropic drag and a soft twist, and the count is the dense one."""
+    for p, branch in ((PAPER, "second"),
+                      (PAPER.replace(kappa_r=1e-3, Gamma=0.8, rho=1.3), "second"),
+                      (PAPER.replace(chi=1000.0), "connected")):
+        s = solve(p, branch=branch)
+        lam = growth_rates(s.params, s.mesh, s.state, s.scheme)
+        dense = _resolved(p, s.mesh, _Pencil(p, s.mesh, s.state, s.scheme).all_rates())
+        box = growth_rates(s.params, s.mesh, s.state)
+        assert count_unstable(lam) == count_unstable(dense)
+        ks = targets(box)
+        assert 0 in ks or 1 in ks
+        for k in ks:
+            near = dense[np.argmin(np.abs(dense - box[k]))]
+            assert np.min(np.abs(lam - near)) <= 1e-9 * abs(near)
+        assert lam[0] == pytest.approx(dense[0], rel=1e-9)
+
+
+def test_where_the_box_scheme_has_no_steady_state_all_the_rates_are_the_schemes():
+    """Within about 1 % of the paper rod's second fold (chi 1934.16) on 42
+    nodes the box scheme has no steady state (its own fold lies above; at
+    chi 1934.37 its rates at the gauss3 state itself showed a complex pair
+    0.036 +- 0.081i where gauss3 has two real rates, 0.0897 and -0.0312):
+    there the rates are all of gauss3's (`refine` without box rates),
+    silently, with the count that the halved mesh gives too, and the
+    leading rate to 1e-4."""
+    import warnings
+
+    from relax import newton
+    from rodmodel.trace import trace
+    rod = PAPER.replace(chi=0.0)
+    res = trace(rod, 2000.0, profile_stride=1)
+    b = res.branches[1].branch
+    fold = b.folds[0].value
+    k = int(np.argmin([abs(b.value[i] - fold) for i in b.state_index]))
+    p = rod.replace(chi=b.value[b.state_index[k]])
+    assert abs(p.chi - fold) < 0.01 * fold
+    assert not newton(rod_system(p, res.mesh, "box"), b.states[k], p.as_array()).converged
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lam = growth_rates(p, res.mesh, b.states[k], res.scheme)
+    fine = res.mesh.refined(2)
+    Y = solve_at(p, fine, res.mesh.transfer(b.states[k], fine), res.scheme)
+    lam2 = growth_rates(p, fine, Y.y, res.scheme)
+    assert count_unstable(lam) == count_unstable(lam2)
+    assert lam[0] == pytest.approx(lam2[0], rel=1e-4)
+    assert len(refine(p, res.mesh, b.states[k], res.scheme, None)) >= len(lam)
+
+
+def test_gauss_system_of_one_stage_solves_the_box_equations():
+    """(What the one-stage pencil rests on.)  GaussSystem(stages=1) and
+    the box scheme have the same steady state."""
+    s = solve(PAPER, nodes=22, scheme="box", branch="second")
+    r = GaussSystem(ROD, s.mesh, 1).residual(s.state, PAPER.as_array())
+    assert np.abs(r).max() < 1e-10
