@@ -140,6 +140,7 @@ def hopf_curve(params, mesh, scheme, alpha, chi, Y, frequency, counts, bounds,
     crosses a chi of `other_chi` the crossing is located on it
     (`HopfCurve.crossings`).  `progress()` is called before every step (it
     may raise to stop)."""
+    _check(mesh, alpha, chi, Y, frequency, bounds, other_chi)
     rod = _Rod(params, mesh, scheme)
     lo = np.array([bounds[0][0], math.log(bounds[1][0])])
     hi = np.array([bounds[0][1], math.log(bounds[1][1])])
@@ -157,6 +158,13 @@ def hopf_curve(params, mesh, scheme, alpha, chi, Y, frequency, counts, bounds,
         halves.append(pts)
         reasons.append(why)
     pts = halves[1][::-1] + [start] + halves[0]
+    for c in other_chi:
+        # (a curve that lands on a chi bound that is another sweep's chi
+        # crosses it there: unrecorded, that sweep's Hopf point started
+        # the same curve again; campaign 7)
+        on = [float(x[0]) for x, _, _ in pts if abs(math.exp(x[1]) - c) <= 1e-9 * c]
+        if on and not any(cc == c for cc, _ in crossings):
+            crossings.append((c, on[0]))
     alpha_, chi_, freq_, z, tw = [], [], [], [], []
     for x, lam, Yp in pts:
         obs = observables(rod.at(x), mesh, Yp)
@@ -168,6 +176,44 @@ def hopf_curve(params, mesh, scheme, alpha, chi, Y, frequency, counts, bounds,
     return HopfCurve(np.array(alpha_), np.array(chi_), np.array(freq_), np.array(z),
                      np.array(tw), (alpha, chi), tuple(counts), (reasons[1], reasons[0]),
                      sorted(crossings))
+
+
+def _finite(x):
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False
+
+
+def _check(mesh, alpha, chi, Y, frequency, bounds, other_chi):
+    """ValueError naming the argument of `hopf_curve` that is out of range
+    (a seed outside the bounds gave a one-point curve, a chi bound of 0 a
+    math domain error; campaign 7)."""
+    from .model import ROD
+    try:
+        (a_lo, a_hi), (c_lo, c_hi) = bounds
+    except (TypeError, ValueError):
+        raise ValueError("bounds must be ((alpha_lo, alpha_hi), (chi_lo, chi_hi))") from None
+    if not (_finite(a_lo) and _finite(a_hi) and 0.0 <= a_lo < a_hi <= math.pi):
+        raise ValueError(f"bounds[0] = ({a_lo!r}, {a_hi!r}) is out of range: allowed "
+                         f"0 <= alpha_lo < alpha_hi <= pi (radians)")
+    if not (_finite(c_lo) and _finite(c_hi) and 0.0 < c_lo < c_hi):
+        raise ValueError(f"bounds[1] = ({c_lo!r}, {c_hi!r}) is out of range: allowed "
+                         f"0 < chi_lo < chi_hi, finite")
+    if not (_finite(alpha) and a_lo <= alpha <= a_hi):
+        raise ValueError(f"alpha = {alpha!r} is out of range: allowed within the bounds, "
+                         f"{a_lo:g} <= alpha <= {a_hi:g} (radians)")
+    if not (_finite(chi) and c_lo <= chi <= c_hi):
+        raise ValueError(f"chi = {chi!r} is out of range: allowed within the bounds, "
+                         f"{c_lo:g} <= chi <= {c_hi:g}")
+    if not (_finite(frequency) and frequency > 0.0):
+        raise ValueError(f"frequency = {frequency!r} is out of range: allowed > 0, finite")
+    if any(not (_finite(c) and c > 0.0) for c in other_chi):
+        raise ValueError(f"other_chi = {list(other_chi)!r} is out of range: allowed values "
+                         f"> 0, finite")
+    if np.shape(Y) != (mesh.nodes, ROD.n):
+        raise ValueError(f"Y has shape {np.shape(Y)}: allowed ({mesh.nodes}, {ROD.n}), one "
+                         f"row of the {ROD.n} unknowns per node of the mesh")
 
 
 def _walk(rod, start, direction, lo, hi, other_chi, crossings, progress):
@@ -187,14 +233,13 @@ def _walk(rod, start, direction, lo, hi, other_chi, crossings, progress):
         xp = x + ds * t
         out = (xp < lo) | (xp > hi)
         if np.any(out):
-            return pts + _land(rod, x, lam, Y, t, xp, lo, hi, out), _bound_reason(xp, lo, hi, out)
+            return _landed(pts, rod, x, lam, Y, t, xp, lo, hi, out)
         n = g / np.hypot(*g)
         r = rod.correct(xp, n, Y, lam, np.hypot(*g), ds)
         if r is not None and np.any((r[0] < lo) | (r[0] > hi)):
             # (corrected across a bound the prediction was inside of)
             out = (r[0] < lo) | (r[0] > hi)
-            return pts + _land(rod, x, lam, Y, t, r[0], lo, hi, out), \
-                _bound_reason(r[0], lo, hi, out)
+            return _landed(pts, rod, x, lam, Y, t, r[0], lo, hi, out)
         if r is not None:
             step = float(np.max(np.abs(r[2] - Y))) / ds
             if moved is not None and step > JUMP * moved or \
@@ -234,9 +279,26 @@ def _bound_reason(xp, lo, hi, out):
             f"reached the bound chi = {math.exp(v):.6g}")
 
 
+def _landed(pts, rod, x, lam, Y, t, xp, lo, hi, out):
+    """The points of a half curve whose step from x along t (to xp) left
+    the box, with its point on the bound (`_land`), and why it ended: on
+    the bound, or short of it where no Hopf point was found there (the
+    reason said it was reached where the curve stopped 4 deg short;
+    campaign 7)."""
+    landed = _land(rod, x, lam, Y, t, xp, lo, hi, out)
+    if landed is not None:
+        return pts + landed, _bound_reason(xp, lo, hi, out)
+    i = int(np.argmax(out))
+    v = lo[i] if xp[i] < lo[i] else hi[i]
+    bound = f"alpha = {math.degrees(v):.6g} deg" if i == 0 else f"chi = {math.exp(v):.6g}"
+    return pts, (f"stopped short of the bound {bound} near alpha = {math.degrees(x[0]):.6g} "
+                 f"deg, chi = {math.exp(x[1]):.6g} (no Hopf point found on the bound from there)")
+
+
 def _land(rod, x, lam, Y, t, xp, lo, hi, out):
     """The curve's point on the bound that the step from x along t (to xp)
-    crossed: g = 0 along that bound, from where the tangent meets it."""
+    crossed: g = 0 along that bound, from where the tangent meets it ([]
+    where x is on it already, None where none is found)."""
     i = int(np.argmax(out))
     v = lo[i] if xp[i] < lo[i] else hi[i]
     if abs(x[i] - v) <= 1e-12 * max(1.0, abs(v)):
@@ -246,7 +308,7 @@ def _land(rod, x, lam, Y, t, xp, lo, hi, out):
     xb = x + min(max(s, -2.0 * DS_MAX), 2.0 * DS_MAX) * t
     xb[i] = v
     r = rod.on_axis(xb, 1 - i, Y, lam, DS_MAX)
-    return [] if r is None else [r]
+    return None if r is None else [r]
 
 
 def _on_chi(rod, u, x0, x1, lam, Y0, Y1):

@@ -246,7 +246,10 @@ def _sweep_job(args, progress=None):
                 folds=[(f.value, f.values["z_end"], f.values["twist_held"], f.det_sign_changed)
                        for f in br.folds],
                 fold_states=[(f.state, f.tangent[0]) if f.located else None
-                             for f in br.folds], **states)
+                             for f in br.folds],
+                # (the points each fold follows: two stored points can have
+                # a fold between them with their alphas in order)
+                fold_after=[int(f.after_point) for f in br.folds], **states)
 
 
 @dataclass
@@ -419,7 +422,9 @@ def _hopf_curves(out, chi_floor, hook=None):
         try:
             out.hopf_curves.append(hopf_curve(
                 out.params, out.mesh, out.scheme, h["alpha"], chi, h["state"], h["frequency"],
-                h["unstable_modes"], bounds, [c for c in chis if c != chi], hook))
+                # (its own chi too: a loop crosses its sweep twice, and the
+                # other crossing started a second copy; campaign 7)
+                h["unstable_modes"], bounds, chis, hook))
         except RuntimeError as e:
             out.notes.append(f"the Hopf point at alpha = {math.degrees(h['alpha']):.8g} deg, "
                              f"chi = {chi:g} starts no Hopf curve: {e}")
@@ -435,11 +440,12 @@ def _sweep_stability(out, hook=None):
         states, index = s.pop("states", None), s.pop("state_index", None)
         if states is not None:
             path = Path(lambda v, s=s: out.params.replace(alpha=float(v), chi=s["chi"]),
-                        out.scheme, "alpha", 0.0, math.pi)
+                        out.scheme, "alpha", 0.0, math.pi, degrees=True)
+            turns = s.get("fold_after", ())
             s["stability"] = st = along(out.params, out.mesh, path, index, states, s["alpha"],
-                                        hook, check=True)
+                                        hook, check=True, turns=turns)
             if len(index):
-                st["hopf"] = hopf_along(path, out.mesh, st, s["alpha"], states, hook)
+                st["hopf"] = hopf_along(path, out.mesh, st, s["alpha"], states, hook, turns)
             w = check_warning(s["stability"], f"the sweep at chi = {s['chi']:g} from "
                               f"{s['start']}", "alpha", np.degrees(s["alpha"]), " deg")
             if w is not None:

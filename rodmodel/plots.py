@@ -219,7 +219,11 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None, before_replace=Non
         ax1.plot([cusp["alpha_deg"]], [cusp["chi"]], "r*", ms=13, label=label)
     ax1.set_yscale("log")
     ax1.set_xlim(amin, amax)
-    ax1.set_ylim(min([c["chi"].min() for c in curves.values()] + [chi_max]) / 3, chi_max)
+    # (the Hopf curves too: without a fold curve they fell below the axis;
+    # campaign 7)
+    low = [c["chi"].min() for c in curves.values()] + \
+        [h["chi"].min() for h in (hopf or {}).values() if len(h["chi"])] + [chi_max]
+    ax1.set_ylim(min(low) / 3, chi_max)
     ylo, yhi = ax1.get_ylim()
     # (above the legend, which Hopf curves make taller)
     yt = ylo * (yhi / ylo) ** 0.32 if hopf else ylo * 2
@@ -235,9 +239,9 @@ def plot_phase(attrs, curves, cusp, sweeps, path, title=None, before_replace=Non
     ax1.set_xlabel(r"kink angle $\alpha$ (deg)")
     ax1.set_ylabel(r"$\chi$")
     ax1.set_title("(a) phase diagram")
-    if curves or cusp:
+    if curves or cusp or hopf:
         ax1.legend(fontsize=7 if hopf else 8, loc="lower right")
-    else:
+    if not (curves or cusp):
         ax1.text(0.5, 0.5, f"no fold curve up to chi = {chi_max:g}", transform=ax1.transAxes,
                  ha="center", fontsize=10, color="0.3")
     turned = whirls = False

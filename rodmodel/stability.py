@@ -272,15 +272,19 @@ def box_equilibrium(params, mesh, Y):
     Gamma 0.195, rho 1.23, gauss3 on 42 nodes) 0.0052 +- 0.885i, where its
     own equilibrium gives 0.0335 and finer meshes converge to 0.032 (test
     campaign 6).  Y itself where Newton does not converge (a RuntimeWarning;
-    near a fold the box scheme's may lie on the other side)."""
+    near a fold the box scheme's may lie on the other side, and with a soft
+    twist, Gamma 0.1, the box and gauss3 states differ by a turn about z
+    that Newton cannot carry: campaign 7)."""
     res = newton(rod_system(params, mesh, "box"), Y, params.as_array())
     if res.converged:
         return res.y
     import warnings
     warnings.warn(f"the box scheme, whose rates these are, has no steady state near this one "
-                  f"on {mesh.nodes} nodes ({res.message}; so within about h^2 of a fold, where "
-                  f"its own fold lies elsewhere): its rates are made at the state itself, less "
-                  f"accurately", RuntimeWarning, stacklevel=3)
+                  f"on {mesh.nodes} nodes ({res.message}: within about h^2 of a fold its own "
+                  f"fold lies elsewhere, and with a soft twist its state can be turned far "
+                  f"from another scheme's): its rates are made at the state itself, less "
+                  f"accurately (Gauss states and their scheme, growth_rates(..., scheme), "
+                  f"have rates of their own)", RuntimeWarning, stacklevel=3)
     return Y
 
 
@@ -289,7 +293,7 @@ def unstable_modes(params, mesh, Y):
     return count_unstable(growth_rates(params, mesh, Y))
 
 
-def along(params, mesh, path, index, states, values, progress=None, check=False):
+def along(params, mesh, path, index, states, values, progress=None, check=False, turns=()):
     """`growth_rates` at the states of points `index` of a branch of the
     rod `params` on `mesh` (carried onto STABILITY_NODES where it is
     finer), whose parameter (`path`) has `values` at every point: a dict of
@@ -297,7 +301,9 @@ def along(params, mesh, path, index, states, values, progress=None, check=False)
     real part, complex), `nodes` and `carried` (whether the states were
     carried onto a coarser mesh).  `progress()` is called before each state
     (it may raise to stop).  With `check`, also `check` (`check_runs`): the
-    counts made again on the halved mesh, once per run of equal counts."""
+    counts made again on the halved mesh, once per run of equal counts
+    (`turns`: the points the branch's folds follow, where the check does
+    not look)."""
     on = _stability_mesh(params, mesh)
     count, lead = [], []
     for i, Y in zip(index, states):
@@ -313,11 +319,20 @@ def along(params, mesh, path, index, states, values, progress=None, check=False)
                growth_rate=np.array(lead, dtype=complex), nodes=on.nodes,
                carried=on is not mesh)
     if check:
-        out["check"] = check_runs(mesh, on, path, out, states, values, progress)
+        out["check"] = check_runs(mesh, on, path, out, states, values, progress, turns)
     return out
 
 
-def _checkable(counts, index, values):
+def _turn_between(turns, i, j):
+    """Whether a fold after one of the points `turns` lies between the
+    branch's points i and j (i < j): between two consecutive points the
+    stored values are in order either side of it (the paper rod with
+    kappa_r 1e-3: chi 2068.67 and 2063.54 across its fold at 2063.50,
+    where a Hopf point was reported; campaign 7)."""
+    return any(i <= t < j for t in turns)
+
+
+def _checkable(counts, index, values, turns=()):
     """Per run of equal counts, the stored point nearest its middle whose
     neighbours (where the branch has them) have its count and no turn of
     the parameter `values` between them (at a run's ends the count changes
@@ -332,7 +347,8 @@ def _checkable(counts, index, values):
         # its ends, not crossings)
         ok = [m for m in range(start, k)
               if (m > start or m == 0) and (m < k - 1 or m == last)
-              and _monotone(v[index[max(m - 1, 0)]:index[min(m + 1, last)] + 1])]
+              and _monotone(v[index[max(m - 1, 0)]:index[min(m + 1, last)] + 1])
+              and not _turn_between(turns, index[max(m - 1, 0)], index[min(m + 1, last)])]
         if ok:
             out.append(min(ok, key=lambda m: abs(2 * m - (start + k - 1))))
         else:
@@ -346,7 +362,7 @@ def _monotone(v):
     return bool(np.all(d > 0) or np.all(d < 0))
 
 
-def check_runs(mesh, on, path, st, states, values, progress=None):
+def check_runs(mesh, on, path, st, states, values, progress=None, turns=()):
     """The counts of `along` made again, as `growth_rates_of(check=True)`
     does for one state, at one point inside every run of equal counts
     (`_checkable`): its state carried by Newton onto `on` with every
@@ -357,7 +373,7 @@ def check_runs(mesh, on, path, st, states, values, progress=None):
     leading rate is off by more than RATES_CHECK_RTOL (`check_warning` says
     it in words), and `runs_unchecked`, the runs too short to check."""
     fine = on.refined(2)
-    pos, short = _checkable(st["unstable_modes"], st["index"], values)
+    pos, short = _checkable(st["unstable_modes"], st["index"], values, turns)
     count, lead, bad = [], [], []
     for k, m in enumerate(pos):
         if progress is not None:
@@ -432,10 +448,11 @@ def trace_stability(result, progress=None):
     path = chi_path(result.params, result.scheme)
     for rb in result.branches:
         b = rb.branch
+        turns = [f.after_point for f in b.folds]
         rb.stability = along(result.params, result.mesh, path, b.state_index, b.states,
-                             b.value, progress, check=True)
+                             b.value, progress, check=True, turns=turns)
         rb.stability["hopf"] = hopf_along(path, result.mesh, rb.stability, b.value, b.states,
-                                          progress)
+                                          progress, turns)
         w = check_warning(rb.stability, f"branch {rb.name}", "chi", b.value)
         if w is not None:
             warnings.warn(w, RuntimeWarning, stacklevel=2)
@@ -459,6 +476,12 @@ class Path:
     name: str = "chi"
     lo: float = 0.0
     hi: float = math.inf
+    degrees: bool = False  # (v in radians, shown in degrees)
+
+    def show(self, v):
+        """`name = v` for messages."""
+        return (f"{self.name} = {math.degrees(v):.8g} deg" if self.degrees else
+                f"{self.name} = {v:.8g}")
 
 
 def chi_path(params, scheme):
@@ -466,12 +489,14 @@ def chi_path(params, scheme):
     return Path(lambda v: params.replace(chi=v), scheme)
 
 
-def hopf_along(path, mesh, st, values, states, progress=None):
+def hopf_along(path, mesh, st, values, states, progress=None, turns=()):
     """Where a complex pair of growth rates crosses the imaginary axis
     between two consecutive stored points of a branch on `mesh` whose
     parameter (`path`) has `values` at every point, `st` its `along` and
     `states` the stored ones: where the count of unstable modes changes by
-    two and the parameter does not turn between them (no fold).  Located
+    two and the parameter does not turn between them (no fold: the
+    stored values in order, and no fold after one of the points `turns`,
+    `_turn_between`).  Located
     by regula falsi on the real part of the pair (`_bisect`), each trial
     solved by Newton from the weighted mean of the states at the bracket's
     ends.  A list of dicts: `<name>` (of `path`), `frequency` (|Im lambda|
@@ -495,7 +520,8 @@ def hopf_along(path, mesh, st, values, states, progress=None):
     idx, cnt = st["index"], st["unstable_modes"]
     for k in range(len(idx) - 1):
         i, j = int(idx[k]), int(idx[k + 1])
-        if abs(int(cnt[k + 1]) - int(cnt[k])) != 2 or not _monotone(v[i:j + 1]):
+        if abs(int(cnt[k + 1]) - int(cnt[k])) != 2 or not _monotone(v[i:j + 1]) \
+                or _turn_between(turns, i, j):
             continue
         found = dict(after_point=i, unstable_modes=(int(cnt[k]), int(cnt[k + 1])))
         try:
@@ -569,7 +595,7 @@ def _pair_at(p, scheme, mesh, guess, on, ref, where):
 def _count_at(path, mesh, x, guess, on):
     """(count, rates, state) of the branch through `guess` at the value x
     of `path` (`_rates_at`)."""
-    lam, Y = _rates_at(path.at(x), path.scheme, mesh, guess, on, f"{path.name} = {x:.8g}")
+    lam, Y = _rates_at(path.at(x), path.scheme, mesh, guess, on, path.show(x))
     return count_unstable(lam), lam, Y
 
 
@@ -624,7 +650,7 @@ def _bisect(path, mesh, on, c_lo, lo, hi, progress, c_hi=None):
         w = min(max(ga / (ga - gz), tol), 1.0 - tol) if tol < 0.1 else 0.5
         x = a + w * (z - a)
         lam, Y = _pair_at(path.at(x), path.scheme, mesh, (1.0 - w) * Ya + w * Yz, on,
-                          (1.0 - w) * pa + w * pz, f"{path.name} = {x:.8g}")
+                          (1.0 - w) * pa + w * pz, path.show(x))
         if lam.imag <= COMPLEX_MIN:
             return _by_count(path, mesh, on, c_lo, lo, hi, progress)
         g = lam.real

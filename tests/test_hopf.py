@@ -6,6 +6,7 @@ import pytest
 
 from rodmodel import RodParameters, solve
 from rodmodel.hopf import hopf_curve
+from rodmodel.model import rod_mesh
 from rodmodel.stability import trace_stability
 from rodmodel.trace import trace
 
@@ -20,7 +21,7 @@ def whirl_onset():
     s = solve(G0)
     bounds = ((math.radians(100.0), math.radians(140.0)), (1000.0, 5000.0))
     return hopf_curve(G0, s.mesh, s.scheme, G0.alpha, 3000.0, s.state, 0.85, (2, 0), bounds,
-                      other_chi=[2000.0])
+                      other_chi=[2000.0, 5000.0])
 
 
 def test_the_hopf_curve_runs_from_bound_to_bound_through_its_seed(whirl_onset):
@@ -44,7 +45,7 @@ def test_a_trace_in_chi_crosses_the_hopf_curve_where_it_says(whirl_onset):
     alpha), a trace in chi at that alpha, an independent path (continuation
     in chi, regula falsi on the crossing pair's real part), finds its Hopf
     point, 0 -> 2 unstable modes, at chi = 2000."""
-    ((chi, alpha),) = whirl_onset.crossings
+    chi, alpha = whirl_onset.crossings[0]
     assert chi == 2000.0 and 100.0 < math.degrees(alpha) < 122.6
     res = trace(G0.replace(chi=0.0, alpha=alpha), 2600.0, profile_stride=1)
     trace_stability(res)
@@ -84,3 +85,69 @@ def test_cli_phase_hopf_curves(tmp_path, capsys, whirl_onset):
     assert np.allclose(chi, whirl_onset.chi, rtol=1e-6)
     assert png.stat().st_size > 0
     assert main(["plot", str(out), "-o", str(tmp_path / "again.png")]) == 0
+
+
+def test_a_curve_that_cannot_land_on_its_bound_says_so():
+    """Where no Hopf point is found on the bound the step crossed, the curve
+    ends short of it, and says so (it said "reached the bound chi = 10000"
+    4 deg short of it; campaign 7)."""
+    from rodmodel.hopf import _landed
+
+    class NoLanding:
+        def on_axis(self, *args):
+            return None
+    lo, hi = np.array([0.5, math.log(1000.0)]), np.array([2.5, math.log(1e4)])
+    x, xp = np.array([1.9, math.log(9823.0)]), np.array([1.95, math.log(1.1e4)])
+    pts, why = _landed(["p"], NoLanding(), x, 0.3j, None, np.array([0.1, 1.0]), xp, lo, hi,
+                       (xp < lo) | (xp > hi))
+    assert pts == ["p"] and why.startswith("stopped short of the bound chi = 10000 near ")
+
+
+@pytest.mark.parametrize("change,match", [
+    (dict(bounds=((math.radians(100.0), math.radians(110.0)), (1000.0, 5000.0))), "alpha ="),
+    (dict(bounds=((math.radians(140.0), math.radians(100.0)), (1000.0, 5000.0))), "bounds"),
+    (dict(bounds=((math.radians(100.0), math.radians(140.0)), (0.0, 5000.0))), "bounds"),
+    (dict(chi=6000.0), "chi ="),
+    (dict(other_chi=[-100.0]), "other_chi"),
+    (dict(frequency=float("nan")), "frequency"),
+    (dict(Y=np.zeros((3, 15))), "Y has shape")])
+def test_hopf_curve_names_the_argument_out_of_range(change, match):
+    """(campaign 7: a seed outside the bounds gave a one-point curve, a chi
+    bound of 0 a math domain error)"""
+    s_mesh = rod_mesh(G0, 40)
+    args = dict(params=G0, mesh=s_mesh, scheme="gauss3", alpha=G0.alpha, chi=3000.0,
+                Y=np.zeros((s_mesh.nodes, 15)), frequency=0.85, counts=(2, 0),
+                bounds=((math.radians(100.0), math.radians(140.0)), (1000.0, 5000.0)),
+                other_chi=[2000.0])
+    args.update(change)
+    with pytest.raises(ValueError, match=match):
+        hopf_curve(**args)
+
+
+def test_a_curve_landing_on_another_sweeps_chi_crosses_it(whirl_onset):
+    """The curve lands on its bound chi = 5000: were that another sweep's
+    chi, the landing is its crossing, so that sweep's Hopf point starts no
+    second copy of the curve (it did, whenever a sweep was at chi_max;
+    campaign 7).  (The fixture passes other_chi 2000 and 5000.)"""
+    cross = dict(whirl_onset.crossings)
+    assert cross[5000.0] == pytest.approx(whirl_onset.alpha[-1], abs=1e-12)
+    assert whirl_onset.chi[-1] == pytest.approx(5000.0, rel=1e-12)
+
+
+def test_the_phase_panel_shows_hopf_curves_below_the_fold_curves(tmp_path, monkeypatch):
+    """Without a fold curve the chi axis ran from chi_max / 3: a Hopf curve
+    below it, and its seed, fell outside the panel, and it had no legend
+    (campaign 7)."""
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    from rodmodel.plots import plot_phase
+    kept = []
+    monkeypatch.setattr(plt, "close", lambda fig: kept.append(fig))
+    hopf = {"hopf_curve_0": dict(alpha_deg=np.array([110.0, 122.7, 125.0]),
+                                 chi=np.array([1991.0, 3000.0, 3595.0]))}
+    plot_phase(dict(chi_max=1e4, alpha_min_deg=110, alpha_max_deg=125), {}, None, {},
+               tmp_path / "p.png", hopf=hopf)
+    ax = kept[0].axes[0]
+    assert ax.get_ylim()[0] <= 1991.0 / 3 * 1.000001
+    assert ax.get_legend() is not None

@@ -419,3 +419,45 @@ def test_the_check_says_when_more_nodes_cannot_help(paper_rod, monkeypatch):
     with pytest.warns(RuntimeWarning, match="at most 42 nodes, so more --nodes cannot help"):
         lam, nodes = st.growth_rates_of(spin, check=True)
     assert nodes == 42
+
+
+def test_a_fold_between_two_stored_points_is_no_hopf_point():
+    """Between two consecutive continuation points the stored values can
+    be in order either side of a fold (the paper rod with kappa_r 1e-3:
+    chi 2068.67 and 2063.54 across its fold at 2063.50, where a Hopf point
+    was reported; campaign 7): the branch's folds say it, and neither the
+    Hopf points nor the check look across one."""
+    from rodmodel.stability import _checkable, _turn_between, hopf_along
+
+    from rodmodel.stability import Path
+    asked = []
+    path = Path(lambda v: asked.append(v) or RodParameters(chi=float(v)), "gauss3")
+    st = dict(index=np.array([0, 1]), unstable_modes=np.array([0, 2]))
+    values = np.array([2068.67, 2063.54])
+    mesh = rod_mesh(RodParameters(chi=1.0), 8)
+    assert _turn_between([0], 0, 1) and not _turn_between([1], 0, 1)
+    assert hopf_along(path, mesh, st, values, [None, None], turns=[0]) == []
+    assert len(asked) == 1  # (the rates' mesh, at the first point: no crossing looked for)
+    found = hopf_along(path, mesh, st, values, [np.zeros((mesh.nodes, 15))] * 2)
+    assert len(asked) > 1 and len(found) == 1  # (looked for; zero states are no states)
+    counts, index = np.array([1, 1, 1]), np.array([0, 1, 2])
+    assert _checkable(counts, index, np.array([1.0, 2.0, 3.0])) == ([1], 0)
+    assert _checkable(counts, index, np.array([1.0, 2.0, 3.0]), turns=[1]) == ([0], 0)
+
+
+def test_either_rate_of_a_pair_may_lead_in_the_check():
+    """Which rate of a conjugate pair comes first is round-off's: the
+    check compared 0.02927+0.9511i with 0.02938-0.9511i and warned
+    (campaign 7).  It compares |Im|, and still sees a real part off."""
+    from rodmodel.stability import _disagree
+    lam2 = np.array([0.02938 - 0.9511j, 0.02938 + 0.9511j])
+    assert not _disagree(2, 0.02927 + 0.9511j, 2, lam2)
+    assert _disagree(2, 0.0252 + 0.9511j, 2, lam2)
+    assert _disagree(2, 0.02927 + 0.8j, 2, lam2)
+
+
+def test_the_alpha_path_speaks_degrees():
+    from rodmodel.stability import Path
+    assert Path(None, "gauss3", "alpha", degrees=True).show(math.radians(72.597)) == \
+        "alpha = 72.597 deg"
+    assert Path(None, "gauss3").show(2063.54) == "chi = 2063.54"
