@@ -43,7 +43,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-SCRIPTS = ["bench_linear_solve", "bench_terms", "bench_trace", "bench_phase",
+SCRIPTS = ["bench_linear_solve", "bench_terms", "bench_trace", "bench_phase", "bench_rates",
            "bench_work_precision", "bench_trace_accuracy", "bench_scaling", "bench_rtol",
            "bench_grading", "bench_fine_solve"]
 # the flags each script gets by default: full ([]) where that fits the budget

@@ -29,8 +29,11 @@ from .model import ROD, rod_system
 MAX_TARGETS = 8
 # |Im lambda| above this is a complex pair (as in `stability`)
 COMPLEX_MIN = 1e-8
-# inverse iteration stops when its eigenvalue moves less than this (relative)
-INVERSE_TOL = 1e-13
+# inverse iteration stops when its mu = 1 / (sigma - lambda) moves less than
+# this (relative): lambda's error is then about this times |lambda - sigma|,
+# 1e-13 for a box rate 1e-3 off, 1e-12 for a pair followed a step of 1e-2
+# (1e-13 took 11 solves a rate along the paper rod with spin drag, this 10)
+INVERSE_TOL = 1e-10
 INVERSE_MAX_ITER = 40
 # |nu| below this, relative to the largest, is a constraint direction (as
 # in `stability`)
