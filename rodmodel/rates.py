@@ -38,6 +38,9 @@ INVERSE_MAX_ITER = 40
 # |nu| below this, relative to the largest, is a constraint direction (as
 # in `stability`)
 NU_FLOOR = 1e-11
+# a box rate carried farther than this (relative) says the box spectrum is
+# not the scheme's (`refine`): the halved-mesh checks take 10 % as unresolved
+TRUSTED = 0.1
 # a complex pair or real rate this near the axis, relative (`targets`)
 NEAR = 0.1
 # see `_surely_stable`
@@ -211,8 +214,10 @@ def refine(params, mesh, Y, scheme, lam, leading=0, converged=False):
     """The box rates `lam` (sorted, largest real part first; None where
     the box scheme has no steady state near Y) with their `targets`
     replaced by the `scheme`'s own (a complex pair by the pair),
-    re-sorted.  Where inverse iteration cannot carry a target that is not
-    `_surely_stable`, or one of the first `leading` (two rates of the scheme about as near: by a fold,
+    re-sorted.  Where a target is carried more than TRUSTED of itself, or
+    from a pair to a real rate or back, or where inverse iteration cannot
+    carry one that is not `_surely_stable`, or one of the first `leading`
+    (two rates of the scheme about as near: by a fold,
     the box scheme's complex pair 0.036 +- 0.081i of the paper rod at chi
     1934.37 is two real rates, 0.090 and -0.031, of gauss3), or there are
     no box rates, all of the scheme's rates instead (`_Pencil.all_rates`,
@@ -231,6 +236,14 @@ def refine(params, mesh, Y, scheme, lam, leading=0, converged=False):
         if x is None or any(abs(x - y) <= 1e-9 * max(abs(x), 1e-300) for y in found):
             if _surely_stable(lam[k]) and k >= leading:
                 continue
+            return pencil.all_rates()
+        if (abs(x.imag) > COMPLEX_MIN) != (abs(lam[k].imag) > COMPLEX_MIN) or \
+                abs(x - lam[k]) > TRUSTED * abs(x):
+            # the box spectrum is not the scheme's here (a pair that is two
+            # real rates, or a rate that far off): its count cannot be
+            # trusted either (soft twist and spin drag at chi 100, 42 nodes:
+            # the box pair 200.9 +- 41.6i is gauss3's real 189.8, and the
+            # box scheme counts 2 unstable modes where gauss3 has 6)
             return pencil.all_rates()
         found.append(x)
         if abs(lam[k].imag) > COMPLEX_MIN:

@@ -166,3 +166,22 @@ def test_gauss_system_of_one_stage_solves_the_box_equations():
     s = solve(PAPER, nodes=22, scheme="box", branch="second")
     r = GaussSystem(ROD, s.mesh, 1).residual(s.state, PAPER.as_array())
     assert np.abs(r).max() < 1e-10
+
+
+def test_a_box_spectrum_far_from_the_schemes_gives_way_to_all_of_its_rates():
+    """Where a box rate is carried more than 10 % of itself, or a pair to a
+    real rate, the box spectrum is not the scheme's, nor its count (soft
+    twist and spin drag at chi 100 on 42 nodes: the box pair 200.9 +-
+    41.6i is gauss3's real 189.8, and the box scheme counted 2 unstable
+    modes where gauss3 has 6): all of the scheme's rates are made instead.
+    Here the paper rod's box rates with the leading pair put 20 % off."""
+    s = solve(PAPER, branch="second")
+    box = growth_rates(s.params, s.mesh, s.state)
+    pencil = _Pencil(PAPER, s.mesh, s.state, s.scheme)
+    dense = np.sort_complex(pencil.all_rates())
+    off = box.copy()
+    off[:2] *= 1.2
+    got = np.sort_complex(refine(PAPER, s.mesh, s.state, s.scheme, off))
+    assert len(got) == len(dense) and np.allclose(got, dense, rtol=1e-9, atol=1e-12)
+    kept = refine(PAPER, s.mesh, s.state, s.scheme, box)
+    assert len(kept) == len(box)  # (near enough: carried, not all made)

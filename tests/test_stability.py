@@ -365,7 +365,18 @@ def test_trace_locates_the_hopf_point_where_the_whirl_ends(paper_trace):
 SPIN_DRAG = dict(chi=1e5, alpha=math.pi / 2, G=0.0, kappa_r=0.01)
 
 
-def test_solve_stability_checks_its_rates_on_the_halved_mesh(paper_rod):
+@pytest.fixture(scope="module")
+def spin_drag():
+    """The rod of SPIN_DRAG (the paper's l1) on the default mesh: a rod
+    whose dynamics 42 nodes do not resolve."""
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (the default mesh's own accuracy warning)
+        return solve(RodParameters(chi=1000.0, alpha=np.radians(87), l1=2 / 3,
+                                   G=6.79).replace(**SPIN_DRAG))
+
+
+def test_solve_stability_checks_its_rates_on_the_halved_mesh(paper_rod, spin_drag):
     """With spin drag at chi 1e5 (kappa_r 0.01, alpha 90, G 0) 42 and 82
     nodes count 24 and 52 unstable modes, rates up to 4e4 that belong to
     no rod: the check warns.  With strong spin drag and a soft twist
@@ -380,7 +391,7 @@ def test_solve_stability_checks_its_rates_on_the_halved_mesh(paper_rod):
     import warnings
 
     from rodmodel.stability import count_unstable, growth_rates_of
-    spin = solve(paper_rod.replace(**SPIN_DRAG))
+    spin = spin_drag
     with pytest.warns(RuntimeWarning, match="does not resolve the rod's dynamics: 24 unstable "
                                             "modes there and 52 on 82 nodes"):
         growth_rates_of(spin, check=True)
@@ -409,12 +420,12 @@ def test_solve_stability_checks_its_rates_on_the_halved_mesh(paper_rod):
         assert lam[0] == pytest.approx(growth_rates_of(fine)[0][0], rel=1e-6)
 
 
-def test_the_check_says_when_more_nodes_cannot_help(paper_rod, monkeypatch):
+def test_the_check_says_when_more_nodes_cannot_help(spin_drag, monkeypatch):
     """A state on more nodes than STABILITY_NODES has its rates made on
     that many: where the check then warns, "ask for more --nodes" would
     send the user round in circles (campaign 6)."""
     import rodmodel.stability as st
-    spin = solve(paper_rod.replace(**SPIN_DRAG), nodes=82)
+    spin = solve(spin_drag.params, nodes=82)
     monkeypatch.setattr(st, "STABILITY_NODES", 40)  # so the 82-node state is carried to 42
     with pytest.warns(RuntimeWarning, match="at most 42 nodes, so more --nodes cannot help"):
         lam, nodes = st.growth_rates_of(spin, check=True)
