@@ -162,7 +162,8 @@ def hopf_curve(params, mesh, scheme, alpha, chi, Y, frequency, counts, bounds,
         # (a curve that lands on a chi bound that is another sweep's chi
         # crosses it there: unrecorded, that sweep's Hopf point started
         # the same curve again; campaign 7)
-        on = [float(x[0]) for x, _, _ in pts if abs(math.exp(x[1]) - c) <= 1e-9 * c]
+        on = [float(x[0]) for x, _, _ in pts if abs(math.exp(x[1]) - c) <= 1e-9 * c
+              and x is not start[0]]  # (the seed is no crossing of its own chi)
         if on and not any(cc == c for cc, _ in crossings):
             crossings.append((c, on[0]))
     alpha_, chi_, freq_, z, tw = [], [], [], [], []

@@ -185,3 +185,24 @@ def test_a_box_spectrum_far_from_the_schemes_gives_way_to_all_of_its_rates():
     assert len(got) == len(dense) and np.allclose(got, dense, rtol=1e-9, atol=1e-12)
     kept = refine(PAPER, s.mesh, s.state, s.scheme, box)
     assert len(kept) == len(box)  # (near enough: carried, not all made)
+
+
+def test_a_soft_twist_is_stable_where_the_box_state_is_out_of_reach():
+    """Gamma 0.1 at chi 1000 (alpha 90, G 0; no fold near): the box
+    scheme's state is turned about z so far from gauss3's that Newton
+    cannot carry one to the other, and the box rates made at the gauss3
+    state counted a real 0.885 that belongs to no state (campaign 7, H6;
+    the box scheme's own state, reached by continuation, is stable,
+    -0.0164 +- 0.9858i).  gauss3's own rates: stable, the same on 42 and
+    82 nodes."""
+    import warnings
+
+    from rodmodel.stability import growth_rates_of
+    rod = RodParameters(chi=1000.0, alpha=math.pi / 2, G=0.0, Gamma=0.1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (the default mesh's own accuracy warning)
+        coarse, fine = solve(rod), solve(rod, nodes=80)
+    lam, lam2 = growth_rates_of(coarse)[0], growth_rates_of(fine)[0]
+    assert count_unstable(lam) == count_unstable(lam2) == 0
+    assert lam[0] == pytest.approx(-0.01631 + 0.9858j, abs=1e-4)
+    assert lam[0] == pytest.approx(lam2[0], rel=1e-5)
