@@ -117,7 +117,8 @@ def targets(lam, leading=0):
     up = [k for k, x in enumerate(lam) if x.imag >= -COMPLEX_MIN]
     cx = [k for k in up if lam[k].imag > COMPLEX_MIN]
     re = [k for k in up if lam[k].imag <= COMPLEX_MIN]
-    out = {k for k in up if k <= max(leading - 1, 0) or (k == 1 and lam[0].imag < -COMPLEX_MIN)}
+    # (a pair's +Im rate first: `stability._resolved`)
+    out = {k for k in up if k <= max(leading - 1, 0)}
     if cx:
         near = min(cx, key=lambda k: abs(lam[k].real))
         out.add(near)

@@ -222,8 +222,8 @@ def growth_rates(params, mesh, Y, scheme="box", leading=0, converged=False):
         return _box_rates(params, mesh, box_equilibrium(params, mesh, Y))
     # (where the box scheme has no steady state near Y, the scheme's own
     # rates, all of them: `rates.refine`)
-    res = newton(rod_system(params, mesh, "box"), Y, params.as_array())
-    lam = _box_rates(params, mesh, res.y) if res.converged else None
+    Yb = box_equilibrium(params, mesh, Y, fallback=False)
+    lam = _box_rates(params, mesh, Yb) if Yb is not None else None
     from .rates import refine
     try:
         return _resolved(params, mesh, refine(params, mesh, Y, scheme, lam, leading, converged))
@@ -264,7 +264,7 @@ def _resolved(params, mesh, lam):
     return lam[np.lexsort((-lam.imag, -lam.real))]
 
 
-def box_equilibrium(params, mesh, Y):
+def box_equilibrium(params, mesh, Y, fallback=True):
     """The box scheme's steady state on `mesh` nearest Y (Newton from Y):
     the rates are the box scheme's own linearization, and at a state of
     another scheme its residual is not zero.  There its Jacobian made the
@@ -274,10 +274,13 @@ def box_equilibrium(params, mesh, Y):
     campaign 6).  Y itself where Newton does not converge (a RuntimeWarning;
     near a fold the box scheme's may lie on the other side, and with a soft
     twist, Gamma 0.1, the box and gauss3 states differ by a turn about z
-    that Newton cannot carry: campaign 7)."""
+    that Newton cannot carry: campaign 7); without `fallback`, None there
+    and no warning (Gauss states then get their scheme's own rates)."""
     res = newton(rod_system(params, mesh, "box"), Y, params.as_array())
     if res.converged:
         return res.y
+    if not fallback:
+        return None
     import warnings
     warnings.warn(f"the box scheme, whose rates these are, has no steady state near this one "
                   f"on {mesh.nodes} nodes ({res.message}: within about h^2 of a fold its own "
@@ -559,9 +562,8 @@ def _rates_at(p, scheme, mesh, guess, on, where):
     mesh itself, or STABILITY_NODES a finer one is carried onto); _NotFound
     naming `where` if Newton fails."""
     Y = _solved(p, scheme, mesh, guess, where)
-    if on is mesh:
-        return growth_rates(p, on, Y, scheme, converged=True), Y
-    return growth_rates(p, on, mesh.transfer(Y, on), scheme), Y
+    Yon = Y if on is mesh else mesh.transfer(Y, on)
+    return growth_rates(p, on, Yon, scheme, converged=on is mesh), Y
 
 
 def _solved(p, scheme, mesh, guess, where):
@@ -623,7 +625,7 @@ def _crossing_pair(lam, fewer):
     return complex(side[np.argmax(side.real)] if fewer else side[np.argmin(side.real)])
 
 
-def _bisect(path, mesh, on, c_lo, lo, hi, progress, c_hi=None):
+def _bisect(path, mesh, on, c_lo, lo, hi, progress, c_hi):
     """Between (value, state) brackets `lo` (count c_lo) and `hi` (count
     c_hi): (value, state, rate of the pair) where the pair crossing
     (`_crossing_pair` at both ends) crosses the axis.  Regula falsi
@@ -635,8 +637,6 @@ def _bisect(path, mesh, on, c_lo, lo, hi, progress, c_hi=None):
     the ends have no such pair, or it is lost (it turns real), bracketing
     on the count (`_bisect_count`)."""
     (a, Ya), (z, Yz) = lo, hi
-    if c_hi is None:
-        return _by_count(path, mesh, on, c_lo, lo, hi, progress)
     pa = _crossing_pair(_count_at(path, mesh, a, Ya, on)[1], c_lo < c_hi)
     pz = _crossing_pair(_count_at(path, mesh, z, Yz, on)[1], c_hi < c_lo)
     if pa is None or pz is None:
@@ -646,28 +646,47 @@ def _bisect(path, mesh, on, c_lo, lo, hi, progress, c_hi=None):
     while abs(z - a) > HOPF_RTOL * abs(a):
         if progress is not None:
             progress()
-        tol = HOPF_RTOL * abs(a) / abs(z - a)
-        w = min(max(ga / (ga - gz), tol), 1.0 - tol) if tol < 0.1 else 0.5
+        w = _falsi_weight(a, z, ga, gz)
         x = a + w * (z - a)
         lam, Y = _pair_at(path.at(x), path.scheme, mesh, (1.0 - w) * Ya + w * Yz, on,
                           (1.0 - w) * pa + w * pz, path.show(x))
         if lam.imag <= COMPLEX_MIN:
             return _by_count(path, mesh, on, c_lo, lo, hi, progress)
         g = lam.real
-        if (g <= 0.0) == (ga <= 0.0):
+        to_lo = (g <= 0.0) == (ga <= 0.0)
+        kept, halve = _illinois(kept, to_lo)
+        if to_lo:
             a, Ya, pa, ga = x, Y, lam, g
-            if kept > 0:
-                gz *= 0.5
-            kept = max(kept, 0) + 1
+            gz = 0.5 * gz if halve else gz
         else:
             z, Yz, pz, gz = x, Y, lam, g
-            if kept < 0:
-                ga *= 0.5
-            kept = min(kept, 0) - 1
+            ga = 0.5 * ga if halve else ga
     if (_count_at(path, mesh, a, Ya, on)[0], _count_at(path, mesh, z, Yz, on)[0]) != \
             (c_lo, c_hi):
         return _by_count(path, mesh, on, c_lo, lo, hi, progress)
     return 0.5 * (a + z), Y, lam
+
+
+def _falsi_weight(a, z, ga, gz):
+    """Where in the bracket (a, z) the next trial goes, as a share of it:
+    regula falsi on the values ga, gz at its ends where they are known and
+    of opposite signs, else the midpoint (and within a few tolerances of
+    an end, where the interpolation no longer pays and its clamp to them
+    would stall the bracket)."""
+    tol = HOPF_RTOL * abs(a) / abs(z - a)
+    if ga is not None and gz is not None and ga * gz < 0.0 and tol < 0.1:
+        return min(max(ga / (ga - gz), tol), 1.0 - tol)
+    return 0.5
+
+
+def _illinois(kept, to_lo):
+    """(kept, halve): Illinois' count of the moves of one end in a row
+    (positive: the lo end), after a move of the lo end (`to_lo`) or the
+    hi end, and whether the value at the other end is to be halved (it
+    was kept twice)."""
+    if to_lo:
+        return max(kept, 0) + 1, kept > 0
+    return min(kept, 0) - 1, kept < 0
 
 
 def _by_count(path, mesh, on, c_lo, lo, hi, progress):
@@ -716,26 +735,18 @@ def _bisect_count(path, mesh, on, c_lo, lo, hi, progress):
     while abs(z - a) > HOPF_RTOL * abs(a):
         if progress is not None:
             progress()
-        w = 0.5
-        # (within a few tolerances of the end the interpolation no longer
-        # pays, and its clamp to them would stall the bracket: bisection)
-        tol = HOPF_RTOL * abs(a) / abs(z - a)
-        if ga is not None and gz is not None and ga * gz < 0.0 and tol < 0.1:
-            w = min(max(ga / (ga - gz), tol), 1.0 - tol)
+        w = _falsi_weight(a, z, ga, gz)
         x = a + w * (z - a)
         c, lam, Y = _count_at(path, mesh, x, (1.0 - w) * Ya + w * Yz, on)
         pair = _nearest_pair(lam)
         g = None if pair is None else pair.real
+        kept, halve = _illinois(kept, c == c_lo)
         if c == c_lo:
             a, Ya, ga = x, Y, g
-            if kept > 0 and gz is not None:
-                gz *= 0.5
-            kept = max(kept, 0) + 1
+            gz = 0.5 * gz if halve and gz is not None else gz
         else:
             z, Yz, gz = x, Y, g
-            if kept < 0 and ga is not None:
-                ga *= 0.5
-            kept = min(kept, 0) - 1
+            ga = 0.5 * ga if halve and ga is not None else ga
     if lam is None:
         lam = _count_at(path, mesh, 0.5 * (a + z), 0.5 * (Ya + Yz), on)[1]
     return 0.5 * (a + z), Y, lam
