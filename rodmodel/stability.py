@@ -420,24 +420,34 @@ def _disagree(c1, lead1, c2, lam2):
 def check_warning(st, what, name, values, unit=""):
     """The warning for a `check_runs` that found unresolved points (None
     where it found none): `what` the branch or sweep, `name` its parameter
-    and `values` its value at every point of the branch."""
+    and `values` its value at every point of the branch.  Points where
+    Newton failed on the halved mesh are named apart, as checks not made."""
     ck = st.get("check")
     if ck is None or not len(ck["unresolved"]):
         return None
-    parts = []
+    parts, failed = [], []
     for k in ck["unresolved"]:
         m = int(np.searchsorted(st["index"], ck["index"][k]))
         c2 = int(ck["unstable_modes_halved"][k])
         v = f"{name} = {float(values[int(ck['index'][k])]):.6g}{unit}"
         if c2 < 0:
-            parts.append(f"at {v} Newton failed on {ck['nodes']} nodes")
+            failed.append(v)
         else:
             parts.append(f"at {v} {int(st['unstable_modes'][m])} unstable modes and {c2}, "
                          f"leading rate {complex(st['growth_rate'][m]):.4g} and "
                          f"{complex(ck['growth_rate_halved'][k]):.4g}")
-    return (f"the mesh ({st['nodes']} nodes) does not resolve the rod's dynamics along "
-            f"{what}: on it and on {ck['nodes']} nodes " + "; ".join(parts) +
-            f" ({_more_nodes(st['carried'], st['nodes'])})")
+    # (a Newton that fails from the state carried onto the halved mesh
+    # leaves the check unmade: it says nothing of the rates themselves)
+    out = []
+    if parts:
+        out.append(f"the mesh ({st['nodes']} nodes) does not resolve the rod's dynamics along "
+                   f"{what}: on it and on {ck['nodes']} nodes " + "; ".join(parts) +
+                   f" ({_more_nodes(st['carried'], st['nodes'])})")
+    if failed:
+        out.append(f"the stability check on the halved mesh ({ck['nodes']} nodes) could not be "
+                   f"made along {what} at " + ", ".join(failed) +
+                   ": Newton from the state carried there failed")
+    return "; and ".join(out)
 
 
 def trace_stability(result, progress=None):
@@ -611,24 +621,32 @@ def _upper(x):
     return complex(x.real, abs(x.imag))
 
 
-def _crossing_pair(lam, fewer):
-    """The rate (Im > 0) of the pair that crosses the axis, of all the
-    rates `lam` on the side of the crossing with `fewer` unstable modes
-    (the stable pair nearest the axis) or more (the unstable one): the
-    pair nearest the axis may be another, stable on both sides (the paper
-    rod's -0.0047 +- 0.9965i at chi 6880, where the whirl's is 0.0128 +-
-    0.7354i)."""
-    up = lam[lam.imag > COMPLEX_MIN]
-    side = up[up.real <= 0.0] if fewer else up[up.real > 0.0]
-    if not len(side):
-        return None
-    return complex(side[np.argmax(side.real)] if fewer else side[np.argmin(side.real)])
+def _crossing_pairs(lam_a, lam_z, a_fewer):
+    """(pa, pz), each the rate with Im > 0, or None: the pair that crosses
+    the axis between the rates `lam_a` at one end of a bracket (the end
+    with fewer unstable modes if `a_fewer`) and `lam_z` at the other.  Of
+    the stable pairs at the end with fewer and the unstable ones at the
+    other, the two nearest each other, as a pair moves continuously: the
+    stable pair nearest the axis may be another, stable at both ends (the
+    paper rod's -0.0047 +- 0.9965i at chi 6880, where the whirl's is
+    0.0128 +- 0.7354i; with spin drag 2.3e-4, -0.0051 +- 0.9951i at chi
+    5952 where the whirl's is -0.0080 +- 0.7025i: a trial's reference
+    interpolated between the two lay where neither was nearest, and 35
+    of the trace's 75 trials made all the rates instead)."""
+    def side(lam, stable):
+        up = lam[lam.imag > COMPLEX_MIN]
+        return up[up.real <= 0.0] if stable else up[up.real > 0.0]
+    A, Z = side(lam_a, a_fewer), side(lam_z, not a_fewer)
+    if not len(A) or not len(Z):
+        return None, None
+    i, j = np.unravel_index(np.argmin(np.abs(A[:, None] - Z[None, :])), (len(A), len(Z)))
+    return complex(A[i]), complex(Z[j])
 
 
 def _bisect(path, mesh, on, c_lo, lo, hi, progress, c_hi):
     """Between (value, state) brackets `lo` (count c_lo) and `hi` (count
     c_hi): (value, state, rate of the pair) where the pair crossing
-    (`_crossing_pair` at both ends) crosses the axis.  Regula falsi
+    (`_crossing_pairs`) crosses the axis.  Regula falsi
     (Illinois: the end kept twice has its value halved) on its real part,
     the pair followed from the bracket's ends by inverse iteration
     (`_pair_at`; one LU a trial, where all the rates took the box
@@ -637,8 +655,8 @@ def _bisect(path, mesh, on, c_lo, lo, hi, progress, c_hi):
     the ends have no such pair, or it is lost (it turns real), bracketing
     on the count (`_bisect_count`)."""
     (a, Ya), (z, Yz) = lo, hi
-    pa = _crossing_pair(_count_at(path, mesh, a, Ya, on)[1], c_lo < c_hi)
-    pz = _crossing_pair(_count_at(path, mesh, z, Yz, on)[1], c_hi < c_lo)
+    pa, pz = _crossing_pairs(_count_at(path, mesh, a, Ya, on)[1],
+                             _count_at(path, mesh, z, Yz, on)[1], c_lo < c_hi)
     if pa is None or pz is None:
         return _by_count(path, mesh, on, c_lo, lo, hi, progress)
     ga, gz = pa.real, pz.real

@@ -467,6 +467,49 @@ def test_either_rate_of_a_pair_may_lead_in_the_check():
     assert _disagree(2, 0.02927 + 0.8j, 2, lam2)
 
 
+def test_a_check_newton_could_not_make_is_not_called_unresolved():
+    """Where Newton fails from a state carried onto the halved mesh the
+    check is not made: the warning says so, and says the mesh does not
+    resolve the dynamics only where a check made there disagrees."""
+    from rodmodel.stability import check_warning
+    st = dict(index=np.array([0, 2, 4]), unstable_modes=np.array([0, 2, 2]),
+              growth_rate=np.array([-0.1 + 1j, 0.2 + 0.5j, 0.3 + 0.4j]), nodes=42,
+              carried=False)
+    values = np.array([10.0, 20.0, 30.0, 40.0, 50.0])
+
+    def check(halved, bad):
+        st["check"] = dict(index=np.array([0, 4]), unstable_modes_halved=np.array(halved),
+                           growth_rate_halved=np.array([-0.1 + 1j, 0.3 + 0.4j]), nodes=82,
+                           unresolved=np.array(bad), runs_unchecked=0)
+        return check_warning(st, "branch 2", "chi", values)
+    w = check([0, -1], [1])
+    assert "could not be made" in w and "chi = 50" in w and "does not resolve" not in w
+    w = check([1, -1], [0, 1])
+    assert "does not resolve" in w and "0 unstable modes and 1" in w
+    assert "could not be made along branch 2 at chi = 50:" in w
+    assert check([0, 2], []) is None
+
+
+def test_the_crossing_pair_is_the_same_pair_at_both_ends_of_a_bracket():
+    """The spectra (Im > 0) at the ends of the bracket of the spin-drag
+    (2.3e-4) paper rod's whirl end, chi 5952 (0 unstable) and 5250 (2):
+    the stable pair nearest the axis at 5952 is a bystander at 0.995i,
+    stable at both ends; the whirl's is the one at 0.70i.  Interpolating
+    the bystander and the whirl gave trial references between the two,
+    where inverse iteration cannot settle."""
+    from rodmodel.stability import _crossing_pairs
+    stable = np.array([-0.0051 + 0.9951j, -0.0080 + 0.7025j, -0.3241 + 0.7594j,
+                       -4.4246 + 0.3157j, -3.0])
+    unstable = np.array([0.0136 + 0.6643j, -0.0061 + 0.9944j, -0.3469 + 0.7382j,
+                         -5.0628 + 0.3034j, 0.5])
+    both = np.concatenate([stable, np.conj(stable)]), np.concatenate([unstable, np.conj(unstable)])
+    assert _crossing_pairs(*both, True) == (-0.0080 + 0.7025j, 0.0136 + 0.6643j)
+    # either end first
+    assert _crossing_pairs(both[1], both[0], False) == (0.0136 + 0.6643j, -0.0080 + 0.7025j)
+    # no unstable pair at the end with more modes (a real rate crossed)
+    assert _crossing_pairs(both[0], np.array([0.5, -0.0061 + 0.9944j]), True) == (None, None)
+
+
 def test_the_alpha_path_speaks_degrees():
     from rodmodel.stability import Path
     assert Path(None, "gauss3", "alpha", degrees=True).show(math.radians(72.597)) == \
