@@ -344,7 +344,13 @@ class GaussSystem(System):
         rows[act] = E[act]  # (the doubled nodes' rows are with_edges')
         return out
 
-    def uncondensed(self, Y, p):
+    def uncondensed(self, Y, p, banded=False):
+        """``(A, stages)`` of `uncondensed_entries`, A the CSR Jacobian."""
+        (rows, cols, vals, N), stages = self.uncondensed_entries(Y, p, banded)
+        import scipy.sparse as sparse
+        return sparse.coo_matrix((vals, (rows, cols)), shape=(N, N)).tocsr(), stages
+
+    def uncondensed_entries(self, Y, p, banded=False):
         """The collocation equations before condensation, linearized at the
         node values Y with their stages solved: for a caller that needs the
         stages as unknowns of their own (the rates of a time-dependent
@@ -358,7 +364,10 @@ class GaussSystem(System):
         relation replaced by Y_{j+1} - Y_j - h sum_i b_i f(Y_ji), then the
         stage equations Y_ji - Y_j - h sum_l a_il f(Y_jl), in the order of
         the stage unknowns (so a stage's row and column offsets agree).
-        Returns ``(A, stages)``: A the CSR Jacobian, and `stages` a dict of
+        Returns ``(A, stages)``: A the CSR Jacobian (`uncondensed`; its
+        entries, ``(rows, cols, values, size)`` with repeats to be summed,
+        from `uncondensed_entries`, in an order that depends on the mesh
+        alone), and `stages` a dict of
         `offset` (the first row and column of each interval's stages, -1 at
         a doubled node), `h`, `values` (M - 1, s, n) and `points`
         (M - 1, s) of the stages, the tableau `A`, `b`, and `banded`, the
@@ -366,8 +375,9 @@ class GaussSystem(System):
         permuted so is banded, which a sparse LU in its natural order
         factors with little fill (the order above, node values first, fills
         in under any of SuperLU's orderings: 4 ms against 18 to 900 ms on
-        42 nodes and 3 stages)."""
-        import scipy.sparse as sparse
+        42 nodes and 3 stages).  With `banded`, A comes with its rows and
+        columns in that order already (A[banded][:, banded], which took
+        2.4 ms to permute on 42 nodes; `stages` is unchanged)."""
         Y = np.ascontiguousarray(Y, dtype=float)
         R = self.residual(Y, p)  # (solves the stages of every interval)
         if not np.all(np.isfinite(R)):
@@ -416,10 +426,18 @@ class GaussSystem(System):
         blk[:, iq, iq] += np.eye(n)
         put(o[:, None, None] + n * iq[:, None], o[:, None, None] + n * iq[None, :], blk)
         N = n * M + m * n
-        A = sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows),
-                                                      np.concatenate(cols))), shape=(N, N))
-        banded = np.concatenate([np.arange(n * j, n * j + n) if j == M - 1 or offset[j] < 0
-                                 else np.r_[n * j:n * j + n, offset[j]:offset[j] + s * n]
-                                 for j in range(M)])
-        return A.tocsr(), dict(offset=offset, h=h, values=Ys, points=sp, A=self.A, b=self.b,
-                               banded=banded)
+        # mesh order: node j's values at pos[j], its interval's stages
+        # after them
+        before = np.concatenate([[0], np.cumsum(self.active)])[:M]
+        pos = n * np.arange(M) + s * n * before
+        where = np.empty(N, dtype=np.int64)
+        where[:n * M] = (pos[:, None] + np.arange(n)).ravel()
+        where[n * M:] = (pos[act][:, None] + n + np.arange(s * n)).ravel()
+        order = np.empty(N, dtype=np.int64)
+        order[where] = np.arange(N)
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        if banded:
+            rows, cols = where[rows], where[cols]
+        return (rows, cols, np.concatenate(vals), N), dict(offset=offset, h=h, values=Ys,
+                                                          points=sp, A=self.A, b=self.b,
+                                                          banded=order)

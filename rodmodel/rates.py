@@ -47,9 +47,11 @@ NEAR = 0.1
 SURELY_STABLE = 0.1
 
 
-def collocation_factors(params, size, stages):
+def collocation_factors(params, size, stages, where=None):
     """C = U W^T for the uncondensed collocation equations (`stages` of
-    `GaussSystem.uncondensed`, `size` its number of unknowns): per stage l
+    `GaussSystem.uncondensed`, `size` its number of unknowns; `where` the
+    position of each of them, U's rows and W^T's columns, if not their
+    own): per stage l
     of an interval j, U's columns pick the force rows (and, with spin drag,
     the direction d3 of the moment rows) of the interval's node relation,
     weighted -h b_l, and of its stage equations, weighted -h a_il; W^T's
@@ -96,10 +98,11 @@ def collocation_factors(params, size, stages):
         wc.append(((o[:, None] + n * np.arange(s))[:, :, None] + 6 + a3).ravel())
         wv.append((params.chi * params.kappa_r * d2).ravel())
     r = K * s * q
-    U = sp.csc_matrix((np.concatenate(uv), (np.concatenate(ur), np.concatenate(uc))),
-                      shape=(size, r))
-    Wt = sp.csr_matrix((np.concatenate(wv), (np.concatenate(wr), np.concatenate(wc))),
-                       shape=(r, size))
+    ur, wc = np.concatenate(ur), np.concatenate(wc)
+    if where is not None:
+        ur, wc = where[ur], where[wc]
+    U = sp.csc_matrix((np.concatenate(uv), (ur, np.concatenate(uc))), shape=(size, r))
+    Wt = sp.csr_matrix((np.concatenate(wv), (np.concatenate(wr), wc)), shape=(r, size))
     return U, Wt
 
 
@@ -130,6 +133,34 @@ def targets(lam, leading=0):
     return sorted(out)[:max(MAX_TARGETS, leading)]
 
 
+# the patterns of the last few pencils (`_pattern`)
+_PATTERNS = []
+_PATTERNS_KEPT = 3  # (a mesh, its halved one and another: 10 MB on 42 nodes)
+
+
+def _pattern(jr, jc, cr, cc, size):
+    """(pattern, to): the CSC pattern (sorted, no data) of J + sigma C from
+    the entries of J at (jr, jc) and C at (cr, cc), repeats among them,
+    and where each entry goes in its data (J's first).  The pattern is a
+    mesh's and scheme's, so it is kept for the next pencil: its own sum of
+    the entries (a sparse sum and two conversions, 6 of a pencil's 12 ms
+    on 42 nodes and 3 stages) is a bincount each."""
+    for k, (key, out) in enumerate(_PATTERNS):
+        if all(len(a) == len(b) and np.array_equal(a, b)
+               for a, b in zip(key, (jr, jc, cr, cc))) and out[0].shape[0] == size:
+            _PATTERNS.insert(0, _PATTERNS.pop(k))
+            return out
+    lin = np.concatenate([jc, cc]) * np.int64(size) + np.concatenate([jr, cr])
+    keys, to = np.unique(lin, return_inverse=True)
+    cols = keys // size
+    pattern = sp.csc_matrix((np.zeros(len(keys)), keys % size,
+                             np.searchsorted(cols, np.arange(size + 1))), shape=(size, size))
+    key = tuple(a.astype(np.int32) for a in (jr, jc, cr, cc))
+    _PATTERNS.insert(0, (key, (pattern, to)))
+    del _PATTERNS[_PATTERNS_KEPT:]
+    return pattern, to
+
+
 class _Pencil:
     """J + sigma U W^T of a collocation state, banded, for inverse iteration."""
 
@@ -145,19 +176,17 @@ class _Pencil:
             if not res.converged:
                 raise RuntimeError(f"Newton by {scheme} on {mesh.nodes} nodes: {res.message}")
             Y = res.y
-        A, st = system.uncondensed(Y, p)
-        U, Wt = collocation_factors(params, A.shape[0], st)
-        perm = st["banded"]
-        J = A[perm][:, perm].tocsc()
-        self.U, self.Wt = U[perm].tocsc(), Wt[:, perm].tocsr()
-        C = (self.U @ self.Wt).tocsc()
-        # J and C on one pattern, so that J + sigma C is a sum of their data
-        # (scipy's sparse sum took a third of an inverse iteration): J + i C
-        # has both, apart, and cancels nothing
-        both = (J.astype(complex) + 1j * C).tocsc()
-        both.sort_indices()
-        self.pattern = both
-        self.J, self.C = both.data.real.copy(), both.data.imag.copy()
+        # (in mesh order, banded: `GaussSystem.uncondensed_entries`)
+        (jr, jc, jv, N), st = system.uncondensed_entries(Y, p, banded=True)
+        where = np.empty_like(st["banded"])
+        where[st["banded"]] = np.arange(N)
+        self.U, self.Wt = collocation_factors(params, N, st, where)
+        C = (self.U @ self.Wt).tocoo()
+        pattern, to = _pattern(jr, jc, C.row, C.col, N)
+        self.pattern = pattern
+        nnz = len(pattern.indices)
+        self.J = np.bincount(to[:len(jv)], weights=jv, minlength=nnz)
+        self.C = np.bincount(to[len(jv):], weights=C.data, minlength=nnz)
 
     def all_rates(self):
         """Every finite rate of the pencil (dense, in the rates' r = 3s or

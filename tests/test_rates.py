@@ -56,6 +56,35 @@ def test_the_uncondensed_jacobian_is_that_of_its_equations():
     assert np.abs(A @ d - fd).max() < 1e-7 * np.abs(fd).max()
 
 
+def test_the_pencil_is_the_uncondensed_jacobian_and_drag_in_mesh_order():
+    """J + sigma C of `_Pencil` (entries summed into a pattern kept from
+    pencil to pencil) is the uncondensed Jacobian and the drag on the stage
+    rates, permuted to mesh order (`banded`), on two meshes in turn, with
+    and without spin drag (which changes C's pattern, not the mesh's)."""
+    import rodmodel.rates as rates
+    from rodmodel.rates import collocation_factors
+    sigma = 0.3 + 0.7j
+    rates._PATTERNS.clear()
+    for kappa_r, nodes in ((0.0, 12), (1e-3, 12), (0.0, 22), (0.0, 12), (1e-3, 22)):
+        p = PAPER.replace(kappa_r=kappa_r)
+        s = solve(p, nodes=nodes, scheme="gauss3", branch="second")
+        system = rod_system(p, s.mesh, "gauss3")
+        A, st = system.uncondensed(s.state, p.as_array())
+        perm = st["banded"]
+        U, Wt = collocation_factors(p, A.shape[0], st)
+        want = (A + sigma * (U @ Wt)).toarray()[np.ix_(perm, perm)]
+        banded, _ = system.uncondensed(s.state, p.as_array(), banded=True)
+        Ap = A.toarray()[np.ix_(perm, perm)]
+        assert np.abs(banded.toarray() - Ap).max() <= 1e-15 * np.abs(Ap).max()
+        rows, cols = banded.nonzero()
+        assert np.abs(rows - cols).max() < 5 * ROD.n  # (banded indeed)
+        pencil = _Pencil(p, s.mesh, s.state, "gauss3", converged=True)
+        P = pencil.pattern.copy()
+        P.data = pencil.J + sigma * pencil.C
+        assert np.abs(P.toarray() - want).max() <= 1e-12 * np.abs(want).max()
+    assert len(rates._PATTERNS) == 3
+
+
 def test_one_stage_is_the_box_scheme():
     """The box scheme is the one-stage Gauss method: the pencil of
     GaussSystem(stages=1) at a box steady state has the box scheme's rates
