@@ -172,6 +172,9 @@ class FoldProblem:
         return self._interleave(R, RV)
 
     def _g(self, V):
+        if self.ell is None:
+            raise ValueError("ell = None: a FoldProblem needs its normalization, ell (shape "
+                             f"({self.M}, {self.n})), as `FoldProblem.start` gives it")
         return np.array([float(np.sum(self.ell * V)) - 1.0])
 
     def residual(self, Z, lam):

@@ -1,27 +1,36 @@
 """Settings of pseudo-arclength continuation, with documented defaults."""
 from dataclasses import dataclass
 
+import numpy as np
+
+from relax._check import integer, real
+
 
 @dataclass(frozen=True)
 class ContinuationOptions:
     """Settings of `continuation.continuation`.
 
+    Every setting is checked when the options are made: a ValueError names
+    the first out of range and the range allowed.
+
     Attributes
     ----------
     ds : float
-        First step in the weighted arclength
+        First step (> 0) in the weighted arclength
         ``||(dY, dlam)||^2 = theta^2 mean(dY^2) + dlam^2``.
     ds_min, ds_max : float
         Step bounds; the trace stops (reason "minimum step") when a step of
         ds_min fails.
     dlam_max : float
-        Largest change of lam in one step (resolution of the stored branch
-        in the parameter).
+        Largest change of lam (the continued variable `index`) in one
+        step (resolution of the stored branch in the parameter): the
+        predictor aims at it at most, and a corrected step that moved lam
+        more than 1.1 dlam_max is made again shorter.
     theta : float
         Weight of the state against the parameter in the arclength.
-    lam_min, lam_max : float
-        Bounds of the continuation variable; the last point lands on the
-        bound it reaches.
+    lam_min, lam_max : float, or one per variable
+        Bounds of the continuation variables (lam_min < lam_max, the start
+        within them); the last point lands on the bound it reaches.
     max_steps : int
         Step budget (accepted and rejected steps).
     xtol, ftol : float
@@ -31,7 +40,8 @@ class ContinuationOptions:
     chord_below : float
         Corrections below this keep the factorization (chord steps).
     grow, shrink : float
-        Step factors after an easy (<= 3 iterations) and a failed corrector.
+        Step factors after an easy (<= 3 iterations) and a failed corrector
+        (grow >= 1, 0 < shrink < 1).
     min_cos : float
         Smallest cosine between consecutive tangents; a sharper turn is
         rejected as a possible jump to another branch.
@@ -57,3 +67,32 @@ class ContinuationOptions:
     min_cos: float = 0.95
     fold_tol: float = 1e-9
     locate_folds: bool = True
+
+    def __post_init__(self):
+        from relax.newton import check_options
+        real("ds", self.ds, 0.0, lo_open=True)
+        real("ds_min", self.ds_min, 0.0, lo_open=True)
+        real("ds_max", self.ds_max, self.ds_min)
+        real("dlam_max", self.dlam_max, 0.0, lo_open=True, inf=True)
+        real("theta", self.theta, 0.0, lo_open=True)
+        for name in ("lam_min", "lam_max"):
+            v = np.asarray(getattr(self, name))
+            if v.ndim > 1 or v.dtype.kind not in "iuf" or np.any(np.isnan(v)):
+                raise ValueError(f"{name} = {getattr(self, name)!r} is out of range: allowed "
+                                 f"a real number or one per variable")
+        lo, hi = np.broadcast_arrays(np.asarray(self.lam_min, float),
+                                     np.asarray(self.lam_max, float))
+        if np.any(lo >= hi):
+            raise ValueError(f"lam_min = {self.lam_min!r}, lam_max = {self.lam_max!r}: "
+                             f"allowed lam_min < lam_max")
+        integer("max_steps", self.max_steps, 1)
+        integer("max_corrector", self.max_corrector, 1)
+        check_options(self.xtol, self.ftol, self.max_corrector, 0.5)
+        real("chord_below", self.chord_below, 0.0)
+        real("grow", self.grow, 1.0)
+        real("shrink", self.shrink, 0.0, 1.0, lo_open=True, hi_open=True)
+        real("min_cos", self.min_cos, -1.0, 1.0)
+        real("fold_tol", self.fold_tol, 0.0, lo_open=True)
+        if not isinstance(self.locate_folds, (bool, np.bool_)):
+            raise ValueError(f"locate_folds = {self.locate_folds!r} is out of range: allowed "
+                             f"True or False")

@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from relax import SingularMatrixError, StaircaseLU
+from relax.mesh import BreaksError
 
 from .branch import Branch, Fold
 from .options import ContinuationOptions
@@ -58,6 +59,16 @@ def _dot(a, b, w):
     return w * _vdot(a[0].ravel(), b[0].ravel()) + _vdot(a[1], b[1])
 
 
+# an accepted step changes lam by at most this times dlam_max: the
+# predictor aims at dlam_max, and the corrector's own change of lam, of
+# second order in the step, would have every capped step rejected at 1
+DLAM_SLACK = 1.1
+
+
+def _rms(a):
+    return math.sqrt(float(np.mean(np.square(a))))
+
+
 def _normalize(t, w):
     nrm = math.sqrt(_dot(t, t, w))
     return (t[0] / nrm, t[1] / nrm)
@@ -83,6 +94,15 @@ def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
     computed at the converged point itself rather than at the last
     linearization.
     """
+    try:
+        return _corrected(cp, Y, lam, row, target, opts, exact_tangent)
+    except BreaksError:
+        # (a trial that moves an interface past a neighbour or an end of the
+        # domain has no point, as a corrector that fails has none)
+        return None
+
+
+def _corrected(cp, Y, lam, row, target, opts, exact_tangent):
     N = Y.size
     k = cp.k
     w = _weights(N, opts.theta)
@@ -260,9 +280,32 @@ def locate_fold(cp, a, b, opts):
 
 
 def _bounds(opts, k):
-    lo = np.broadcast_to(np.asarray(opts.lam_min, dtype=float), (k,))
-    hi = np.broadcast_to(np.asarray(opts.lam_max, dtype=float), (k,))
-    return lo, hi
+    out = []
+    for name in ("lam_min", "lam_max"):
+        v = np.asarray(getattr(opts, name), dtype=float)
+        if v.ndim and v.shape != (k,):
+            raise ValueError(f"{name} = {getattr(opts, name)!r} is out of range: allowed a "
+                             f"real number or {k} (one per variable)")
+        out.append(np.broadcast_to(v, (k,)))
+    return tuple(out)
+
+
+def _check_start(cp, Y0, lam0, direction, index, lo, hi):
+    """ValueError naming the first of continuation's arguments out of
+    range: a start outside the bounds was followed on outside them (or
+    to the far bound, backwards)."""
+    if direction not in (1, -1) or isinstance(direction, (bool, np.bool_)):
+        raise ValueError(f"direction = {direction!r} is out of range: allowed +1 or -1")
+    if not (isinstance(index, (int, np.integer)) and 0 <= index < cp.k) or \
+            isinstance(index, (bool, np.bool_)):
+        raise ValueError(f"index = {index!r} is out of range: allowed 0 <= index < {cp.k}")
+    lam0 = np.atleast_1d(np.asarray(lam0, dtype=float))
+    if lam0.shape != (cp.k,) or not np.all(np.isfinite(lam0)):
+        raise ValueError(f"lam0 = {lam0.tolist()} is out of range: allowed {cp.k} finite "
+                         f"number(s)")
+    if np.any(lam0 < lo) or np.any(lam0 > hi):
+        raise ValueError(f"lam0 = {_fmt(lam0)} is out of range: allowed within the bounds "
+                         f"lam_min = {_fmt(lo)}, lam_max = {_fmt(hi)}")
 
 
 def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_stride=0,
@@ -275,7 +318,8 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
         (`k` free parameters, ``k - 1`` extra equations).
     Y0 : ndarray, shape (M, n)
         A solution, or a good guess, at lam0 (corrected first with lam_index
-        fixed).
+        fixed, so not at a fold in it, where F_Y is singular: a branch
+        through a located fold starts a little way off it).
     lam0 : float or array of k floats
         Start values of the continuation variables.
     options : ContinuationOptions
@@ -296,11 +340,15 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
     -------
     Branch
         Turning points of every variable are in `folds` (their `component`
-        says which variable turned).
+        says which variable turned).  Two folds within one step (near a
+        cusp, with a step longer than their distance) change neither lam's
+        direction nor the determinant's sign between the step's ends and
+        are not seen: a smaller ds_max, or a larger theta, finds them.
     """
     opts = options or ContinuationOptions()
     k = cp.k
     lo, hi = _bounds(opts, k)
+    _check_start(cp, Y0, lam0, direction, index, lo, hi)
     br = Branch(name=name, param_name=cp.name)
     pt = initial_point(cp, np.array(Y0, dtype=float), lam0, direction, opts, index)
     if pt is None:
@@ -334,6 +382,12 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
                     landed = (i, bound) if new is not None else None
                     break
         ok = new is not None and _dot(pt.t, new.t, w) >= opts.min_cos
+        if ok and landed is None and \
+                abs(new.lam[index] - pt.lam[index]) > DLAM_SLACK * opts.dlam_max:
+            # (the predictor's cap is not enough by a fold, where the
+            # corrector moves lam by about ds^2 times the curvature: 5x
+            # dlam_max on an S-curve): a smaller step, as for a failure
+            ok = False
         turns = {}
         if ok and landed is None:
             new, landed, turns = _turn_past_bound(cp, pt, new, ds_try, lo, hi, opts)
@@ -370,11 +424,16 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
                               f"{np.atleast_1d(cp.value_of(pt.lam))[i]:.6g}")
             break
         # a closed curve (an isola, or a fold curve around a region) comes
-        # back through its first point, heading the same way
+        # back through its first point, heading the same way, its state
+        # too: within this step's change of it (with a small theta the
+        # weighted gap is lam's alone, and an S-curve passing its start
+        # value of lam on another sheet, 30x the start's state away, was
+        # taken for closed)
         gap = (pt.Y - first.Y, pt.lam - first.lam)
         d = math.sqrt(_dot(gap, gap, w))
         farthest = max(farthest, d)
-        if d <= ds_try and farthest >= 4.0 * ds_try and _dot(pt.t, first.t, w) > 0:
+        if d <= ds_try and farthest >= 4.0 * ds_try and _dot(pt.t, first.t, w) > 0 and \
+                _rms(gap[0]) <= 2.0 * _rms(dx[0]):
             br.stop_reason = f"closed curve: back at the start after {len(br.lam) - 1} points"
             break
         if new.iterations <= 3:

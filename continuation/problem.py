@@ -53,6 +53,11 @@ class ContinuationProblem:
     def __init__(self, system, p, index, log=False, name=None):
         self.system = system
         self.p = np.array(p, dtype=float)
+        if self.p.ndim != 1 or not (isinstance(index, (int, np.integer)) and
+                                    not isinstance(index, (bool, np.bool_)) and
+                                    0 <= index < self.p.size):
+            raise ValueError(f"index = {index!r} is out of range: allowed an integer, 0 <= "
+                             f"index < {self.p.size} (the parameters' number)")
         self.index = int(index)
         self.log = bool(log)
         self.name = name or f"p[{index}]"

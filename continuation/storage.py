@@ -53,8 +53,10 @@ def write_branch(group, branch, param_name, stable=None):
     Datasets: `param_name` (the parameter), every observable, `arclength`,
     `newton_iterations`, `residual_norm`, `tangent_lam`, `det_sign` and
     `stable` (if given); subgroup ``folds`` (parameter, observables,
-    `located`, `det_sign_changed`, and ``<name>_error_estimate`` per
-    estimated value when folds carry error estimates), subgroup ``profiles`` (`index`, `state`).
+    `located`, `det_sign_changed`, `after_point`, ``<name>_error_estimate``
+    per estimated value when folds carry error estimates, and on a branch
+    in k parameters the `component` that turned and the `point`, all k
+    values), subgroup ``profiles`` (`index`, `state`).
     """
     group.create_dataset(param_name, data=np.asarray(branch.value, dtype=float))
     for k, v in branch.values.items():
@@ -85,6 +87,14 @@ def write_branch(group, branch, param_name, stable=None):
                 [(f.error_estimate or {}).get(k, np.nan) for f in branch.folds], dtype=float))
     folds.create_dataset("after_point", data=np.array([f.after_point for f in branch.folds],
                                                       dtype=np.int64))
+    if np.ndim(branch.value[0] if branch.value else 0.0) == 1:
+        # (a branch in k parameters: each turn's value is the one of the
+        # parameter that turned, `component`; `point` has all k)
+        k = len(branch.value[0])
+        folds.create_dataset("component", data=np.array([f.component for f in branch.folds],
+                                                        dtype=np.int64))
+        folds.create_dataset("point", data=np.array([f.point for f in branch.folds],
+                                                    dtype=float).reshape(-1, k))
     prof = group.create_group("profiles")
     prof.create_dataset("index", data=np.asarray(branch.state_index, dtype=np.int64))
     prof.create_dataset("state", data=np.asarray(branch.states, dtype=float))

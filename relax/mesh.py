@@ -1,6 +1,15 @@
 """Meshes made of segments joined at doubled (interface) nodes."""
 import numpy as np
 
+from ._check import is_integer, is_real, real
+
+
+class BreaksError(ValueError):
+    """Segment ends a mesh cannot be moved to (`Mesh.at`): a step of a
+    continuation that moves an interface past its neighbour or an end of
+    the domain, which the continuation rejects as it does a failed
+    corrector."""
+
 
 class Mesh:
     """Nodes of a piecewise mesh on [breaks[0], breaks[-1]].
@@ -33,13 +42,17 @@ class Mesh:
 
     def __init__(self, breaks, intervals, grading=None):
         breaks = np.asarray(breaks, dtype=float)
+        intervals = list(intervals)
+        for m in intervals:
+            if not (is_integer(m) or (is_real(m) and float(m).is_integer())) or m < 1:
+                raise ValueError(f"intervals = {intervals!r} is out of range: allowed integers "
+                                 f">= 1, one per segment")
         intervals = [int(m) for m in intervals]
         if breaks.ndim != 1 or len(breaks) != len(intervals) + 1:
             raise ValueError("breaks must have one more entry than intervals")
-        if np.any(np.diff(breaks) <= 0):
-            raise ValueError("breaks must be strictly increasing")
-        if min(intervals) < 1:
-            raise ValueError("every segment needs at least one interval")
+        if not np.all(np.isfinite(breaks)) or np.any(np.diff(breaks) <= 0):
+            raise ValueError(f"breaks = {breaks.tolist()} is out of range: allowed finite "
+                             f"numbers, strictly increasing")
         pieces, slices = [], []
         start = 0
         for i, m in enumerate(intervals):
@@ -65,8 +78,11 @@ class Mesh:
         """Node positions and pair widths with the segment ends moved to
         `breaks` (same number of segments and nodes): ``(s, h)``."""
         b = np.asarray(breaks, dtype=float)
-        if b.shape != self.breaks.shape or np.any(np.diff(b) <= 0):
-            raise ValueError("breaks must keep the number of segments and increase")
+        if b.shape != self.breaks.shape or not np.all(np.isfinite(b)) or \
+                np.any(np.diff(b) <= 0):
+            raise BreaksError(f"breaks {np.ravel(b).tolist()} out of range: a mesh of "
+                              f"{self.segments} segments on {self.breaks.tolist()} moves to "
+                              f"{self.segments + 1} finite, strictly increasing breaks")
         s = b[self._seg] + (b[self._seg + 1] - b[self._seg]) * self._t
         h = np.diff(s)
         h[self.interfaces] = 0.0
@@ -91,9 +107,13 @@ class Mesh:
         Each segment gets ``max(2, round(length * spacing_nodes))`` intervals,
         so the spacing is about ``1 / spacing_nodes`` everywhere.
         """
+        real("spacing_nodes", spacing_nodes, 0.0, lo_open=True)
         breaks = np.asarray(breaks, dtype=float)
-        lengths = np.diff(breaks) / (breaks[-1] - breaks[0])
-        return cls(breaks, [max(2, int(round(L * spacing_nodes))) for L in lengths])
+        if breaks.ndim != 1 or len(breaks) < 2 or not np.all(np.isfinite(breaks)) or \
+                np.any(np.diff(breaks) <= 0):
+            raise ValueError(f"breaks = {np.ravel(breaks).tolist()} is out of range: allowed "
+                             f"two or more finite numbers, strictly increasing")
+        return cls(breaks, [max(2, int(round(L * spacing_nodes))) for L in np.diff(breaks)])
 
     @property
     def nodes(self):

@@ -264,8 +264,10 @@ def _newton_streaming(system, Y0, p, xtol, ftol, max_iter, lambda_min, callback=
     def done(status):
         if R is not None:
             rn = _max_abs(R)
-        else:  # the damping gave up: R at Y was let go, its norm kept
-            rn = res[-1] if status == DAMPING_FAILED else np.inf
+        elif status == DAMPING_FAILED:  # R at Y was let go, its norm kept
+            rn = res[-1]
+        else:  # (a singular or failed solve let R at Y go: made again, once)
+            rn = _max_abs(system.residual(Y, p))
         return NewtonResult(Y, status == CONVERGED, status, MESSAGES[status], len(corr),
                             res, corr, damp, rn if math.isfinite(rn) else np.inf)
 

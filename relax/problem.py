@@ -11,12 +11,18 @@ reach them as one float array, so one compilation serves every value.
     writes E (n,), Ja, Jb (n, n).
 ``left(y, p, E, J, want_jac)`` and ``right(y, p, E, J, want_jac)``
     The n_left (n - n_left) end conditions and their Jacobians.
+
+A kernel writes every entry of J, zeros included: the engine reuses its
+buffers and does not clear them.  `relax.check_jacobians` compares each
+Jacobian with central differences of its kernel (and shows an entry left
+unwritten).
 """
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import _box
+from ._check import integer
 from ._memory import small_pages
 
 
@@ -52,6 +58,13 @@ class BVProblem:
     name: str = "problem"
     breaks: object = None
     boundary_only: object = None
+
+    def __post_init__(self):
+        integer("n", self.n, 1)
+        integer("n_left", self.n_left, 0)
+        if self.n_left > self.n:
+            raise ValueError(f"n_left = {self.n_left!r} is out of range: allowed "
+                             f"0 <= n_left <= n = {self.n}")
 
     def reads_only_edges(self, p, i):
         """Whether parameter i reaches only the interface and end kernels."""
@@ -89,10 +102,19 @@ class System:
     def size(self):
         return self.n * self.M
 
+    def _state(self, Y):
+        # (the compiled kernels index Y without bounds checks: a state one
+        # node short read past its end)
+        Y = np.ascontiguousarray(Y, dtype=float)
+        if Y.shape != (self.M, self.n):
+            raise ValueError(f"the state has shape {Y.shape}: allowed (nodes, unknowns) = "
+                             f"({self.M}, {self.n}) on this mesh")
+        return Y
+
     @small_pages
     def residual(self, Y, p):
         """Residual vector (n*M,) in staircase row order."""
-        return self._fill(np.ascontiguousarray(Y, dtype=float), p, False)[0]
+        return self._fill(self._state(Y), p, False)[0]
 
     @small_pages
     def linearize(self, Y, p, reuse=False):
@@ -103,7 +125,7 @@ class System:
         is done with one Jacobian before it asks for the next, and may then
         factor it in place.  Otherwise they are new arrays.
         """
-        return self._fill(np.ascontiguousarray(Y, dtype=float), p, True, reuse)
+        return self._fill(self._state(Y), p, True, reuse)
 
     def stream(self, Y, p):
         """The linearization a chunk of pairs at a time, for solvers that
@@ -116,7 +138,7 @@ class System:
         chunk overwrites.  Raises ChunkError where `linearize` would give
         a residual of nans.
         """
-        Y = np.ascontiguousarray(Y, dtype=float)
+        Y = self._state(Y)
         R, E, Lb, Rb = self._ends(Y, p, True)
         h = self._prepare(Y, p)
         yield R, Lb, Rb
@@ -141,7 +163,7 @@ class System:
         per doubled node j (pair j), and nothing of the scheme's own pairs.
         What a change of a `BVProblem.boundary_only` parameter changes."""
         pb, nl, n = self.problem, self.n_left, self.n
-        Y = np.ascontiguousarray(Y, dtype=float)
+        Y = self._state(Y)
         El, Lb = np.empty(nl), np.empty((nl, n))
         Er, Rb = np.empty(n - nl), np.empty((n - nl, n))
         pb.left(Y[0], p, El, Lb, True)

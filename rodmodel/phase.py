@@ -77,12 +77,21 @@ def fold_problem(params, mesh, first="alpha", scheme="box"):
                        log=(lg0, True), names=(first, "chi"))
 
 
-def fold_curve(params, mesh, fold, first="alpha", first_bounds=(0.0, math.pi),
+# the range of each `first` parameter of a fold curve (an l1 at either end
+# would put the kink on the clamp or the free end)
+FIRST_BOUNDS = {"alpha": (0.0, math.pi), "l1": (0.0, 1.0)}
+
+
+def fold_curve(params, mesh, fold, first="alpha", first_bounds=None,
                chi_bounds=(10.0, 1e4), options=None, name="fold_curve_0", progress=None,
                scheme="box"):
     """Continue the fold `fold` (of a trace in chi at fixed `first`, by
-    `scheme`) in (first, chi) both ways to the bounds; one curve through any
-    cusp."""
+    `scheme`) in (first, chi) both ways to the bounds (`first_bounds`, by
+    default FIRST_BOUNDS[first]); one curve through any cusp."""
+    if first not in FIRST_BOUNDS:
+        raise ValueError(f"first = {first!r} is out of range: allowed one of "
+                         f"{', '.join(map(repr, FIRST_BOUNDS))}")
+    first_bounds = FIRST_BOUNDS[first] if first_bounds is None else first_bounds
     fp = fold_problem(params, mesh, first, scheme)
     Z0, fp.ell = FoldProblem.start(fold.state, fold.tangent[0])
     i0 = PARAMETERS[first][0]

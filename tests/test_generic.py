@@ -1,0 +1,274 @@
+"""relax and continuation on problems that are not the rod: Bratu's
+y'' + lam e^y + mu y = 0 and the combustion problem y'' + lam
+e^(y / (1 + eps y)) = 0, y(0) = y(1) = 0, as (y, y'), p = (lam, mu, eps, a)
+with a doubled node at x = a where y and y' are continuous (campaign 8)."""
+import math
+
+import numpy as np
+import pytest
+from numba import njit
+from scipy.optimize import brentq
+
+from continuation import ContinuationOptions, ContinuationProblem, continuation
+from relax import BVProblem, Mesh, check_jacobians, make_system, newton
+
+
+@njit(cache=True)
+def _rhs(s, y, p, f, J, want_jac):
+    lam, mu, eps = p[0], p[1], p[2]
+    for i in range(y.shape[0]):
+        u = 1.0 + eps * y[i, 0]
+        e = math.exp(y[i, 0] / u)
+        f[i, 0] = y[i, 1]
+        f[i, 1] = -lam * e - mu * y[i, 0]
+        if want_jac:
+            J[i, 0, 0] = 0.0
+            J[i, 0, 1] = 1.0
+            J[i, 1, 0] = -lam * e / (u * u) - mu
+            J[i, 1, 1] = 0.0
+
+
+@njit(cache=True)
+def _rhs_off(s, y, p, f, J, want_jac):
+    # df/dy off by p[4] (relative) in one entry
+    _rhs(s, y, p, f, J, want_jac)
+    if want_jac:
+        for i in range(y.shape[0]):
+            J[i, 1, 0] *= 1.0 + p[4]
+
+
+@njit(cache=True)
+def _rhs_unwritten(s, y, p, f, J, want_jac):
+    # writes df/dy's nonzero entries only
+    for i in range(y.shape[0]):
+        e = math.exp(y[i, 0])
+        f[i, 0] = y[i, 1]
+        f[i, 1] = -p[0] * e - p[1] * y[i, 0]
+        if want_jac:
+            J[i, 0, 1] = 1.0
+            J[i, 1, 0] = -p[0] * e - p[1]
+
+
+@njit(cache=True)
+def _continuous(i, ya, yb, p, E, Ja, Jb, want_jac):
+    for k in range(ya.shape[0]):
+        E[k] = yb[k] - ya[k]
+    if want_jac:
+        Ja[:, :] = 0.0
+        Jb[:, :] = 0.0
+        for k in range(ya.shape[0]):
+            Ja[k, k] = -1.0
+            Jb[k, k] = 1.0
+
+
+@njit(cache=True)
+def _zero(y, p, E, J, want_jac):
+    E[0] = y[0]
+    if want_jac:
+        J[0, 0] = 1.0
+        J[0, 1] = 0.0
+
+
+@njit(cache=True)
+def _flat(y, p, E, J, want_jac):
+    E[0] = y[1]
+    if want_jac:
+        J[0, 0] = 0.0
+        J[0, 1] = 1.0
+
+
+def _problem(rhs=_rhs, moving=False):
+    breaks = (lambda p: np.array([0.0, p[3], 1.0])) if moving else None
+    return BVProblem(2, 1, rhs, _continuous, _zero, _zero, name="bratu", breaks=breaks)
+
+
+BRATU = _problem()
+# the fold: theta tanh(theta / 4) = 4, lam = theta^2 / (2 cosh^2(theta / 4))
+THETA_C = brentq(lambda t: t * math.tanh(t / 4) - 4.0, 3.0, 6.0, xtol=1e-15)
+LAM_C = THETA_C ** 2 / (2 * math.cosh(THETA_C / 4) ** 2)
+
+
+def _lower(x, lam):
+    """The lower Bratu branch: y = -2 ln(cosh((x - 1/2) theta / 2) / cosh(theta / 4))
+    with theta = sqrt(2 lam) cosh(theta / 4)."""
+    th = brentq(lambda t: t - math.sqrt(2 * lam) * math.cosh(t / 4), 1e-12, THETA_C,
+                xtol=1e-15)
+    return np.column_stack([-2 * np.log(np.cosh((x - 0.5) * th / 2) / math.cosh(th / 4)),
+                            -th * np.tanh((x - 0.5) * th / 2)])
+
+
+def _p(lam=1.0, mu=0.0, eps=0.0, a=0.4, off=0.0):
+    return np.array([lam, mu, eps, a, off])
+
+
+def _mesh(m):
+    return Mesh([0.0, 0.4, 1.0], [2 * m // 5, 3 * m // 5])
+
+
+def _fold(problem, m, scheme, p=None, lam0=1.0, **opts):
+    """The branch in lam from lam0 on the lower sheet (from Bratu's at
+    lam0 or 3, where there is none)."""
+    mesh = _mesh(m)
+    cp = ContinuationProblem(make_system(problem, mesh, scheme), _p() if p is None else p, 0,
+                             name="lam")
+    o = ContinuationOptions(**{**dict(ds=0.1, ds_max=0.5, lam_min=0.5, lam_max=10.0), **opts})
+    return continuation(cp, _lower(mesh.s, min(lam0, 3.0)), lam0, o)
+
+
+@pytest.mark.parametrize("scheme,order", [("box", 2), ("gauss3", 6)])
+def test_newton_meets_the_closed_form_at_the_order_of_the_scheme(scheme, order):
+    errs = []
+    for m in (10, 20, 40):
+        mesh = _mesh(m)
+        r = newton(make_system(BRATU, mesh, scheme), np.zeros((mesh.nodes, 2)), _p(2.0))
+        assert r.converged
+        errs.append(np.abs(r.y - _lower(mesh.s, 2.0)).max())
+    assert errs[-1] < (1e-3 if scheme == "box" else 1e-11)
+    for e0, e1 in zip(errs, errs[1:]):
+        assert math.log2(e0 / e1) == pytest.approx(order, abs=0.2)
+
+
+def test_the_bratu_fold_is_located_at_the_order_of_gauss3_and_the_branch_goes_on():
+    """The fold of the lower branch, against theta tanh(theta/4) = 4: gauss3
+    on 10 and 20 intervals at order 6, and the branch carries on down the
+    upper sheet to the lower bound."""
+    errs = []
+    for m in (10, 20):
+        br = _fold(BRATU, m, "gauss3")
+        (f,) = br.folds
+        assert f.located and abs(f.tangent_lam) < 1e-9
+        assert br.stop_reason == "reached the lower bound lam = 0.5"
+        assert br.last_state[:, 0].max() > 5.0  # (the upper sheet)
+        errs.append(abs(f.value - LAM_C))
+    assert errs[1] < 1e-8
+    assert math.log2(errs[0] / errs[1]) == pytest.approx(6.0, abs=0.2)
+
+
+def test_check_jacobians_finds_a_jacobian_off_or_left_unwritten():
+    mesh = _mesh(10)
+    Y = _lower(mesh.s, 2.0)
+    good = check_jacobians(BRATU, mesh, Y, _p(2.0, 0.3, 0.1))
+    assert set(good) == {"rhs", "left", "right", "interface"}
+    assert max(good.values()) < 1e-8
+    off = check_jacobians(_problem(_rhs_off), mesh, Y, _p(2.0, 0.3, 0.1, off=1e-3))
+    assert off["rhs"] == pytest.approx(1e-3, rel=1e-3)  # (|df/dy| > 1 at some node)
+    assert max(off[k] for k in ("left", "right", "interface")) < 1e-8
+    assert check_jacobians(_problem(_rhs_unwritten), mesh, Y, _p(2.0))["rhs"] == math.inf
+
+
+def test_a_moving_interface_stops_the_branch_at_the_end_of_the_domain():
+    """Continued in the position a of the doubled node towards the end x =
+    1, a step that moves it past the end has no point: the branch stops
+    there (its points kept) where it raised and lost them (campaign 8, D4)."""
+    mesh = _mesh(10)
+    problem = _problem(moving=True)
+    cp = ContinuationProblem(make_system(problem, mesh, "gauss3"), _p(1.0), 3, name="a")
+    br = continuation(cp, _lower(mesh.s, 1.0), 0.4,
+                      ContinuationOptions(ds=0.2, ds_max=0.5, lam_max=1.0))
+    assert br.stop_reason.startswith("minimum step") and len(br.value) > 3
+    assert 0.999 < br.value[-1] < 1.0
+    # (the state does not depend on a: the condition is continuity)
+    assert np.abs(br.last_state - _lower(cp.system.mesh.at([0, br.value[-1], 1])[0],
+                                         1.0)).max() < 1e-6
+
+
+def test_no_step_changes_lam_by_more_than_dlam_max():
+    """(With the slack of 10 % the corrector has.)  Corrected steps too, by the folds of the combustion problem's S-curve
+    (eps 0.2, folds at lam 4.6479 and 3.5099), where the corrector moved
+    lam 5x dlam_max (campaign 8, D6)."""
+    br = _fold(BRATU, 20, "gauss3", p=_p(eps=0.2), dlam_max=0.01, ds_max=2.0, lam_max=6.0,
+               max_steps=3000)
+    assert [round(f.value, 4) for f in br.folds] == [4.6479, 3.5099]
+    assert np.abs(np.diff(br.lam)).max() <= 0.011 * (1 + 1e-12)
+
+
+def test_a_branch_back_at_its_start_value_on_another_sheet_is_not_closed():
+    """With a small theta the weighted gap is lam's alone: the S-curve
+    passing its start value of lam on its upper sheet was taken for a
+    closed curve (campaign 8, D5).  The state has to come back too."""
+    br = _fold(BRATU, 20, "gauss3", p=_p(eps=0.2), lam0=4.0, theta=1e-3)
+    assert br.stop_reason == "reached the upper bound lam = 10"
+    assert len(br.folds) == 2
+
+
+@pytest.mark.parametrize("change,name", [
+    (dict(ds=-0.1), "ds"), (dict(ds_max=1e-9), "ds_max"), (dict(dlam_max=-1.0), "dlam_max"),
+    (dict(theta=0.0), "theta"), (dict(max_steps=0), "max_steps"),
+    (dict(max_steps=2.5), "max_steps"), (dict(xtol=-1.0), "xtol"),
+    (dict(max_corrector=0), "max_corrector"), (dict(shrink=2.0), "shrink"),
+    (dict(grow=0.5), "grow"), (dict(min_cos=2.0), "min_cos"), (dict(fold_tol=-1.0), "fold_tol"),
+    (dict(lam_min=5.0, lam_max=2.0), "lam_min"), (dict(ds=float("nan")), "ds")])
+def test_continuation_options_out_of_range_are_named(change, name):
+    with pytest.raises(ValueError, match=f"^{name} = "):
+        ContinuationOptions(**change)
+
+
+def test_bad_arguments_are_named_before_any_work():
+    mesh = _mesh(10)
+    system = make_system(BRATU, mesh, "box")
+    cp = ContinuationProblem(system, _p(), 0)
+    Y = _lower(mesh.s, 1.0)
+    opts = ContinuationOptions(lam_min=2.0, lam_max=3.0)
+    for kwargs, name in ((dict(direction=0), "direction"), (dict(index=1), "index")):
+        with pytest.raises(ValueError, match=f"^{name} = "):
+            continuation(cp, Y, 2.5, opts, **kwargs)
+    with pytest.raises(ValueError, match="^lam0 = 1 is out of range"):
+        continuation(cp, Y, 1.0, opts)
+    with pytest.raises(ValueError, match=r"shape \(9, 2\): allowed .* \(12, 2\)"):
+        newton(system, Y[:-3], _p())
+    with pytest.raises(ValueError, match="^index = 7"):
+        ContinuationProblem(system, _p(), 7)
+    for n, n_left, name in ((2, 3, "n_left"), (2, -1, "n_left"), (0, 0, "n")):
+        with pytest.raises(ValueError, match=f"^{name} = "):
+            BVProblem(n, n_left, _rhs, _continuous, _zero, _zero)
+    for breaks, intervals in (([0.0, math.nan, 1.0], [2, 2]), ([0.0, math.inf], [2]),
+                              ([0.0, 1.0], [2.7])):
+        with pytest.raises(ValueError, match="^(breaks|intervals) = "):
+            Mesh(breaks, intervals)
+    with pytest.raises(ValueError, match="^spacing_nodes = "):
+        Mesh.uniform([0.0, 1.0], -3)
+
+
+def test_uniform_spacing_is_per_unit_length():
+    for breaks, intervals in (([0.0, 1.0], (20,)), ([0.0, 10.0], (200,)),
+                              ([0.0, 0.5, 2.0], (10, 30))):
+        assert Mesh.uniform(breaks, 20).intervals == intervals
+
+
+def test_a_two_parameter_branch_stores_which_parameter_turned_and_where(tmp_path):
+    """A turn of a fold curve in (lam, eps) stores the value of the
+    parameter that turned; the file also says which (`component`) and
+    the whole point (campaign 8, S4)."""
+    import h5py
+    from continuation import Branch, Fold
+    from continuation.storage import atomic_h5, write_branch
+    br = Branch(name="curve", param_name="lam/eps")
+    br.value = [np.array([5.0, 0.2]), np.array([5.3, 0.25]), np.array([5.2, 0.3])]
+    br.lam, br.arclength = list(br.value), [0.0, 1.0, 2.0]
+    br.tangent_lam, br.det_sign = [np.zeros(2)] * 3, [1, 1, 1]
+    br.newton_iterations, br.residual_norm = [2, 2, 2], [0.0] * 3
+    br.states, br.state_index = [np.zeros((3, 2))], [0]
+    br.folds = [Fold(None, 5.2295, {}, None, 0, 0.0, False, True, component=0,
+                     point=np.array([5.2295, 0.2458])),
+                Fold(None, 0.2458, {}, None, 1, 0.0, False, True, component=1,
+                     point=np.array([5.2295, 0.2458]))]
+    with atomic_h5(tmp_path / "c.h5") as f:
+        write_branch(f.create_group("curve"), br, "lam_eps")
+    with h5py.File(tmp_path / "c.h5") as f:
+        g = f["curve/folds"]
+        assert list(g["component"][()]) == [0, 1]
+        assert g["point"].shape == (2, 2) and g["point"][1, 1] == 0.2458
+        assert list(g["lam_eps"][()]) == [5.2295, 0.2458]
+
+
+def test_a_singular_solve_reports_its_residual_streamed_or_factored():
+    """y'' = 0 with y'(0) = y'(1) = 0 (any constant solves it): both Newton
+    paths say the Jacobian is singular, with the residual at the start
+    (the streamed one said inf; campaign 8, S7)."""
+    problem = BVProblem(2, 1, _rhs, _continuous, _flat, _flat)
+    mesh = _mesh(10)
+    out = [newton(make_system(problem, mesh, "gauss3"), np.ones((mesh.nodes, 2)), _p(0.0),
+                  memory=memory) for memory in ("factor", "stream")]
+    for r in out:
+        assert not r.converged and r.message == "not converged: singular Jacobian"
+    assert out[0].residual_norm == out[1].residual_norm == 1.0
