@@ -16,7 +16,7 @@ class ContinuationOptions:
     Attributes
     ----------
     ds : float
-        First step (> 0) in the weighted arclength
+        First step (> 0; at most ds_max) in the weighted arclength
         ``||(dY, dlam)||^2 = theta^2 mean(dY^2) + dlam^2``.
     ds_min, ds_max : float
         Step bounds; the trace stops (reason "minimum step") when a step of

@@ -361,7 +361,7 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
     farthest = 0.0
     _record(br, cp, pt, 0.0, observe, True)
     br.step_size.append(0.0)
-    ds = opts.ds
+    ds = min(opts.ds, opts.ds_max)
     steps = 0
     while True:
         if steps >= opts.max_steps:
