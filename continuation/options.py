@@ -29,8 +29,9 @@ class ContinuationOptions:
     theta : float
         Weight of the state against the parameter in the arclength.
     lam_min, lam_max : float, or one per variable
-        Bounds of the continuation variables (lam_min < lam_max, the start
-        within them); the last point lands on the bound it reaches.
+        Bounds of the continuation variables (lam_min <= lam_max, the start
+        within them); the last point lands on the bound it reaches (at
+        once where lam_min = lam_max).
     max_steps : int
         Step budget (accepted and rejected steps).
     xtol, ftol : float
@@ -69,12 +70,14 @@ class ContinuationOptions:
     locate_folds: bool = True
 
     def __post_init__(self):
-        from relax.newton import check_options
-        real("ds", self.ds, 0.0, lo_open=True)
-        real("ds_min", self.ds_min, 0.0, lo_open=True)
-        real("ds_max", self.ds_max, self.ds_min)
-        real("dlam_max", self.dlam_max, 0.0, lo_open=True, inf=True)
-        real("theta", self.theta, 0.0, lo_open=True)
+        # (each kept as the plain number checked: a 0-d array or 8.0 for
+        # max_corrector would not serve as a count)
+        put = lambda name, v: object.__setattr__(self, name, v)
+        put("ds", real("ds", self.ds, 0.0, lo_open=True))
+        put("ds_min", real("ds_min", self.ds_min, 0.0, lo_open=True))
+        put("ds_max", real("ds_max", self.ds_max, self.ds_min, inf=True, lo_name="ds_min"))
+        put("dlam_max", real("dlam_max", self.dlam_max, 0.0, lo_open=True, inf=True))
+        put("theta", real("theta", self.theta, 0.0, lo_open=True))
         for name in ("lam_min", "lam_max"):
             v = np.asarray(getattr(self, name))
             if v.ndim > 1 or v.dtype.kind not in "iuf" or np.any(np.isnan(v)):
@@ -82,17 +85,19 @@ class ContinuationOptions:
                                  f"a real number or one per variable")
         lo, hi = np.broadcast_arrays(np.asarray(self.lam_min, float),
                                      np.asarray(self.lam_max, float))
-        if np.any(lo >= hi):
+        if np.any(lo > hi):
             raise ValueError(f"lam_min = {self.lam_min!r}, lam_max = {self.lam_max!r}: "
-                             f"allowed lam_min < lam_max")
-        integer("max_steps", self.max_steps, 1)
-        integer("max_corrector", self.max_corrector, 1)
-        check_options(self.xtol, self.ftol, self.max_corrector, 0.5)
-        real("chord_below", self.chord_below, 0.0)
-        real("grow", self.grow, 1.0)
-        real("shrink", self.shrink, 0.0, 1.0, lo_open=True, hi_open=True)
-        real("min_cos", self.min_cos, -1.0, 1.0)
-        real("fold_tol", self.fold_tol, 0.0, lo_open=True)
+                             f"allowed lam_min <= lam_max")
+        put("max_steps", integer("max_steps", self.max_steps, 1))
+        put("max_corrector", integer("max_corrector", self.max_corrector, 1))
+        put("xtol", real("xtol", self.xtol, 0.0))
+        put("ftol", real("ftol", self.ftol, 0.0))
+        put("chord_below", real("chord_below", self.chord_below, 0.0))
+        put("grow", real("grow", self.grow, 1.0))
+        put("shrink", real("shrink", self.shrink, 0.0, 1.0, lo_open=True, hi_open=True))
+        put("min_cos", real("min_cos", self.min_cos, -1.0, 1.0))
+        put("fold_tol", real("fold_tol", self.fold_tol, 0.0, lo_open=True))
         if not isinstance(self.locate_folds, (bool, np.bool_)):
             raise ValueError(f"locate_folds = {self.locate_folds!r} is out of range: allowed "
                              f"True or False")
+        put("locate_folds", bool(self.locate_folds))

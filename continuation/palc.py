@@ -98,8 +98,14 @@ def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
         return _corrected(cp, Y, lam, row, target, opts, exact_tangent)
     except BreaksError:
         # (a trial that moves an interface past a neighbour or an end of the
-        # domain has no point, as a corrector that fails has none)
+        # domain has no point, as a corrector that fails has none; counted
+        # for the stop reason of a branch that ends there)
+        _OUT_OF_DOMAIN[0] += 1
         return None
+
+
+# the correctors that met a mesh its interfaces cannot move to (`correct`)
+_OUT_OF_DOMAIN = [0]
 
 
 def _corrected(cp, Y, lam, row, target, opts, exact_tangent):
@@ -290,6 +296,9 @@ def _bounds(opts, k):
     return tuple(out)
 
 
+START_SLACK = 1e-12  # relative
+
+
 def _check_start(cp, Y0, lam0, direction, index, lo, hi):
     """ValueError naming the first of continuation's arguments out of
     range: a start outside the bounds was followed on outside them (or
@@ -303,9 +312,14 @@ def _check_start(cp, Y0, lam0, direction, index, lo, hi):
     if lam0.shape != (cp.k,) or not np.all(np.isfinite(lam0)):
         raise ValueError(f"lam0 = {lam0.tolist()} is out of range: allowed {cp.k} finite "
                          f"number(s)")
-    if np.any(lam0 < lo) or np.any(lam0 > hi):
-        raise ValueError(f"lam0 = {_fmt(lam0)} is out of range: allowed within the bounds "
-                         f"lam_min = {_fmt(lo)}, lam_max = {_fmt(hi)}")
+    # (a start a round-off outside a bound, a value made by exp and log or
+    # a located fold, lands on it at once as one on it does)
+    slack = START_SLACK * np.maximum(1.0, np.maximum(np.abs(lo), np.abs(hi)))
+    slack = np.where(np.isfinite(slack), slack, 0.0)
+    if np.any(lam0 < lo - slack) or np.any(lam0 > hi + slack):
+        exact = lambda v: ", ".join(repr(float(x)) for x in v)
+        raise ValueError(f"lam0 = {exact(lam0)} is out of range: allowed within the bounds "
+                         f"lam_min = {exact(lo)}, lam_max = {exact(hi)}")
 
 
 def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_stride=0,
@@ -368,6 +382,7 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
             br.stop_reason = f"step budget ({opts.max_steps} steps) used"
             break
         steps += 1
+        out_before = _OUT_OF_DOMAIN[0]
         ds_try = ds
         ti = pt.t[1][index]
         if ti != 0 and math.isfinite(opts.dlam_max):
@@ -395,7 +410,9 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
         if not ok:
             br.steps_rejected += 1
             if ds_try <= opts.ds_min:
-                br.stop_reason = (f"minimum step: corrector failed at {cp.name} = "
+                why = ("the step moves an interface out of the domain"
+                       if _OUT_OF_DOMAIN[0] > out_before else "corrector failed")
+                br.stop_reason = (f"minimum step: {why} at {cp.name} = "
                                   f"{_fmt(np.atleast_1d(cp.value_of(pt.lam)))}")
                 break
             ds = max(opts.ds_min, ds_try * opts.shrink)

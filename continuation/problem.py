@@ -55,12 +55,13 @@ class ContinuationProblem:
         self.p = np.array(p, dtype=float)
         if self.p.ndim != 1 or not (isinstance(index, (int, np.integer)) and
                                     not isinstance(index, (bool, np.bool_)) and
-                                    0 <= index < self.p.size):
-            raise ValueError(f"index = {index!r} is out of range: allowed an integer, 0 <= "
-                             f"index < {self.p.size} (the parameters' number)")
-        self.index = int(index)
+                                    -self.p.size <= index < self.p.size):
+            raise ValueError(f"index = {index!r} is out of range: allowed an integer, "
+                             f"-{self.p.size} <= index < {self.p.size} (the parameters' "
+                             f"number; negative from the end)")
+        self.index = int(index) % self.p.size
         self.log = bool(log)
-        self.name = name or f"p[{index}]"
+        self.name = name or f"p[{self.index}]"
         self.names = [self.name]
         # the corrector is done with one factorization before the next
         self.workspace = Workspace()

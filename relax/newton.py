@@ -8,11 +8,11 @@ which matters here: the rows of a boundary-value problem mix positions,
 angles, forces and moments of very different sizes.
 """
 import math
-import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._check import integer, real
 from ._memory import small_pages
 from .staircase import SingularMatrixError, StaircaseLU, Workspace
 
@@ -142,7 +142,7 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
     """
     if memory not in ("auto", "factor", "stream"):
         raise ValueError(f"memory = {memory!r} is not one of 'auto', 'factor', 'stream'")
-    check_options(xtol, ftol, max_iter, lambda_min)
+    xtol, ftol, max_iter, lambda_min = check_options(xtol, ftol, max_iter, lambda_min)
     if memory == "auto":
         memory = "stream" if (hasattr(system, "stream") and
                               factor_bytes(system) > STREAM_ABOVE_BYTES) else "factor"
@@ -224,18 +224,9 @@ def newton(system, Y0, p, xtol=1e-10, ftol=1e-9, max_iter=30, lambda_min=1e-4, m
 def check_options(xtol, ftol, max_iter, lambda_min):
     """ValueError naming the first of Newton's options out of range (xtol
     = -1 gave "not converged" after max_iter factorizations, as if the
-    problem were at fault)."""
-    real = lambda v: isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
-    for name, v in (("xtol", xtol), ("ftol", ftol)):
-        if not (real(v) and 0.0 <= v < math.inf):
-            raise ValueError(f"{name} = {v!r} is out of range: allowed a real number, "
-                             f"0 <= {name} < inf")
-    if not (isinstance(max_iter, numbers.Integral) and not isinstance(max_iter, (bool, np.bool_))
-            and max_iter >= 1):
-        raise ValueError(f"max_iter = {max_iter!r} is out of range: allowed an integer >= 1")
-    if not (real(lambda_min) and 0.0 < lambda_min < 1.0):
-        raise ValueError(f"lambda_min = {lambda_min!r} is out of range: allowed "
-                         f"0 < lambda_min < 1")
+    problem were at fault): the options as plain numbers."""
+    return (real("xtol", xtol, 0.0), real("ftol", ftol, 0.0), integer("max_iter", max_iter, 1),
+            real("lambda_min", lambda_min, 0.0, 1.0, lo_open=True, hi_open=True))
 
 
 # above this the default Newton streams (the factors of 1e5 nodes of n = 15

@@ -60,8 +60,8 @@ class BVProblem:
     boundary_only: object = None
 
     def __post_init__(self):
-        integer("n", self.n, 1)
-        integer("n_left", self.n_left, 0)
+        object.__setattr__(self, "n", integer("n", self.n, 1))
+        object.__setattr__(self, "n_left", integer("n_left", self.n_left, 0))
         if self.n_left > self.n:
             raise ValueError(f"n_left = {self.n_left!r} is out of range: allowed "
                              f"0 <= n_left <= n = {self.n}")

@@ -77,9 +77,10 @@ def fold_problem(params, mesh, first="alpha", scheme="box"):
                        log=(lg0, True), names=(first, "chi"))
 
 
-# the range of each `first` parameter of a fold curve (an l1 at either end
-# would put the kink on the clamp or the free end)
-FIRST_BOUNDS = {"alpha": (0.0, math.pi), "l1": (0.0, 1.0)}
+# the range of each `first` parameter of a fold curve: l1 within 2 % of
+# the rod's ends (at an end itself the kink's segment is gone, so the mesh
+# cannot land there: (0, 1) ended every curve on "minimum step")
+FIRST_BOUNDS = {"alpha": (0.0, math.pi), "l1": (0.02, 0.98)}
 
 
 def fold_curve(params, mesh, fold, first="alpha", first_bounds=None,
@@ -285,7 +286,10 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
           chi_floor=CHI_FLOOR, mesh=None, progress=None, error_estimate=False, scheme=None,
           rtol=None, stability=False, hopf_curves=False):
     """Fold curves, cusp and alpha sweeps of the rod `params` (its alpha and
-    chi are ignored).
+    chi are ignored).  A fold curve is continued from each located fold of
+    the trace at `seed_alpha`, within (alpha_min, alpha_max) x (chi_floor,
+    chi_max), from the fold's own chi up where it lies below chi_floor
+    (with a note).
 
     With `error_estimate`, every cusp is located again on the halved mesh
     and `cusp_estimates` holds, per cusp, a `rodmodel.accuracy.Estimate`
@@ -598,8 +602,17 @@ def _phase_on(run, mesh, scheme, fold_tol=None):
                    any(abs(q[1] / f.value - 1) < 1e-6 for q in point_on_curve(c, 0, seed_alpha))
                    for c in curves):
                 continue
+            floor = chi_floor
+            if f.value < chi_floor:
+                # (a seed fold below the floor starts its curve there: a
+                # rod standing against its weight, G -30, folds at chi 7.13)
+                # (a hair below: the half heading down lands at once, on a
+                # point of its own rather than on the fold again)
+                floor = f.value * (1.0 - 1e-6)
+                notes.append(f"the seed's fold at chi = {f.value:.6g} lies below chi_floor = "
+                             f"{chi_floor:g}: its fold curve is followed from there up")
             cv = fold_curve(params.replace(alpha=seed_alpha), mesh, f,
-                            first_bounds=(alpha_min, alpha_max), chi_bounds=(chi_floor, chi_max),
+                            first_bounds=(alpha_min, alpha_max), chi_bounds=(floor, chi_max),
                             options=replace(opts, dlam_max=0.1),
                             name=f"fold_curve_{len(curves)}", progress=progress, scheme=scheme)
             if any(_same_ends(cv, c) for c in curves):

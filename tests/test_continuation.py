@@ -244,6 +244,11 @@ def test_solve_second_branch_is_the_traced_one_and_absent_below_the_fold():
     assert abs(sol.z_end - tr.branches[0].branch.array("z_end")[-1]) > 0.1
     with pytest.raises(BranchNotFound, match="no second state at chi = 100"):
         solve(rod.replace(chi=100.0), branch="second")
+    # at and below the continuation's start, chi 1e-2, the same (its
+    # bounds collapse to one value there, refused for a while: campaign 9, D1)
+    for chi in (1e-2, 5e-3):
+        with pytest.raises(BranchNotFound, match=f"no second state at chi = {chi:g}"):
+            solve(rod.replace(chi=chi), branch="second")
 
 
 def test_a_search_that_cannot_start_does_not_say_there_is_no_second_state():

@@ -212,7 +212,7 @@ def test_bad_arguments_are_named_before_any_work():
     for kwargs, name in ((dict(direction=0), "direction"), (dict(index=1), "index")):
         with pytest.raises(ValueError, match=f"^{name} = "):
             continuation(cp, Y, 2.5, opts, **kwargs)
-    with pytest.raises(ValueError, match="^lam0 = 1 is out of range"):
+    with pytest.raises(ValueError, match="^lam0 = 1.0 is out of range"):
         continuation(cp, Y, 1.0, opts)
     with pytest.raises(ValueError, match=r"shape \(9, 2\): allowed .* \(12, 2\)"):
         newton(system, Y[:-3], _p())
@@ -272,3 +272,26 @@ def test_a_singular_solve_reports_its_residual_streamed_or_factored():
     for r in out:
         assert not r.converged and r.message == "not converged: singular Jacobian"
     assert out[0].residual_norm == out[1].residual_norm == 1.0
+
+
+def test_numbers_of_any_numeric_type_are_taken_as_the_numbers_they_are():
+    """A 0-d array (as h5py gives), a numpy scalar or an integral float
+    serves where a number or count is asked for, kept as a plain one;
+    a start a round-off outside its bound lands on it (campaign 9, S1-S2)."""
+    o = ContinuationOptions(ds=np.array(0.2), max_steps=1e3, max_corrector=np.int64(8),
+                            ds_max=math.inf, lam_min=[0.5], lam_max=np.float32(3.0))
+    assert (type(o.ds), type(o.max_steps), type(o.max_corrector)) == (float, int, int)
+    assert type(BVProblem(2.0, np.int64(1), _rhs, _continuous, _zero, _zero).n) is int
+    mesh = _mesh(10)
+    system = make_system(BRATU, mesh, "box")
+    Y = _lower(mesh.s, 1.0)
+    r = newton(system, Y, _p(), max_iter=30.0, xtol=np.array(1e-10))
+    assert r.converged
+    cp = ContinuationProblem(system, _p(), -5)  # (the first of five, from the end)
+    assert cp.index == 0
+    br = continuation(cp, Y, np.nextafter(1.0, 2.0), ContinuationOptions(lam_min=0.5,
+                                                                         lam_max=1.0))
+    assert br.stop_reason == "reached the upper bound p[0] = 1" and len(br.value) == 2
+    # (lam_min = lam_max: the start alone)
+    br = continuation(cp, Y, 1.0, ContinuationOptions(lam_min=1.0, lam_max=1.0))
+    assert br.stop_reason.startswith("reached the") and len(br.value) == 2

@@ -129,6 +129,31 @@ def test_fold_curve_in_l1_and_chi():
     assert min(abs(chi / f - 1) for f in folds) < 1e-6
 
 
+def test_a_fold_curve_in_l1_runs_to_its_default_bound():
+    """l1's range is (0.02, 0.98) by default: at an end of the rod the
+    kink's segment is gone and no mesh lands there, and the curve towards
+    the clamp ended on "minimum step" (campaign 9, D3; with (0, pi), the
+    range of alpha, it raised out of the domain: campaign 8, D4)."""
+    mesh = rod_mesh(G0, 40)
+    fold = trace(G0, 1e4, mesh=mesh, scheme="box").branches[1].branch.folds[0]
+    curve = fold_curve(G0, mesh, fold, first="l1", chi_bounds=(10.0, 1e4))
+    assert sorted(curve.stop_reasons) == ["reached the lower bound l1 = 0.02",
+                                          "reached the upper bound chi = 10000"]
+
+
+def test_a_seed_fold_below_the_floor_starts_its_curve_there():
+    """A seed fold below chi_floor (here 3000, the fold at 1677.41) was
+    passed to a continuation that now refuses a start outside its bounds,
+    and the whole diagram was lost (campaign 9, D2: G -30 folds at chi
+    7.13 under the default floor 10)."""
+    r = phase(G0, chi_floor=3000.0, sweeps=())
+    (c,) = r.fold_curves
+    assert c.chi.min() == pytest.approx(1677.41, abs=0.01)
+    assert c.chi.max() == pytest.approx(1e4, rel=1e-12)
+    assert np.all(np.abs(np.diff(c.chi)) > 0)  # (no point twice)
+    assert any("lies below chi_floor = 3000" in n for n in r.notes)
+
+
 def test_cusp_near_the_chi_floor_is_found_at_the_defaults():
     """l1 = 0.3, G = 3 at the default scheme and mesh: the cusp (chi about
     36) was missed when the stored tangent of the step before it had a
