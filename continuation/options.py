@@ -25,7 +25,7 @@ class ContinuationOptions:
         Largest change of lam (the continued variable `index`) in one
         step (resolution of the stored branch in the parameter): the
         predictor aims at it at most, and a corrected step that moved lam
-        more than 1.1 dlam_max is made again shorter.
+        more than 1.1 dlam_max is made again shorter (down to ds_min).
     theta : float
         Weight of the state against the parameter in the arclength.
     lam_min, lam_max : float, or one per variable
@@ -83,8 +83,12 @@ class ContinuationOptions:
             if v.ndim > 1 or v.dtype.kind not in "iuf" or np.any(np.isnan(v)):
                 raise ValueError(f"{name} = {getattr(self, name)!r} is out of range: allowed "
                                  f"a real number or one per variable")
-        lo, hi = np.broadcast_arrays(np.asarray(self.lam_min, float),
-                                     np.asarray(self.lam_max, float))
+        try:
+            lo, hi = np.broadcast_arrays(np.asarray(self.lam_min, float),
+                                         np.asarray(self.lam_max, float))
+        except ValueError:
+            raise ValueError(f"lam_min = {self.lam_min!r}, lam_max = {self.lam_max!r}: allowed "
+                             f"a number each or one per variable each") from None
         if np.any(lo > hi):
             raise ValueError(f"lam_min = {self.lam_min!r}, lam_max = {self.lam_max!r}: "
                              f"allowed lam_min <= lam_max")

@@ -397,11 +397,13 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
                     landed = (i, bound) if new is not None else None
                     break
         ok = new is not None and _dot(pt.t, new.t, w) >= opts.min_cos
-        if ok and landed is None and \
+        if ok and landed is None and ds_try > opts.ds_min and \
                 abs(new.lam[index] - pt.lam[index]) > DLAM_SLACK * opts.dlam_max:
             # (the predictor's cap is not enough by a fold, where the
             # corrector moves lam by about ds^2 times the curvature: 5x
-            # dlam_max on an S-curve): a smaller step, as for a failure
+            # dlam_max on an S-curve): a smaller step, as for a failure,
+            # down to ds_min, where the point is taken (a coarse ds_min
+            # lost the branch past a fold)
             ok = False
         turns = {}
         if ok and landed is None:

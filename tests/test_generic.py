@@ -295,3 +295,14 @@ def test_numbers_of_any_numeric_type_are_taken_as_the_numbers_they_are():
     # (lam_min = lam_max: the start alone)
     br = continuation(cp, Y, 1.0, ContinuationOptions(lam_min=1.0, lam_max=1.0))
     assert br.stop_reason.startswith("reached the") and len(br.value) == 2
+
+
+def test_a_step_past_dlam_max_at_ds_min_is_taken():
+    """Steps past 1.1 dlam_max are made again shorter down to ds_min, and
+    there taken: with a coarse ds_min (= ds = 0.02, dlam_max 1e-3) the
+    branch stopped just past the Bratu fold (campaign 9, D4)."""
+    mesh = Mesh([0.0, 1.0], [20])
+    cp = ContinuationProblem(make_system(BRATU, mesh, "box"), _p(3.5), 0, name="lam")
+    br = continuation(cp, _lower(mesh.s, 3.5), 3.5, ContinuationOptions(
+        ds=0.02, ds_min=0.02, dlam_max=1e-3, lam_min=3.0, lam_max=3.6, max_steps=4000))
+    assert br.stop_reason == "reached the lower bound lam = 3" and len(br.folds) == 1
