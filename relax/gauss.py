@@ -371,7 +371,8 @@ class GaussSystem(System):
         `offset` (the first row and column of each interval's stages, -1 at
         a doubled node), `h`, `values` (M - 1, s, n) and `points`
         (M - 1, s) of the stages, the tableau `A`, `b`, and `banded`, the
-        unknowns in mesh order (each node, then its interval's stages): A
+        unknowns in mesh order (each node, then its interval's stages;
+        `position`, the inverse, where each unknown goes in it): A
         permuted so is banded, which a sparse LU in its natural order
         factors with little fill (the order above, node values first, fills
         in under any of SuperLU's orderings: 4 ms against 18 to 900 ms on
@@ -440,4 +441,4 @@ class GaussSystem(System):
             rows, cols = where[rows], where[cols]
         return (rows, cols, np.concatenate(vals), N), dict(offset=offset, h=h, values=Ys,
                                                           points=sp, A=self.A, b=self.b,
-                                                          banded=order)
+                                                          banded=order, position=where)

@@ -1,7 +1,12 @@
 """Meshes made of segments joined at doubled (interface) nodes."""
 import numpy as np
 
-from ._check import is_integer, is_real, real
+from ._check import is_integer, real
+
+
+def _increasing(b):
+    """Whether b is one row of finite, strictly increasing breaks."""
+    return b.ndim == 1 and bool(np.all(np.isfinite(b))) and bool(np.all(np.diff(b) > 0))
 
 
 class BreaksError(ValueError):
@@ -44,13 +49,13 @@ class Mesh:
         breaks = np.asarray(breaks, dtype=float)
         intervals = list(intervals)
         for m in intervals:
-            if not (is_integer(m) or (is_real(m) and float(m).is_integer())) or m < 1:
+            if not is_integer(m) or m < 1:
                 raise ValueError(f"intervals = {intervals!r} is out of range: allowed integers "
                                  f">= 1, one per segment")
         intervals = [int(m) for m in intervals]
         if breaks.ndim != 1 or len(breaks) != len(intervals) + 1:
             raise ValueError("breaks must have one more entry than intervals")
-        if not np.all(np.isfinite(breaks)) or np.any(np.diff(breaks) <= 0):
+        if not _increasing(breaks):
             raise ValueError(f"breaks = {breaks.tolist()} is out of range: allowed finite "
                              f"numbers, strictly increasing")
         pieces, slices = [], []
@@ -78,8 +83,7 @@ class Mesh:
         """Node positions and pair widths with the segment ends moved to
         `breaks` (same number of segments and nodes): ``(s, h)``."""
         b = np.asarray(breaks, dtype=float)
-        if b.shape != self.breaks.shape or not np.all(np.isfinite(b)) or \
-                np.any(np.diff(b) <= 0):
+        if b.shape != self.breaks.shape or not _increasing(b):
             raise BreaksError(f"breaks {np.ravel(b).tolist()} out of range: a mesh of "
                               f"{self.segments} segments on {self.breaks.tolist()} moves to "
                               f"{self.segments + 1} finite, strictly increasing breaks")
@@ -109,8 +113,7 @@ class Mesh:
         """
         real("spacing_nodes", spacing_nodes, 0.0, lo_open=True)
         breaks = np.asarray(breaks, dtype=float)
-        if breaks.ndim != 1 or len(breaks) < 2 or not np.all(np.isfinite(breaks)) or \
-                np.any(np.diff(breaks) <= 0):
+        if len(np.ravel(breaks)) < 2 or not _increasing(breaks):
             raise ValueError(f"breaks = {np.ravel(breaks).tolist()} is out of range: allowed "
                              f"two or more finite numbers, strictly increasing")
         return cls(breaks, [max(2, int(round(L * spacing_nodes))) for L in np.diff(breaks)])

@@ -178,9 +178,7 @@ class _Pencil:
             Y = res.y
         # (in mesh order, banded: `GaussSystem.uncondensed_entries`)
         (jr, jc, jv, N), st = system.uncondensed_entries(Y, p, banded=True)
-        where = np.empty_like(st["banded"])
-        where[st["banded"]] = np.arange(N)
-        self.U, self.Wt = collocation_factors(params, N, st, where)
+        self.U, self.Wt = collocation_factors(params, N, st, st["position"])
         C = (self.U @ self.Wt).tocoo()
         pattern, to = _pattern(jr, jc, C.row, C.col, N)
         self.pattern = pattern
