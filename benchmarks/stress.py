@@ -23,7 +23,8 @@ point (residual above 1e-8, non-finite, invariant error above 1e-9) or a
 stop without a reason from the documented list:
     reached the upper bound chi = ...   (completed)
     reached the lower bound chi = ...   (the branch folded back to chi_min)
-    minimum step: corrector failed at chi = ...
+    minimum step: corrector failed at chi = ...  (or: the tangent turns by more
+        than ... deg in one step, or: the step moves an interface out of the domain)
     step budget (... steps) used
     corrector failed at the start (...)
     could not start: Newton at chi_min failed (...)

@@ -19,8 +19,9 @@ class ContinuationOptions:
         First step (> 0; at most ds_max) in the weighted arclength
         ``||(dY, dlam)||^2 = theta^2 mean(dY^2) + dlam^2``.
     ds_min, ds_max : float
-        Step bounds; the trace stops (reason "minimum step") when a step of
-        ds_min fails.
+        Step bounds; the trace stops (reason "minimum step: " and why: the
+        corrector failed, the tangent turned past min_cos, or an interface
+        left the domain) when a step of ds_min fails.
     dlam_max : float
         Largest change of lam (the continued variable `index`) in one
         step (resolution of the stored branch in the parameter): the

@@ -397,6 +397,7 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
                     landed = (i, bound) if new is not None else None
                     break
         ok = new is not None and _dot(pt.t, new.t, w) >= opts.min_cos
+        turned_too_far = new is not None and not ok
         if ok and landed is None and ds_try > opts.ds_min and \
                 abs(new.lam[index] - pt.lam[index]) > DLAM_SLACK * opts.dlam_max:
             # (the predictor's cap is not enough by a fold, where the
@@ -412,8 +413,14 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
         if not ok:
             br.steps_rejected += 1
             if ds_try <= opts.ds_min:
-                why = ("the step moves an interface out of the domain"
-                       if _OUT_OF_DOMAIN[0] > out_before else "corrector failed")
+                if _OUT_OF_DOMAIN[0] > out_before:
+                    why = "the step moves an interface out of the domain"
+                elif turned_too_far:
+                    why = (f"the tangent turns by more than "
+                           f"{math.degrees(math.acos(opts.min_cos)):.3g} deg in one "
+                           f"step (min_cos = {opts.min_cos:g})")
+                else:
+                    why = "corrector failed"
                 br.stop_reason = (f"minimum step: {why} at {cp.name} = "
                                   f"{_fmt(np.atleast_1d(cp.value_of(pt.lam)))}")
                 break

@@ -306,3 +306,14 @@ def test_a_step_past_dlam_max_at_ds_min_is_taken():
     br = continuation(cp, _lower(mesh.s, 3.5), 3.5, ContinuationOptions(
         ds=0.02, ds_min=0.02, dlam_max=1e-3, lam_min=3.0, lam_max=3.6, max_steps=4000))
     assert br.stop_reason == "reached the lower bound lam = 3" and len(br.folds) == 1
+
+
+def test_a_stop_at_ds_min_for_a_turning_tangent_says_so():
+    """Steps the min_cos test rejects down to ds_min were reported as a
+    failed corrector, which had converged."""
+    mesh = Mesh([0.0, 1.0], [20])
+    cp = ContinuationProblem(make_system(BRATU, mesh, "box"), _p(3.0), 0, name="lam")
+    br = continuation(cp, _lower(mesh.s, 3.0), 3.0, ContinuationOptions(
+        ds=0.5, ds_min=0.5, ds_max=0.5, min_cos=0.999, lam_min=1.0, lam_max=3.6))
+    assert br.stop_reason == ("minimum step: the tangent turns by more than 2.56 deg in one "
+                              "step (min_cos = 0.999) at lam = 3")
