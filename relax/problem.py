@@ -48,6 +48,10 @@ class BVProblem:
         interface and end kernels read (not `rhs`, not `breaks`), such as
         the angle of a kink.  A derivative in one of them needs those
         kernels alone (`System.edges`), not the whole discretization.
+    n_params : int or callable, optional
+        How many parameters the kernels read (or ``n_params(p)``, when that
+        depends on p): a shorter p is refused before a kernel reads past
+        its end, which compiled code does not check.
     """
     n: int
     n_left: int
@@ -58,9 +62,12 @@ class BVProblem:
     name: str = "problem"
     breaks: object = None
     boundary_only: object = None
+    n_params: object = None
 
     def __post_init__(self):
         object.__setattr__(self, "n", integer("n", self.n, 1))
+        if self.n_params is not None and not callable(self.n_params):
+            object.__setattr__(self, "n_params", integer("n_params", self.n_params, 0))
         object.__setattr__(self, "n_left", integer("n_left", self.n_left, 0))
         if self.n_left > self.n:
             raise ValueError(f"n_left = {self.n_left!r} is out of range: allowed "
@@ -111,10 +118,20 @@ class System:
                              f"({self.M}, {self.n}) on this mesh")
         return Y
 
+    def _params(self, p):
+        p = np.ascontiguousarray(p, dtype=float)
+        need = self.problem.n_params
+        if need is not None:
+            need = need(p) if callable(need) else need
+            if p.ndim != 1 or len(p) < need:
+                raise ValueError(f"the parameters p have shape {p.shape}: allowed at least "
+                                 f"({need},), what the kernels of {self.problem.name} read")
+        return p
+
     @small_pages
     def residual(self, Y, p):
         """Residual vector (n*M,) in staircase row order."""
-        return self._fill(self._state(Y), p, False)[0]
+        return self._fill(self._state(Y), self._params(p), False)[0]
 
     @small_pages
     def linearize(self, Y, p, reuse=False):
@@ -125,7 +142,7 @@ class System:
         is done with one Jacobian before it asks for the next, and may then
         factor it in place.  Otherwise they are new arrays.
         """
-        return self._fill(self._state(Y), p, True, reuse)
+        return self._fill(self._state(Y), self._params(p), True, reuse)
 
     def stream(self, Y, p):
         """The linearization a chunk of pairs at a time, for solvers that
@@ -138,7 +155,7 @@ class System:
         chunk overwrites.  Raises ChunkError where `linearize` would give
         a residual of nans.
         """
-        Y = self._state(Y)
+        Y, p = self._state(Y), self._params(p)
         R, E, Lb, Rb = self._ends(Y, p, True)
         h = self._prepare(Y, p)
         yield R, Lb, Rb
@@ -163,7 +180,7 @@ class System:
         per doubled node j (pair j), and nothing of the scheme's own pairs.
         What a change of a `BVProblem.boundary_only` parameter changes."""
         pb, nl, n = self.problem, self.n_left, self.n
-        Y = self._state(Y)
+        Y, p = self._state(Y), self._params(p)
         El, Lb = np.empty(nl), np.empty((nl, n))
         Er, Rb = np.empty(n - nl), np.empty((n - nl, n))
         pb.left(Y[0], p, El, Lb, True)

@@ -21,9 +21,15 @@ def _angles(p):
     return range(KINK0 + 1, KINK0 + 2 * nk, 2)
 
 
+def _n_params(p):
+    """(chi, G, Gamma, rho, kappa_r, number of kinks) and two per kink."""
+    return KINK0 + 2 * int(p[NKINKS]) if len(p) > NKINKS else KINK0
+
+
 ROD = BVProblem(n=_kernels.N_STATE, n_left=_kernels.N_LEFT, rhs=_kernels.rhs,
                 interface=_kernels.kink, left=_kernels.clamp, right=_kernels.free_end,
-                name="kinked rod", breaks=_breaks, boundary_only=_angles)
+                name="kinked rod", breaks=_breaks, boundary_only=_angles,
+                n_params=_n_params)
 
 OBSERVABLES = ("z_end", "x_end", "y_end", "twist_held", "twist_free", "moment_held",
                "r_perp_max")

@@ -79,7 +79,8 @@ def _flat(y, p, E, J, want_jac):
 
 def _problem(rhs=_rhs, moving=False):
     breaks = (lambda p: np.array([0.0, p[3], 1.0])) if moving else None
-    return BVProblem(2, 1, rhs, _continuous, _zero, _zero, name="bratu", breaks=breaks)
+    return BVProblem(2, 1, rhs, _continuous, _zero, _zero, name="bratu", breaks=breaks,
+                     n_params=5)
 
 
 BRATU = _problem()
@@ -218,6 +219,10 @@ def test_bad_arguments_are_named_before_any_work():
         newton(system, Y[:-3], _p())
     with pytest.raises(ValueError, match="^index = 7"):
         ContinuationProblem(system, _p(), 7)
+    # (a kernel read mu past the end of p, and Newton "converged": campaign 8, S2)
+    for scheme in ("box", "gauss3"):
+        with pytest.raises(ValueError, match=r"p have shape \(1,\): allowed at least \(5,\)"):
+            newton(make_system(BRATU, mesh, scheme), Y, np.array([1.0]))
     for n, n_left, name in ((2, 3, "n_left"), (2, -1, "n_left"), (0, 0, "n")):
         with pytest.raises(ValueError, match=f"^{name} = "):
             BVProblem(n, n_left, _rhs, _continuous, _zero, _zero)

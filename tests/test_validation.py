@@ -219,6 +219,20 @@ def test_a_mesh_of_other_kinks_is_refused_by_solve_trace_and_phase():
             run()
 
 
+def test_a_parameter_array_shorter_than_its_kinks_is_refused():
+    """The kink kernel reads two numbers per kink past the count, and
+    compiled code does not check its bounds."""
+    from rodmodel.model import rest_state, rod_mesh, rod_system
+    two = RodParameters(chi=0.0, kinks=((0.3, 1.0), (0.6, 1.0)))
+    mesh = rod_mesh(two, 20)
+    system, Y = rod_system(two, mesh, "gauss3"), rest_state(two, mesh)
+    assert np.abs(system.residual(Y, two.as_array())).max() < 1e-12  # (rest is exact)
+    for short, need in ((7, 10), (5, 6)):
+        with pytest.raises(ValueError, match=rf"p have shape \({short},\): allowed at least "
+                                             rf"\({need},\)"):
+            system.residual(Y, two.as_array()[:short])
+
+
 def test_cli_subprocess_one_line():
     r = subprocess.run([sys.executable, "-m", "rodmodel.cli", "solve", "--chi", "1",
                         "--l1", "2"], capture_output=True, text=True)
