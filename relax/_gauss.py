@@ -80,8 +80,8 @@ def stage_newton(h, active, Y, Ys, F, J, A, Wlu, piv, refactor, widx, starts):
     the current stages.  With `refactor`, W is built from J (M-1, s, n, n)
     at the current stages and factored into Wlu, piv; otherwise the factors
     already there are used (a chord step).  Returns the largest correction,
-    relative to max(1, |Y_i|) per entry; inf if a W is singular, -1 if one
-    does not fit its layout (`_above`).
+    relative to max(1, |Y_i|) per entry; inf if a W is singular or a
+    correction not finite, -1 if one does not fit its layout (`_above`).
     """
     M1, s, n = Ys.shape
     m = s * n
@@ -106,6 +106,8 @@ def stage_newton(h, active, Y, Ys, F, J, A, Wlu, piv, refactor, widx, starts):
                 e = abs(d) / max(1.0, abs(Ys[j, i, r]))
                 if e > worst:
                     worst = e
+                elif e != e:
+                    return np.inf  # (a nan passes every comparison by)
     return worst
 
 
@@ -209,7 +211,7 @@ def split_step(h, active, Y, Ys, F, A, Vl, Vr, Mlu, piv, widx, cpos, cstarts):
     holds the rows of V^-1 and Vr (s, nr) the columns of V (doubled for a
     complex pair, whose partner contributes the conjugate), so that the
     real correction is Re(Vr w).  Returns the largest correction, relative
-    to max(1, |Y_i|) per entry."""
+    to max(1, |Y_i|) per entry, inf if one is not finite."""
     M1, s, n = Ys.shape
     nr = Vl.shape[0]
     g = np.empty(s * n)
@@ -238,6 +240,8 @@ def split_step(h, active, Y, Ys, F, A, Vl, Vr, Mlu, piv, widx, cpos, cstarts):
                 e = abs(d[i, r]) / max(1.0, abs(Ys[j, i, r]))
                 if e > worst:
                     worst = e
+                elif e != e:
+                    return np.inf
     return worst
 
 

@@ -89,11 +89,11 @@ THETA_C = brentq(lambda t: t * math.tanh(t / 4) - 4.0, 3.0, 6.0, xtol=1e-15)
 LAM_C = THETA_C ** 2 / (2 * math.cosh(THETA_C / 4) ** 2)
 
 
-def _lower(x, lam):
-    """The lower Bratu branch: y = -2 ln(cosh((x - 1/2) theta / 2) / cosh(theta / 4))
-    with theta = sqrt(2 lam) cosh(theta / 4)."""
-    th = brentq(lambda t: t - math.sqrt(2 * lam) * math.cosh(t / 4), 1e-12, THETA_C,
-                xtol=1e-15)
+def _lower(x, lam, upper=False):
+    """The lower (or upper) Bratu branch: y = -2 ln(cosh((x - 1/2) theta / 2) /
+    cosh(theta / 4)) with theta = sqrt(2 lam) cosh(theta / 4)."""
+    th = brentq(lambda t: t - math.sqrt(2 * lam) * math.cosh(t / 4),
+                *((THETA_C, 40.0) if upper else (1e-12, THETA_C)), xtol=1e-15)
     return np.column_stack([-2 * np.log(np.cosh((x - 0.5) * th / 2) / math.cosh(th / 4)),
                             -th * np.tanh((x - 0.5) * th / 2)])
 
@@ -322,3 +322,18 @@ def test_a_stop_at_ds_min_for_a_turning_tangent_says_so():
         ds=0.5, ds_min=0.5, ds_max=0.5, min_cos=0.999, lam_min=1.0, lam_max=3.6))
     assert br.stop_reason == ("minimum step: the tangent turns by more than 2.56 deg in one "
                               "step (min_cos = 0.999) at lam = 3")
+
+
+@pytest.mark.parametrize("scheme,m", [("gauss2", 4), ("gauss3", 4)])
+def test_the_residual_of_a_state_does_not_depend_on_the_state_before(scheme, m):
+    """Far from any solution (3x the upper sheet), the stages warm-started
+    from the lower sheet's went to nan in one interval and were taken for
+    converged, since nan passes every comparison; a first call on a fresh
+    system found them (campaign 8, S5)."""
+    mesh = Mesh([0.0, 1.0], [m])
+    Y = 3.0 * _lower(mesh.s, 1.0, upper=True)
+    fresh = make_system(BRATU, mesh, scheme).residual(Y, _p())
+    assert np.isfinite(fresh).all()
+    system = make_system(BRATU, mesh, scheme)
+    system.linearize(_lower(mesh.s, 1.0), _p())
+    assert np.abs(system.residual(Y, _p()) - fresh).max() <= 1e-13 * np.abs(fresh).max()
