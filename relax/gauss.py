@@ -197,21 +197,9 @@ class GaussSystem(System):
 
     def _stages(self, Y, p, h, sp, a, b):
         """Converged stage values of intervals a..b-1 for the node values Y."""
-        try:
-            return self._solve_stages(Y, p, h, sp, a, b, self._warm)
-        except StageError:
-            if not self._warm:
-                raise
-            # once more as a first call would: whether the stages of a state
-            # are found should not depend on which state came before (a
-            # warm start from a far one failed where a first call converged)
-            return self._solve_stages(Y, p, h, sp, a, b, False)
-
-    def _solve_stages(self, Y, p, h, sp, a, b, warm):
-        """`_stages` from the last call's stages (`warm`) or the chord."""
         Ya = Y[a:b + 1]
         Ys = self._Ys[a:b]
-        if warm:
+        if self._warm:
             # warm start: the last converged stages, shifted with the nodes
             Ys += (Ya[:-1] - self._Ykey[a:b])[:, None, :]
             # (_Ykey is the caller's last Y itself, not a copy: only a warm
@@ -226,7 +214,7 @@ class GaussSystem(System):
         # into s/2 complex n x n blocks (Hairer & Wanner's device for
         # implicit Runge-Kutta), about a fifth of the flops of factoring W;
         # exact W only if those fail to contract.
-        exact = warm and self._have_lu and self._cache_w
+        exact = self._have_lu and self._cache_w
         refactor = not exact
         prev = np.inf
         for _ in range(self.max_stage_iter):

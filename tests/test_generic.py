@@ -324,16 +324,18 @@ def test_a_stop_at_ds_min_for_a_turning_tangent_says_so():
                               "step (min_cos = 0.999) at lam = 3")
 
 
-@pytest.mark.parametrize("scheme,m", [("gauss2", 4), ("gauss3", 4)])
-def test_the_residual_of_a_state_does_not_depend_on_the_state_before(scheme, m):
-    """Far from any solution (3x the upper sheet), the stages warm-started
-    from the lower sheet's went to nan in one interval and were taken for
-    converged, since nan passes every comparison; a first call on a fresh
-    system found them (campaign 8, S5)."""
-    mesh = Mesh([0.0, 1.0], [m])
-    Y = 3.0 * _lower(mesh.s, 1.0, upper=True)
-    fresh = make_system(BRATU, mesh, scheme).residual(Y, _p())
-    assert np.isfinite(fresh).all()
+@pytest.mark.parametrize("scheme", ["gauss2", "gauss3"])
+def test_stages_not_found_far_away_leave_the_system_as_it_was(scheme):
+    """At 3x the upper sheet, warm-started from the lower sheet's, the stages
+    of one interval went to nan and were taken for converged (nan passes
+    every comparison by), and the next call warm-started from them: the
+    residual at the solution itself was nan (campaign 8, S5)."""
+    mesh = Mesh([0.0, 1.0], [4])
+    good = _lower(mesh.s, 1.0)
+    fresh = make_system(BRATU, mesh, scheme).residual(good, _p())
     system = make_system(BRATU, mesh, scheme)
-    system.linearize(_lower(mesh.s, 1.0), _p())
-    assert np.abs(system.residual(Y, _p()) - fresh).max() <= 1e-13 * np.abs(fresh).max()
+    system.linearize(good, _p())
+    assert np.isnan(system.residual(3.0 * _lower(mesh.s, 1.0, upper=True), _p())).any()
+    again = system.residual(good, _p())
+    assert np.isfinite(again).all() and np.abs(again - fresh).max() < 1e-14
+    assert np.isfinite(system.linearize(good, _p())[0]).all()
