@@ -424,8 +424,15 @@ def test_the_check_says_when_more_nodes_cannot_help(spin_drag, monkeypatch):
     """A state on more nodes than STABILITY_NODES has its rates made on
     that many: where the check then warns, "ask for more --nodes" would
     send the user round in circles (campaign 6)."""
+    import dataclasses
+
     import rodmodel.stability as st
-    spin = solve(spin_drag.params, nodes=82)
+    from rodmodel import solve_at
+    fine = spin_drag.mesh.refined(2)  # (Newton's carry: solve's path there took 20 s)
+    r = solve_at(spin_drag.params, fine, spin_drag.mesh.transfer(spin_drag.state, fine),
+                 spin_drag.scheme)
+    assert r.converged and fine.nodes == 82
+    spin = dataclasses.replace(spin_drag, mesh=fine, state=r.y)
     monkeypatch.setattr(st, "STABILITY_NODES", 40)  # so the 82-node state is carried to 42
     with pytest.warns(RuntimeWarning, match="at most 42 nodes, so more --nodes cannot help"):
         lam, nodes = st.growth_rates_of(spin, check=True)
