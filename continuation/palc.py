@@ -390,12 +390,7 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
         new = _step(cp, pt, ds_try, opts, w)
         landed = None
         if new is not None:
-            for i in range(k):
-                bound = hi[i] if pt.t[1][i] > 0 else lo[i]
-                if math.isfinite(bound) and (new.lam[i] - bound) * pt.t[1][i] >= 0:
-                    new = _land(cp, pt, i, bound, opts)
-                    landed = (i, bound) if new is not None else None
-                    break
+            new, landed = _land_first(cp, pt, new, lo, hi, opts)
         ok = new is not None and _dot(pt.t, new.t, w) >= opts.min_cos
         turned_too_far = new is not None and not ok
         if ok and landed is None and ds_try > opts.ds_min and \
@@ -504,6 +499,36 @@ def _record(br, cp, pt, s, observe, first, stride=0):
     if first or (stride and i % stride == 0):
         br.states.append(pt.Y)
         br.state_index.append(i)
+
+
+def _land_first(cp, pt, new, lo, hi, opts):
+    """``(point, landed)``: `new` and None where the step from pt stays
+    inside the bounds, else the landing on the bound the step meets first
+    (by where along the chord each is crossed; one whose landing lies past
+    another bound gives way to that one), and ``(i, bound)``; ``(None,
+    None)`` where the landing fails or every landing lies past a bound.  (Taking the first variable's bound
+    ended a fold curve leaving across a corner of its box outside it.)"""
+    crossed = []
+    for i in range(cp.k):
+        bound = hi[i] if pt.t[1][i] > 0 else lo[i]
+        if math.isfinite(bound) and (new.lam[i] - bound) * pt.t[1][i] >= 0:
+            d = new.lam[i] - pt.lam[i]
+            crossed.append(((bound - pt.lam[i]) / d if d != 0 else 0.0, i, bound))
+    if not crossed:
+        return new, None
+    crossed.sort()
+    for _, i, bound in crossed:
+        landing = _land(cp, pt, i, bound, opts)
+        if landing is None:
+            return None, None
+        if not any(_past(landing.lam[j], lo[j], hi[j]) for j in range(cp.k) if j != i):
+            return landing, (i, bound)
+    return None, None  # (a shorter step sorts it out)
+
+
+def _past(x, lo, hi):
+    """Whether x lies outside [lo, hi] by more than round-off."""
+    return x < lo - 1e-12 * max(1.0, abs(lo)) or x > hi + 1e-12 * max(1.0, abs(hi))
 
 
 def _turn_past_bound(cp, pt, new, ds, lo, hi, opts):

@@ -339,3 +339,22 @@ def test_stages_not_found_far_away_leave_the_system_as_it_was(scheme):
     again = system.residual(good, _p())
     assert np.isfinite(again).all() and np.abs(again - fresh).max() < 1e-14
     assert np.isfinite(system.linearize(good, _p())[0]).all()
+
+
+def test_a_fold_curve_leaving_across_a_corner_lands_on_the_bound_it_meets_first():
+    """The Bratu fold curve in (lam, mu), lam about 3.514 - 0.356 mu, leaves
+    the box lam >= 2, mu <= 4.2 through mu = 4.2 (at lam 2.02), a step
+    before it would meet lam = 2.  A step that crossed both landed on the
+    bound of the first variable, lam = 2, at mu 4.25, outside the box: a
+    phase diagram's fold curve ended above chi_max (campaign 10, D1)."""
+    from continuation.codim2 import FoldProblem
+    mesh = _mesh(10)
+    (f,) = _fold(BRATU, 10, "gauss3").folds
+    fp = FoldProblem(make_system(BRATU, mesh, "gauss3"), _p(), (0, 1), names=("lam", "mu"))
+    Z0, fp.ell = FoldProblem.start(f.state, f.tangent[0])
+    curve = continuation(fp, Z0, np.array([f.value, 0.0]), ContinuationOptions(
+        ds=0.05, ds_max=0.3, lam_min=[2.0, -1.0], lam_max=[10.0, 4.2]), direction=1, index=1)
+    lam, mu = curve.value[-1]
+    assert curve.stop_reason == "reached the upper bound mu = 4.2"
+    assert mu == 4.2 and lam == pytest.approx(3.5138 - 0.356 * 4.2, abs=0.01) and lam > 2.0
+    assert all(v[0] >= 2.0 and v[1] <= 4.2 for v in curve.value)
