@@ -760,7 +760,32 @@ def build_parser():
     return parser
 
 
-def main(argv=None):
+def main(argv=None, exiting=None):
+    """The `twirl` command: its exit code.  `exiting` (default: when argv
+    is None, as the console script calls it) says the process ends with
+    it, and main ends the process itself, without Python's shutdown.  That
+    shutdown takes a few tenths of a second (numba, h5py, matplotlib), and
+    puts back the default handlers first: a signal then gave 143 and
+    nothing on stderr, although the run's files are whole (campaign 10,
+    D3).  A signal after the run's last look at its flag, up to the exit,
+    ends it with 130 and its line."""
+    exiting = argv is None if exiting is None else exiting
+    rc = _main(argv, exiting)
+    if not exiting:
+        return rc
+    _flush()
+    os._exit(rc)
+
+
+def _flush():
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+
+
+def _main(argv, exiting):
     parser = build_parser()
     args = parser.parse_args(argv)
     # a library warning (an accuracy target missed, a branch not followed
@@ -811,17 +836,32 @@ def main(argv=None):
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
     except KeyboardInterrupt:
-        # (a file finished before the signal is kept: a trace's HDF5 when
-        # the signal came during its plot, the figures of twirl paper)
-        kept = "; files finished before it are kept" if args.command != "solve" else ""
-        sys.stderr.write(f"twirl {args.command}: interrupted; no partial output written"
-                         f"{kept}\n")
+        sys.stderr.write(_interrupted(args.command))
         return 130
     finally:
         warnings.showwarning = shown
         for s, h in previous.items():
-            signal.signal(s, h)
+            signal.signal(s, _late_signal(args.command) if exiting else h)
         _Signals.pending = False  # (for a caller that goes on, as the tests do)
+
+
+def _interrupted(command):
+    # (a file finished before the signal is kept: a trace's HDF5 when the
+    # signal came during its plot, the figures of twirl paper)
+    kept = "; files finished before it are kept" if command != "solve" else ""
+    return f"twirl {command}: interrupted; no partial output written{kept}\n"
+
+
+def _late_signal(command):
+    """The handler of a signal after the run, while the process exits: the
+    run's files are whole, so 130 and the line at once."""
+    def handler(signum, frame):
+        _flush()
+        try:
+            os.write(2, _interrupted(command).encode())
+        finally:
+            os._exit(130)
+    return handler
 
 
 if __name__ == "__main__":

@@ -554,3 +554,28 @@ def test_plot_of_a_damaged_phase_file_is_one_line(tmp_path, capsys, drop):
     assert main(["plot", str(path), "-o", str(tmp_path / "p.png")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"lacks {drop.rsplit('/', 1)[1]!r}" in err
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_after_the_run_still_ends_it_with_130_and_its_line(sig):
+    """The command ends its process itself: Python's shutdown (a few
+    tenths of a second) put the default handlers back first, and a SIGTERM
+    then gave 143 and nothing on stderr (campaign 10, D3).  Up to its
+    exit, a signal after the run's last look at its flag gives 130 and
+    the line, with the run's output flushed."""
+    ends = ("import sys\n"
+            "from rodmodel.cli import main\n"
+            "main(['solve', '--chi', '1', '--nodes', '8'], exiting=True)\n"
+            "print('after the exit')\n")
+    r = subprocess.run([sys.executable, "-c", ends], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "z_end" in r.stdout and "after the exit" not in r.stdout
+    late = ("import os, signal, sys, time\n"
+            "from rodmodel.cli import _late_signal\n"
+            f"signal.signal({int(sig)}, _late_signal('trace'))\n"
+            "print('the run ends')\n"
+            f"os.kill(os.getpid(), {int(sig)})\n"
+            "time.sleep(30)\n")
+    r = subprocess.run([sys.executable, "-c", late], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 130 and r.stdout == "the run ends\n"
+    assert r.stderr == ("twirl trace: interrupted; no partial output written; files finished "
+                        "before it are kept\n")
