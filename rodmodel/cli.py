@@ -628,7 +628,7 @@ def _phase_report(params, args, out, plot):
     return buf.getvalue()
 
 
-def _add_trace_arguments(p):
+def _add_trace_arguments(p, rtol=True):
     from .trace import DEFAULT_TRACE_NODES, DEFAULT_TRACE_SCHEME
     p.add_argument("--nodes", type=_mesh_points(), default=None,
                    help=f"N: mesh spacing about 1/N, N + 2 nodes with the kink's doubled one "
@@ -637,7 +637,8 @@ def _add_trace_arguments(p):
                    "the rod)")
     p.add_argument("--scheme", choices=SCHEMES, default=None,
                    help=f"discretization (default {DEFAULT_TRACE_SCHEME}: about 1e-8 relative "
-                   "error up to chi = 1e4 with the default nodes; or the choice of --rtol)")
+                   "error up to chi = 1e4 with the default nodes"
+                   f"{'; or the choice of --rtol' if rtol else ''})")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -755,7 +756,7 @@ def build_parser():
     p.add_argument("--jobs", type=int, default=None,
                    help="processes: with 2 or more the two Fig. 4 diagrams run side by side "
                    "(default: 2 if this process may use 2 cores, else 1)")
-    _add_trace_arguments(p)
+    _add_trace_arguments(p, rtol=False)
     p.set_defaults(func=_cmd_paper)
     return parser
 
