@@ -555,6 +555,8 @@ def _cmd_paper(args):
         raise ValueError(f"--jobs = {args.jobs} is out of range: allowed >= 1")
     if os.path.exists(args.output) and not os.path.isdir(args.output):
         raise ValueError(f"-o {args.output!r} is a file: twirl paper writes into a directory")
+    from .plots import _pyplot
+    _pyplot()  # (before the directory is made: a refusal leaves nothing behind)
     try:
         os.makedirs(args.output, exist_ok=True)
     except OSError as e:
@@ -564,8 +566,6 @@ def _cmd_paper(args):
     for name in ("fig3.h5", "fig3.png", "fig4.h5", "fig4.png", "fig4_gravity.h5",
                  "fig4_gravity.png"):
         _check_output(os.path.join(args.output, name), "-o")
-    from .plots import _pyplot
-    _pyplot()
     from .trace import DEFAULT_TRACE_NODES, DEFAULT_TRACE_SCHEME
     given = args.scheme  # (for Fig. 4, whose default is phase's)
     args.scheme = args.scheme or DEFAULT_TRACE_SCHEME
@@ -752,7 +752,7 @@ def build_parser():
     p.set_defaults(func=_cmd_plot)
 
     p = sub.add_parser("paper", help="reproduce the paper's Figs. 3 and 4 (HDF5 and PNG)")
-    p.add_argument("-o", "--output", default="paper", help="directory (default ./paper)")
+    p.add_argument("-o", "--output", default="paper", help="directory, made with its parents if missing (default ./paper)")
     p.add_argument("--jobs", type=int, default=None,
                    help="processes: with 2 or more the two Fig. 4 diagrams run side by side "
                    "(default: 2 if this process may use 2 cores, else 1)")

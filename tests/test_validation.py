@@ -171,6 +171,22 @@ def test_cli_paper_into_a_file_is_refused_before_any_work(tmp_path, capsys):
     assert err.count("\n") == 1 and "-o" in err and "is a file" in err
 
 
+def test_cli_paper_without_matplotlib_makes_no_directory(tmp_path, capsys, monkeypatch):
+    """The directory was made before the check, and left behind empty."""
+    import builtins
+    real_import = builtins.__import__
+
+    def no_matplotlib(name, *args, **kwargs):
+        if name.split(".")[0] == "matplotlib":
+            raise ImportError(name)
+        return real_import(name, *args, **kwargs)
+    monkeypatch.setattr(builtins, "__import__", no_matplotlib)
+    out = tmp_path / "new" / "dir"
+    assert main(["paper", "-o", str(out)]) == 2
+    assert "plotting needs matplotlib" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
+
+
 def test_cli_a_stdout_that_cannot_be_written_is_one_line():
     with open("/dev/full", "w") as full:
         r = subprocess.run([sys.executable, "-m", "rodmodel.cli", "solve", "--chi", "1"],
