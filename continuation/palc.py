@@ -413,7 +413,7 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
                 elif turned_too_far:
                     why = (f"the tangent turns by more than "
                            f"{math.degrees(math.acos(opts.min_cos)):.3g} deg in one "
-                           f"step (min_cos = {opts.min_cos:g})")
+                           f"step (min_cos = {opts.min_cos:.12g})")
                 else:
                     why = "corrector failed"
                 br.stop_reason = (f"minimum step: {why} at {cp.name} = "

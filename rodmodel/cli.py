@@ -780,6 +780,8 @@ def main(argv=None, exiting=None):
 
 def _flush():
     for stream in (sys.stdout, sys.stderr):
+        if stream is None:  # (a descriptor closed at the start: `twirl solve >&-`)
+            continue
         try:
             stream.flush()
         except (OSError, ValueError):
@@ -857,8 +859,8 @@ def _late_signal(command):
     """The handler of a signal after the run, while the process exits: the
     run's files are whole, so 130 and the line at once."""
     def handler(signum, frame):
-        _flush()
         try:
+            _flush()
             os.write(2, _interrupted(command).encode())
         finally:
             os._exit(130)

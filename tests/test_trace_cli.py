@@ -579,3 +579,16 @@ def test_a_signal_after_the_run_still_ends_it_with_130_and_its_line(sig):
     assert r.returncode == 130 and r.stdout == "the run ends\n"
     assert r.stderr == ("twirl trace: interrupted; no partial output written; files finished "
                         "before it are kept\n")
+
+
+def test_a_closed_stdout_or_stderr_is_no_error():
+    """With a descriptor closed at the start Python's sys.stdout is None:
+    the flush before the command's own exit raised, and every run ended 1
+    with a traceback (campaign 11, D1)."""
+    import shlex
+    cmd = shlex.join([sys.executable, "-m", "rodmodel.cli", "solve", "--chi", "10",
+                      "--nodes", "8"])
+    for redirect in (">&-", "2>&- >/dev/null"):
+        r = subprocess.run(f"{cmd} {redirect}", shell=True, capture_output=redirect == ">&-",
+                           timeout=120)
+        assert r.returncode == 0, (redirect, r.stderr)
