@@ -440,7 +440,9 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
             break
         if landed is not None:
             i, bound = landed
-            side = "upper" if bound == hi[i] else "lower"
+            # (where lam_min = lam_max, the side the branch was heading to)
+            up = pt.t[1][i] > 0 if lo[i] == hi[i] else bound == hi[i]
+            side = "upper" if up else "lower"
             br.stop_reason = (f"reached the {side} bound {_name(cp, i)} = "
                               f"{np.atleast_1d(cp.value_of(pt.lam))[i]:.6g}")
             break

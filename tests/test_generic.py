@@ -341,20 +341,33 @@ def test_stages_not_found_far_away_leave_the_system_as_it_was(scheme):
     assert np.isfinite(system.linearize(good, _p())[0]).all()
 
 
+def _fold_curve(lam_min, lam_max, direction=1):
+    """The Bratu fold curve in (lam, mu) from the fold at mu = 0, continued
+    in mu, on gauss3/10."""
+    from continuation.codim2 import FoldProblem
+    mesh = _mesh(10)
+    (f,) = _fold(BRATU, 10, "gauss3").folds
+    fp = FoldProblem(make_system(BRATU, mesh, "gauss3"), _p(), (0, 1), names=("lam", "mu"))
+    Z0, fp.ell = FoldProblem.start(f.state, f.tangent[0])
+    return continuation(fp, Z0, np.array([f.value, 0.0]), ContinuationOptions(
+        ds=0.05, ds_max=0.3, lam_min=lam_min, lam_max=lam_max), direction=direction, index=1)
+
+
 def test_a_fold_curve_leaving_across_a_corner_lands_on_the_bound_it_meets_first():
     """The Bratu fold curve in (lam, mu), lam about 3.514 - 0.356 mu, leaves
     the box lam >= 2, mu <= 4.2 through mu = 4.2 (at lam 2.02), a step
     before it would meet lam = 2.  A step that crossed both landed on the
     bound of the first variable, lam = 2, at mu 4.25, outside the box: a
     phase diagram's fold curve ended above chi_max (campaign 10, D1)."""
-    from continuation.codim2 import FoldProblem
-    mesh = _mesh(10)
-    (f,) = _fold(BRATU, 10, "gauss3").folds
-    fp = FoldProblem(make_system(BRATU, mesh, "gauss3"), _p(), (0, 1), names=("lam", "mu"))
-    Z0, fp.ell = FoldProblem.start(f.state, f.tangent[0])
-    curve = continuation(fp, Z0, np.array([f.value, 0.0]), ContinuationOptions(
-        ds=0.05, ds_max=0.3, lam_min=[2.0, -1.0], lam_max=[10.0, 4.2]), direction=1, index=1)
+    curve = _fold_curve([2.0, -1.0], [10.0, 4.2])
     lam, mu = curve.value[-1]
     assert curve.stop_reason == "reached the upper bound mu = 4.2"
     assert mu == 4.2 and lam == pytest.approx(3.5138 - 0.356 * 4.2, abs=0.01) and lam > 2.0
     assert all(v[0] >= 2.0 and v[1] <= 4.2 for v in curve.value)
+
+
+def test_a_bound_with_lam_min_equal_to_lam_max_is_the_side_the_branch_heads_to():
+    """(It was always "upper".)"""
+    for direction, side in ((1, "upper"), (-1, "lower")):
+        curve = _fold_curve([0.05, 0.0], [20.0, 0.0], direction)
+        assert curve.stop_reason == f"reached the {side} bound mu = 0"
