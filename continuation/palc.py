@@ -508,8 +508,9 @@ def _land_first(cp, pt, new, lo, hi, opts):
     inside the bounds, else the landing on the bound the step meets first
     (by where along the chord each is crossed; one whose landing lies past
     another bound gives way to that one), and ``(i, bound)``; ``(None,
-    None)`` where the landing fails or every landing lies past a bound.  (Taking the first variable's bound
-    ended a fold curve leaving across a corner of its box outside it.)"""
+    None)`` where the landing fails or every landing lies past a bound.
+    (Taking the first variable's bound ended a fold curve leaving across a
+    corner of its box outside it.)"""
     crossed = []
     for i in range(cp.k):
         bound = hi[i] if pt.t[1][i] > 0 else lo[i]

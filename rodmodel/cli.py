@@ -752,7 +752,8 @@ def build_parser():
     p.set_defaults(func=_cmd_plot)
 
     p = sub.add_parser("paper", help="reproduce the paper's Figs. 3 and 4 (HDF5 and PNG)")
-    p.add_argument("-o", "--output", default="paper", help="directory, made with its parents if missing (default ./paper)")
+    p.add_argument("-o", "--output", default="paper",
+                   help="directory, made with its parents if missing (default ./paper)")
     p.add_argument("--jobs", type=int, default=None,
                    help="processes: with 2 or more the two Fig. 4 diagrams run side by side "
                    "(default: 2 if this process may use 2 cores, else 1)")
