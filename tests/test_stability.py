@@ -1,10 +1,11 @@
 """Linear stability from the rod's dynamics (rodmodel/stability.py)."""
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from rodmodel import RodParameters, solve
+from rodmodel import RodParameters, solve, solve_at
 from rodmodel.model import rest_state, rod_mesh
 from rodmodel.stability import growth_rates, unstable_modes
 from rodmodel.trace import trace
@@ -416,7 +417,12 @@ def test_solve_stability_checks_its_rates_on_the_halved_mesh(paper_rod, spin_dra
         assert nodes == 42
         if lead is not None:
             assert lam[0].real == pytest.approx(lead, abs=1e-8)
-        fine = solve(rod, nodes=160, branch="second")
+        # (the second state carried by Newton to 162 nodes: the state solve's
+        # path there reaches, to 1e-13, in 0.03 s instead of 2-4 s)
+        mesh = rod_mesh(rod, 160)
+        r = solve_at(rod, mesh, s.mesh.transfer(s.state, mesh), s.scheme)
+        assert r.converged
+        fine = dataclasses.replace(s, mesh=mesh, state=r.y)
         assert lam[0] == pytest.approx(growth_rates_of(fine)[0][0], rel=1e-6)
 
 
@@ -424,10 +430,7 @@ def test_the_check_says_when_more_nodes_cannot_help(spin_drag, monkeypatch):
     """A state on more nodes than STABILITY_NODES has its rates made on
     that many: where the check then warns, "ask for more --nodes" would
     send the user round in circles (campaign 6)."""
-    import dataclasses
-
     import rodmodel.stability as st
-    from rodmodel import solve_at
     fine = spin_drag.mesh.refined(2)  # (Newton's carry: solve's path there took 20 s)
     r = solve_at(spin_drag.params, fine, spin_drag.mesh.transfer(spin_drag.state, fine),
                  spin_drag.scheme)
