@@ -20,12 +20,9 @@ def check_jacobians(problem, mesh, Y, p):
     each analytic call: the engine does not clear them, so an entry a
     kernel leaves unwritten is stale memory there, and nan here.  Central
     differences of step 1e-6 max(1, |y_i|): errors near 1e-8 are theirs."""
-    Y = np.ascontiguousarray(Y, dtype=float)
-    p = np.ascontiguousarray(p, dtype=float)
+    # (the kernels are called here directly, past System's checks)
+    Y, p = problem.check_state(Y, mesh.nodes), problem.check_params(p)
     n, nl = problem.n, problem.n_left
-    if Y.shape != (mesh.nodes, n):
-        raise ValueError(f"Y has shape {Y.shape}: allowed (nodes, unknowns) = "
-                         f"({mesh.nodes}, {n})")
     s = nodes_at(problem, mesh, p)[0]
     out = {}
 

@@ -73,6 +73,28 @@ class BVProblem:
             raise ValueError(f"n_left = {self.n_left!r} is out of range: allowed "
                              f"0 <= n_left <= n = {self.n}")
 
+    def check_state(self, Y, nodes):
+        """Y as a contiguous float array, or ValueError where it is not
+        (nodes, n): the compiled kernels index it without bounds checks (a
+        state one node short read past its end)."""
+        Y = np.ascontiguousarray(Y, dtype=float)
+        if Y.shape != (nodes, self.n):
+            raise ValueError(f"the state has shape {Y.shape}: allowed (nodes, unknowns) = "
+                             f"({nodes}, {self.n}) on this mesh")
+        return Y
+
+    def check_params(self, p):
+        """p as a contiguous float array, or ValueError where it is shorter
+        than `n_params` says the kernels read."""
+        p = np.ascontiguousarray(p, dtype=float)
+        need = self.n_params
+        if need is not None:
+            need = need(p) if callable(need) else need
+            if p.ndim != 1 or len(p) < need:
+                raise ValueError(f"the parameters p have shape {p.shape}: allowed at least "
+                                 f"({need},), what the kernels of {self.name} read")
+        return p
+
     def reads_only_edges(self, p, i):
         """Whether parameter i reaches only the interface and end kernels."""
         return self.boundary_only is not None and int(i) in set(self.boundary_only(p))
@@ -110,23 +132,10 @@ class System:
         return self.n * self.M
 
     def _state(self, Y):
-        # (the compiled kernels index Y without bounds checks: a state one
-        # node short read past its end)
-        Y = np.ascontiguousarray(Y, dtype=float)
-        if Y.shape != (self.M, self.n):
-            raise ValueError(f"the state has shape {Y.shape}: allowed (nodes, unknowns) = "
-                             f"({self.M}, {self.n}) on this mesh")
-        return Y
+        return self.problem.check_state(Y, self.M)
 
     def _params(self, p):
-        p = np.ascontiguousarray(p, dtype=float)
-        need = self.problem.n_params
-        if need is not None:
-            need = need(p) if callable(need) else need
-            if p.ndim != 1 or len(p) < need:
-                raise ValueError(f"the parameters p have shape {p.shape}: allowed at least "
-                                 f"({need},), what the kernels of {self.problem.name} read")
-        return p
+        return self.problem.check_params(p)
 
     @small_pages
     def residual(self, Y, p):

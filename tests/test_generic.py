@@ -155,6 +155,11 @@ def test_check_jacobians_finds_a_jacobian_off_or_left_unwritten():
     assert off["rhs"] == pytest.approx(1e-3, rel=1e-3)  # (|df/dy| > 1 at some node)
     assert max(off[k] for k in ("left", "right", "interface")) < 1e-8
     assert check_jacobians(_problem(_rhs_unwritten), mesh, Y, _p(2.0))["rhs"] == math.inf
+    # (it calls the kernels itself: the problem's own checks of Y and p)
+    with pytest.raises(ValueError, match=r"p have shape \(1,\): allowed at least \(5,\)"):
+        check_jacobians(BRATU, mesh, Y, np.array([1.0]))
+    with pytest.raises(ValueError, match=r"the state has shape \(11, 2\)"):
+        check_jacobians(BRATU, mesh, Y[:-1], _p(2.0))
 
 
 def test_a_moving_interface_stops_the_branch_at_the_end_of_the_domain():
