@@ -224,7 +224,8 @@ def test_the_end_position_is_held_to_the_target_at_small_gamma():
     with pytest.warns(RuntimeWarning, match=f"{UNRESOLVED} at chi = 1000: estimated relative "
                       "error 4.8e-06 of x_end"):
         solve(rod)
-    fine = solve(rod, nodes=240, scheme="gauss4", error_estimate=True)
+    # (gauss4 on 162 nodes: 1.7e-13 from 242 nodes, and 2.1 s instead of 3.7)
+    fine = solve(rod, nodes=160, scheme="gauss4", error_estimate=True)
     assert max(fine.error_estimate[k] for k in ("x_end", "y_end")) < 1e-12
     sol = solve(rod, rtol=1e-8)
     for k in ("x_end", "y_end"):
@@ -566,14 +567,20 @@ def test_phase_locates_its_folds_to_the_tolerance_rtol_sets(monkeypatch):
     assert given == [pytest.approx(1e-12), P.ESTIMATE_FOLD_TOL]
 
 
+@pytest.fixture(scope="module")
+def chi_1e6():
+    """The rod at chi = 1e6 and its reference, gauss3 on 1282 nodes."""
+    rod = RodParameters(chi=1e6, alpha=math.pi / 2)
+    return rod, solve(rod, nodes=1280, scheme="gauss3")
+
+
 @pytest.mark.parametrize("rtol", [1e-6, 1e-8])
-def test_rtol_is_met_where_the_pilot_pair_is_short_of_its_asymptotic_range(rtol):
+def test_rtol_is_met_where_the_pilot_pair_is_short_of_its_asymptotic_range(rtol, chi_1e6):
     # at chi = 1e6 the kink's boundary layer (chi^-1/4 = 0.03) is barely
     # seen by the pilots: gauss3 18/34 differ by 2e-4 (under ASYMPTOTIC)
     # but converge at order 2.9, and the mesh scaled for order 6 missed
     # 1e-8 in twist_held by 4.4x (estimated 4.9e-9, no warning)
-    rod = RodParameters(chi=1e6, alpha=math.pi / 2)
-    ref = solve(rod, nodes=1280, scheme="gauss3")
+    rod, ref = chi_1e6
     sol = solve(rod, rtol=rtol)
     for k in FLOORS.keys() | {"z_end", "twist_held"}:
         true = abs(getattr(sol, k) - getattr(ref, k))

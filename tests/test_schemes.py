@@ -145,15 +145,16 @@ def test_accuracy_target_is_met_where_the_pilot_is_far_off():
     the way to chi = 1e4.  The 24-node gauss2 pilot does not follow it: it
     arrives on another state (z_end 0.38 against 0.26), and refining that
     state by Newton met rtol for the wrong solution.  The reference is the
-    connected state by continuation on gauss3/130 (where 66 and 130 nodes
-    follow the branch alike), carried by Newton to 8x the nodes (1e-10 from
-    16x)."""
+    connected state by continuation on gauss3/66 (where 66 and 130 nodes
+    follow the branch alike), carried by Newton to 16x the intervals (1.2e-10
+    from gauss3/130 carried to 16x; continuation on 66 nodes takes half the
+    time of 130)."""
     from relax import Mesh
     from rodmodel.solve import refine
     rod = RodParameters(chi=1e4, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
     sol = solve(rod, rtol=1e-6)
-    coarse = solve(rod, nodes=130, scheme="gauss3")
-    ref = refine(coarse, Mesh(coarse.mesh.breaks, [8 * k for k in coarse.mesh.intervals]))
+    coarse = solve(rod, nodes=64, scheme="gauss3")
+    ref = refine(coarse, Mesh(coarse.mesh.breaks, [16 * k for k in coarse.mesh.intervals]))
     for k in ("z_end", "twist_held"):
         e = abs(getattr(sol, k) / getattr(ref, k) - 1)
         assert e < 1e-6, (k, e)

@@ -330,7 +330,7 @@ def test_trace_locates_the_hopf_point_where_the_whirl_ends(paper_trace):
     estimated from the halved mesh.  Checked against states solved
     afresh: on 42 nodes the pair's real part changes sign across the
     located chi; on 160 nodes the crossing, located here by secant on the
-    pair's real part, lies within a factor 3 of the estimate (at 7603.68;
+    pair's real part (from a state solved afresh, carried by Newton), lies within a factor 3 of the estimate (at 7603.68;
     the box rates put it at 7702.3 on 42 nodes, Richardson 7603.0)."""
     from rodmodel.stability import COMPLEX_MIN, trace_stability
     rod, res = paper_trace
@@ -343,20 +343,36 @@ def test_trace_locates_the_hopf_point_where_the_whirl_ends(paper_trace):
     err = h["chi_error_estimate"]
     assert 1e-9 * h["chi"] < err < 1e-6 * h["chi"]
 
-    def pair(chi, nodes):
-        s = solve(rod.replace(chi=chi), nodes=nodes, branch="second")
-        lam = growth_rates(s.params, s.mesh, s.state, s.scheme)
+    def pair_of(params, mesh, Y, scheme):
+        lam = growth_rates(params, mesh, Y, scheme)
         pairs = lam[np.abs(lam.imag) > COMPLEX_MIN]
         return pairs[np.argmin(np.abs(pairs.real))]
+
+    def pair(chi, nodes):
+        s = solve(rod.replace(chi=chi), nodes=nodes, branch="second")
+        return pair_of(s.params, s.mesh, s.state, s.scheme)
     d = 1e-6 * h["chi"]
     below, above = pair(h["chi"] - d, 40), pair(h["chi"] + d, 40)
     assert below.real > 0 > above.real
     assert abs(below.imag) == pytest.approx(h["frequency"], rel=1e-5)
     x0, x1 = h["chi"] - d, h["chi"] + d
-    g0, g1 = pair(x0, 160).real, pair(x1, 160).real
+    # on 160 nodes the states after the first are carried by Newton from
+    # the last, at most 2e-6 away in chi: the states solved afresh there,
+    # to 2e-14, in 0.01 s each instead of 1.1
+    fine = solve(rod.replace(chi=x0), nodes=160, branch="second")
+    last = [fine.state]
+
+    def pair_160(chi):
+        p = rod.replace(chi=chi)
+        r = solve_at(p, fine.mesh, last[0], fine.scheme)
+        assert r.converged
+        last[0] = r.y
+        return pair_of(p, fine.mesh, r.y, fine.scheme)
+    g0 = pair_of(fine.params, fine.mesh, fine.state, fine.scheme).real
+    g1 = pair_160(x1).real
     for _ in range(6):
         x0, g0, x1 = x1, g1, x1 - g1 * (x1 - x0) / (g1 - g0)
-        g1 = pair(x1, 160).real
+        g1 = pair_160(x1).real
         if abs(x1 - x0) < 1e-10 * x1:
             break
     assert abs(x1 - x0) < 1e-10 * x1
@@ -401,7 +417,14 @@ def test_solve_stability_checks_its_rates_on_the_halved_mesh(paper_rod, spin_dra
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # (the default mesh's own accuracy warning)
         drag = solve(rod)
-        fine = solve(rod, nodes=162)
+        # (the 82-node state carried by Newton to 162 nodes: the state the
+        # path on 162 nodes reaches, to 1e-15 in y_end, in 3.1 s instead of
+        # 5.5; the 42-node one, 30 % off, is out of Newton's reach)
+        half = solve(rod, nodes=80)
+    mesh = rod_mesh(rod, 160)
+    r = solve_at(rod, mesh, half.mesh.transfer(half.state, mesh), half.scheme)
+    assert r.converged and mesh.nodes == 162
+    fine = dataclasses.replace(half, mesh=mesh, state=r.y)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         lam, nodes = growth_rates_of(drag, check=True)
