@@ -117,14 +117,23 @@ def test_the_straight_rod_relaxes_as_the_cantilever_at_the_order_of_the_scheme(s
     assert np.all(errs[-1] < 10.0 ** (-order / 2 - 1)), errs
 
 
+@pytest.fixture(scope="module")
+def folded_paper():
+    """The paper rod's folded state at chi 3000 on the default mesh: Newton's
+    start on every mesh below, where it reaches the states that gauss4 on
+    202 nodes leads to (to 1e-13, the rates to 3e-14), in 0.7 s instead
+    of 4.8."""
+    return solve(PAPER, branch="second")
+
+
 @pytest.mark.parametrize("scheme,order", [("gauss2", 4), ("gauss3", 6)])
-def test_the_whirl_rate_converges_at_the_order_of_the_scheme(scheme, order):
+def test_the_whirl_rate_converges_at_the_order_of_the_scheme(scheme, order, folded_paper):
     """The paper rod folded at chi 3000: the leading rate (the whirl's
     pair, 0.1149908 + 0.5144062i) on 12, 24, 48 and 96 intervals; the
     finest pair's observed order within 0.2 of 2s (gauss2: 3.6, 3.9;
     gauss3: 5.7, 6.0), where the box rates on the same meshes would be
     second order."""
-    ref = solve(PAPER, nodes=200, scheme="gauss4", branch="second")
+    ref = folded_paper
     lead = []
     for k in (4, 8, 16, 32):
         m = Mesh(PAPER.breaks, [2, 1]).refined(k)
