@@ -362,6 +362,8 @@ def test_phase_stability_along_the_sweeps(tmp_path, capsys):
     path to the same state: continuation in chi, then in alpha); the
     counts hold on the halved mesh, and the sweep's Hopf point is a trace's
     too (below)."""
+    import dataclasses
+
     import h5py
 
     from rodmodel.cli import main
@@ -416,7 +418,9 @@ def test_phase_stability_along_the_sweeps(tmp_path, capsys):
         assert len(f["alpha_sweeps/3000/from_folded/stability/hopf/alpha_deg"]) == 0
     assert 85.7 < alpha < 85.8 and 0.0 < err < 1e-4
     res = trace(G0.replace(chi=0.0, alpha=math.radians(alpha)), 3500.0, profile_stride=1)
-    trace_stability(res)
+    # (the rates of the branch looked at, the second: those of the
+    # connected one, 45 of the 77 points and their checks, are not used)
+    trace_stability(dataclasses.replace(res, branches=res.branches[1:2]))
     at = [x["chi"] for x in res.branches[1].stability["hopf"] if x["unstable_modes"] == (1, 3)]
     assert any(abs(c - 3000.0) < 1e-6 * 3000.0 for c in at), at
 
