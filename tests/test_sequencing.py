@@ -35,13 +35,26 @@ def _on_the_mesh_itself(params, nodes, branch):
     return S._solve_on(params, nodes, branch, None, S.CHI_START, "gauss3", {})
 
 
+@pytest.fixture(scope="module")
+def followed_on_600():
+    """The connected and second states of PAPER_ROD by the path followed
+    on 600 nodes itself.  The second state's solve follows the connected
+    path there first: its end, polished by Newton as `_on_the_mesh_itself`
+    does for branch "connected", is that state (the same arrays), and the
+    path is not followed twice."""
+    second, conn_end = S._solve_with_connected(PAPER_ROD, 600, "second", None, S.CHI_START,
+                                               "gauss3", {})
+    connected = S._polished(PAPER_ROD, second.mesh, conn_end, "gauss3", {})
+    return {"connected": connected, "second": second}
+
+
 @pytest.mark.parametrize("branch", ["connected", "second"])
-def test_the_pilot_carried_up_is_the_state_followed_on_the_mesh(paths, branch):
+def test_the_pilot_carried_up_is_the_state_followed_on_the_mesh(paths, branch, followed_on_600):
     sol = solve(PAPER_ROD, nodes=600, branch=branch)
     assert sol.mesh.nodes == rod_mesh(PAPER_ROD, 600).nodes
     # every path on the pilot's nodes: connected (and the search's reference rod)
     assert set(paths) == {rod_mesh(PAPER_ROD, S.SEQUENCE_PILOT).nodes}
-    ref = _on_the_mesh_itself(PAPER_ROD, 600, branch)
+    ref = followed_on_600[branch]
     assert np.max(np.abs(sol.state - ref.state)) < 1e-10
     assert sol.converged and sol.residual_norm < 1e-9
 
