@@ -107,6 +107,9 @@ def test_a_mesh_at_most_twice_the_pilot_is_solved_directly(paths):
 
 
 def test_a_pilot_that_does_not_converge_leaves_the_mesh_itself_to_try(paths, monkeypatch):
+    # (a pilot of 20 nodes and a mesh of 60, more than twice that, as
+    # above: the mesh itself is what is followed, and 600 nodes cost 10x)
+    monkeypatch.setattr(S, "SEQUENCE_PILOT", 20)
     real = S._solve_with_connected
 
     def failing_pilot(params, nodes, *rest):
@@ -114,8 +117,9 @@ def test_a_pilot_that_does_not_converge_leaves_the_mesh_itself_to_try(paths, mon
             raise S.ConvergenceError("step budget used", None, 1.0)
         return real(params, nodes, *rest)
     monkeypatch.setattr(S, "_solve_with_connected", failing_pilot)
-    sol = solve(PAPER_ROD, nodes=600)
-    assert paths == [rod_mesh(PAPER_ROD, 600).nodes] and sol.converged
+    sol = solve(PAPER_ROD, nodes=60)
+    assert rod_mesh(PAPER_ROD, 60).nodes > 2 * S.SEQUENCE_PILOT  # (a sequenced solve)
+    assert paths == [rod_mesh(PAPER_ROD, 60).nodes] and sol.converged
 
 
 def test_a_state_newton_reaches_from_rest_is_solved_directly(paths, monkeypatch):
