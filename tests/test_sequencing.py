@@ -59,12 +59,16 @@ def test_the_pilot_carried_up_is_the_state_followed_on_the_mesh(paths, branch, f
     assert sol.converged and sol.residual_norm < 1e-9
 
 
-def test_the_carries_report_before_every_factorization():
+def test_the_carries_report_before_every_factorization(monkeypatch):
     # (so that an interrupt need not wait for a Newton on the fine mesh:
     # seconds per factorization on 1e5 nodes)
+    # (a pilot of 20 nodes carried up to 60: one carry, as from 200 to 600;
+    # the order of the reports is the claim, and 600 nodes cost 10x)
+    monkeypatch.setattr(S, "SEQUENCE_PILOT", 20)
     direct, sequenced = [], []
     solve(PAPER_ROD, nodes=S.SEQUENCE_PILOT, progress=direct.append)  # the pilot's path alone
-    sol = solve(PAPER_ROD, nodes=600, progress=sequenced.append)
+    sol = solve(PAPER_ROD, nodes=60, progress=sequenced.append)
+    assert sol.mesh.nodes > 2 * S.SEQUENCE_PILOT  # (a sequenced solve)
     assert sequenced[:len(direct)] == direct
     carries = sequenced[len(direct):]
     assert len(carries) >= sol.newton_iterations >= 1 and set(carries) == {PAPER_ROD.chi}
@@ -101,8 +105,12 @@ def test_a_turning_path_on_a_mesh_of_few_pilots_is_followed_on_the_mesh(paths, m
     assert np.max(np.abs(sol.state - ref.state)) < 1e-10
 
 
-def test_a_mesh_at_most_twice_the_pilot_is_solved_directly(paths):
+def test_a_mesh_at_most_twice_the_pilot_is_solved_directly(paths, monkeypatch):
+    # (on a pilot of 20 nodes, as above: the path on the mesh of 40 nodes,
+    # not 400, is the one at the bound)
+    monkeypatch.setattr(S, "SEQUENCE_PILOT", 20)
     solve(PAPER_ROD, nodes=2 * S.SEQUENCE_PILOT - 2)
+    assert rod_mesh(PAPER_ROD, 2 * S.SEQUENCE_PILOT - 2).nodes == 2 * S.SEQUENCE_PILOT
     assert paths == [rod_mesh(PAPER_ROD, 2 * S.SEQUENCE_PILOT - 2).nodes]
 
 
