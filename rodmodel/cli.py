@@ -798,9 +798,13 @@ def _main(argv, exiting):
     shown = warnings.showwarning
     warnings.showwarning = lambda message, category, *rest: sys.stderr.write(
         f"twirl {args.command}: warning: {' '.join(str(message).split())}\n")
-    # SIGINT and SIGTERM unwind the trace, so temporary files are removed
+    # SIGINT and SIGTERM unwind the trace, so temporary files are removed;
+    # one ignored from the start stays ignored, as a command run with `&`
+    # from a script or under nohup expects (a Ctrl-C meant for the job in
+    # the foreground stopped it too; campaign 11)
     _Signals.pending = False
-    previous = {s: signal.signal(s, _Signals.handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.signal(s, _Signals.handler) for s in (signal.SIGINT, signal.SIGTERM)
+                if signal.getsignal(s) != signal.SIG_IGN}
     try:
         try:
             rc = args.func(args)

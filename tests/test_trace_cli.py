@@ -322,6 +322,26 @@ def test_solve_is_stopped_by_a_signal_during_its_continuation(capsys):
     assert out.out == "" and took < 3.0
 
 
+def test_a_signal_ignored_from_the_start_stays_ignored(capsys):
+    # `twirl trace ... &` from a script starts with SIGINT ignored: the
+    # run's own handler took it over, and a Ctrl-C meant for the job in
+    # the foreground stopped this one as well (exit 130)
+    import threading
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    try:
+        timer.start()
+        rc = main(["solve", "--chi", "1e4", "--nodes", "200"])
+        timer.join()
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGINT, previous)
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    assert "z_end" in out.out and "interrupted" not in out.err
+
+
 def test_solve_reports_every_point_of_its_continuations():
     from rodmodel import RodParameters, solve
     rod = RodParameters(chi=5000.0, alpha=np.pi / 2, l1=2 / 3, G=0.0)
