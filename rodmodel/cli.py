@@ -182,6 +182,21 @@ def _cmd_solve(args):
     return 0
 
 
+def _cannot_create_in(d):
+    """Why no file can be made in directory d, or None: a probe file, made
+    and removed at once.  os.access answers for the permission bits, which
+    root bypasses: as root it let /proc and /sys through, and the write
+    after the whole run failed with exit 1 (campaign 10, S10)."""
+    import tempfile
+    try:
+        fd, probe = tempfile.mkstemp(dir=d, prefix=".twirl-probe-")
+    except OSError as e:
+        return e.strerror or type(e).__name__
+    os.close(fd)
+    os.unlink(probe)
+    return None
+
+
 def _check_output(path, flag):
     """Fail before any work if `path` cannot be written."""
     if not path:
@@ -193,6 +208,9 @@ def _check_output(path, flag):
         raise ValueError(f"{flag} {path!r}: directory {d!r} does not exist")
     if not os.access(d, os.W_OK):
         raise ValueError(f"{flag} {path!r}: directory {d!r} is not writable")
+    why = _cannot_create_in(d)
+    if why:
+        raise ValueError(f"{flag} {path!r}: directory {d!r} is not writable ({why})")
     # the file is first written under a longer name beside it (a child of
     # twirl paper writes with its own pid: the longest a pid can be here)
     from continuation.storage import temporary_path

@@ -136,6 +136,20 @@ def test_unwritable_output_fails_before_work(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("where", ["/proc", "/sys"])
+def test_a_directory_no_file_can_be_made_in_fails_before_work(where, tmp_path, capsys):
+    # as root (CI's user) os.access lets these through, and the write after
+    # the whole run failed with exit 1; the probe file of a directory that
+    # can be written is gone again
+    t = time.perf_counter()
+    assert main(TRACE + ["-o", f"{where}/x.h5"]) == 2
+    assert time.perf_counter() - t < 1.0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"directory '{where}' is not writable" in err
+    assert main(TRACE + ["--chi-max", "10", "-o", str(tmp_path / "x.h5")]) == 0
+    assert os.listdir(tmp_path) == ["x.h5"]
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_interrupt_leaves_no_partial_file(tmp_path, sig):
     out = tmp_path / "t.h5"
