@@ -183,17 +183,23 @@ def _cmd_solve(args):
 
 
 def _cannot_create_in(d):
-    """Why no file can be made in directory d, or None: a probe file, made
-    and removed at once.  os.access answers for the permission bits, which
-    root bypasses: as root it let /proc and /sys through, and the write
-    after the whole run failed with exit 1 (campaign 10, S10)."""
+    """Why the output cannot be written in directory d, or None: a probe
+    file, made and removed at once, as the run's temporary file is made
+    and renamed.  os.access answers for the permission bits, which root
+    bypasses: as root it let /proc and /sys through, and the write after
+    the whole run failed with exit 1 (campaign 10, S10)."""
     import tempfile
     try:
         fd, probe = tempfile.mkstemp(dir=d, prefix=".twirl-probe-")
     except OSError as e:
-        return e.strerror or type(e).__name__
-    os.close(fd)
-    os.unlink(probe)
+        return f"no file can be made ({e.strerror or type(e).__name__})"
+    try:
+        os.close(fd)
+    finally:
+        try:
+            os.unlink(probe)
+        except OSError as e:  # (an append-only directory: the run's rename fails too)
+            return f"a file made cannot be removed or renamed ({e.strerror or type(e).__name__})"
     return None
 
 
@@ -210,7 +216,7 @@ def _check_output(path, flag):
         raise ValueError(f"{flag} {path!r}: directory {d!r} is not writable")
     why = _cannot_create_in(d)
     if why:
-        raise ValueError(f"{flag} {path!r}: directory {d!r} is not writable ({why})")
+        raise ValueError(f"{flag} {path!r}: {why} in directory {d!r}")
     # the file is first written under a longer name beside it (a child of
     # twirl paper writes with its own pid: the longest a pid can be here)
     from continuation.storage import temporary_path
@@ -817,12 +823,12 @@ def _main(argv, exiting):
     warnings.showwarning = lambda message, category, *rest: sys.stderr.write(
         f"twirl {args.command}: warning: {' '.join(str(message).split())}\n")
     # SIGINT and SIGTERM unwind the trace, so temporary files are removed;
-    # one ignored from the start stays ignored, as a command run with `&`
-    # from a script or under nohup expects (a Ctrl-C meant for the job in
-    # the foreground stopped it too; campaign 11)
+    # a SIGINT ignored from the start stays ignored, as for a command run
+    # with `&` from a script (a Ctrl-C meant for the job in the foreground
+    # stopped it too; campaign 11)
     _Signals.pending = False
     previous = {s: signal.signal(s, _Signals.handler) for s in (signal.SIGINT, signal.SIGTERM)
-                if signal.getsignal(s) != signal.SIG_IGN}
+                if s != signal.SIGINT or signal.getsignal(s) != signal.SIG_IGN}
     try:
         try:
             rc = args.func(args)

@@ -1,11 +1,11 @@
 """Linear stability from the rod's dynamics (rodmodel/stability.py)."""
-import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from rodmodel import RodParameters, solve, solve_at
+from rodmodel.solve import refine
 from rodmodel.model import rest_state, rod_mesh
 from rodmodel.stability import growth_rates, unstable_modes
 from rodmodel.trace import trace
@@ -330,8 +330,9 @@ def test_trace_locates_the_hopf_point_where_the_whirl_ends(paper_trace):
     estimated from the halved mesh.  Checked against states solved
     afresh: on 42 nodes the pair's real part changes sign across the
     located chi; on 160 nodes the crossing, located here by secant on the
-    pair's real part (from a state solved afresh, carried by Newton), lies within a factor 3 of the estimate (at 7603.68;
-    the box rates put it at 7702.3 on 42 nodes, Richardson 7603.0)."""
+    pair's real part (from a state solved afresh, carried by Newton), lies
+    within a factor 3 of the estimate (at 7603.68; the box rates put it at
+    7702.3 on 42 nodes, Richardson 7603.0)."""
     from rodmodel.stability import COMPLEX_MIN, trace_stability
     rod, res = paper_trace
     if res.branches[1].stability is None:
@@ -421,10 +422,8 @@ def test_solve_stability_checks_its_rates_on_the_halved_mesh(paper_rod, spin_dra
         # path on 162 nodes reaches, to 1e-15 in y_end, in 3.1 s instead of
         # 5.5; the 42-node one, 30 % off, is out of Newton's reach)
         half = solve(rod, nodes=80)
-    mesh = rod_mesh(rod, 160)
-    r = solve_at(rod, mesh, half.mesh.transfer(half.state, mesh), half.scheme)
-    assert r.converged and mesh.nodes == 162
-    fine = dataclasses.replace(half, mesh=mesh, state=r.y)
+    fine = refine(half, rod_mesh(rod, 160))
+    assert fine.mesh.nodes == 162
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         lam, nodes = growth_rates_of(drag, check=True)
@@ -442,10 +441,7 @@ def test_solve_stability_checks_its_rates_on_the_halved_mesh(paper_rod, spin_dra
             assert lam[0].real == pytest.approx(lead, abs=1e-8)
         # (the second state carried by Newton to 162 nodes: the state solve's
         # path there reaches, to 1e-13, in 0.03 s instead of 2-4 s)
-        mesh = rod_mesh(rod, 160)
-        r = solve_at(rod, mesh, s.mesh.transfer(s.state, mesh), s.scheme)
-        assert r.converged
-        fine = dataclasses.replace(s, mesh=mesh, state=r.y)
+        fine = refine(s, rod_mesh(rod, 160))
         assert lam[0] == pytest.approx(growth_rates_of(fine)[0][0], rel=1e-6)
 
 
@@ -454,11 +450,9 @@ def test_the_check_says_when_more_nodes_cannot_help(spin_drag, monkeypatch):
     that many: where the check then warns, "ask for more --nodes" would
     send the user round in circles (campaign 6)."""
     import rodmodel.stability as st
-    fine = spin_drag.mesh.refined(2)  # (Newton's carry: solve's path there took 20 s)
-    r = solve_at(spin_drag.params, fine, spin_drag.mesh.transfer(spin_drag.state, fine),
-                 spin_drag.scheme)
-    assert r.converged and fine.nodes == 82
-    spin = dataclasses.replace(spin_drag, mesh=fine, state=r.y)
+    # (Newton's carry: solve's path there took 20 s)
+    spin = refine(spin_drag, spin_drag.mesh.refined(2))
+    assert spin.mesh.nodes == 82
     monkeypatch.setattr(st, "STABILITY_NODES", 40)  # so the 82-node state is carried to 42
     with pytest.warns(RuntimeWarning, match="at most 42 nodes, so more --nodes cannot help"):
         lam, nodes = st.growth_rates_of(spin, check=True)

@@ -145,9 +145,22 @@ def test_a_directory_no_file_can_be_made_in_fails_before_work(where, tmp_path, c
     assert main(TRACE + ["-o", f"{where}/x.h5"]) == 2
     assert time.perf_counter() - t < 1.0
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and f"directory '{where}' is not writable" in err
+    assert err.count("\n") == 1 and "no file can be made" in err and f"'{where}'" in err
     assert main(TRACE + ["--chi-max", "10", "-o", str(tmp_path / "x.h5")]) == 0
     assert os.listdir(tmp_path) == ["x.h5"]
+
+
+def test_a_directory_whose_files_cannot_be_removed_fails_before_work(tmp_path, capsys,
+                                                                     monkeypatch):
+    # (an append-only directory: the probe is made, but neither it nor the
+    # run's temporary file can be removed or renamed; this was exit 1 and
+    # a traceback-free but unchecked OSError)
+    def refuse(path):
+        raise PermissionError(1, "Operation not permitted", path)
+    monkeypatch.setattr(os, "unlink", refuse)
+    assert main(TRACE + ["-o", str(tmp_path / "x.h5")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot be removed or renamed" in err
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
