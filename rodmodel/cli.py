@@ -185,21 +185,19 @@ def _cmd_solve(args):
 def _cannot_create_in(d):
     """Why the output cannot be written in directory d, or None: a probe
     file, made and removed at once, as the run's temporary file is made
-    and renamed.  os.access answers for the permission bits, which root
+    and renamed.  (os.access answers for the permission bits, which root
     bypasses: as root it let /proc and /sys through, and the write after
-    the whole run failed with exit 1 (campaign 10, S10)."""
+    the whole run failed with exit 1; campaign 10, S10.)"""
     import tempfile
     try:
         fd, probe = tempfile.mkstemp(dir=d, prefix=".twirl-probe-")
     except OSError as e:
         return f"no file can be made ({e.strerror or type(e).__name__})"
+    os.close(fd)
     try:
-        os.close(fd)
-    finally:
-        try:
-            os.unlink(probe)
-        except OSError as e:  # (an append-only directory: the run's rename fails too)
-            return f"a file made cannot be removed or renamed ({e.strerror or type(e).__name__})"
+        os.unlink(probe)
+    except OSError as e:  # (an append-only directory: the run's rename fails too)
+        return f"a file made cannot be removed or renamed ({e.strerror or type(e).__name__})"
     return None
 
 
@@ -212,8 +210,6 @@ def _check_output(path, flag):
     d = os.path.dirname(os.path.abspath(path)) or "."
     if not os.path.isdir(d):
         raise ValueError(f"{flag} {path!r}: directory {d!r} does not exist")
-    if not os.access(d, os.W_OK):
-        raise ValueError(f"{flag} {path!r}: directory {d!r} is not writable")
     why = _cannot_create_in(d)
     if why:
         raise ValueError(f"{flag} {path!r}: {why} in directory {d!r}")
@@ -827,8 +823,10 @@ def _main(argv, exiting):
     # with `&` from a script (a Ctrl-C meant for the job in the foreground
     # stopped it too; campaign 11)
     _Signals.pending = False
-    previous = {s: signal.signal(s, _Signals.handler) for s in (signal.SIGINT, signal.SIGTERM)
-                if s != signal.SIGINT or signal.getsignal(s) != signal.SIG_IGN}
+    taken = [signal.SIGTERM]
+    if signal.getsignal(signal.SIGINT) != signal.SIG_IGN:
+        taken.append(signal.SIGINT)
+    previous = {s: signal.signal(s, _Signals.handler) for s in taken}
     try:
         try:
             rc = args.func(args)

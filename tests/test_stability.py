@@ -361,14 +361,15 @@ def test_trace_locates_the_hopf_point_where_the_whirl_ends(paper_trace):
     # the last, at most 2e-6 away in chi: the states solved afresh there,
     # to 2e-14, in 0.01 s each instead of 1.1
     fine = solve(rod.replace(chi=x0), nodes=160, branch="second")
-    last = [fine.state]
+    Y = fine.state
 
     def pair_160(chi):
+        nonlocal Y
         p = rod.replace(chi=chi)
-        r = solve_at(p, fine.mesh, last[0], fine.scheme)
+        r = solve_at(p, fine.mesh, Y, fine.scheme)
         assert r.converged
-        last[0] = r.y
-        return pair_of(p, fine.mesh, r.y, fine.scheme)
+        Y = r.y
+        return pair_of(p, fine.mesh, Y, fine.scheme)
     g0 = pair_of(fine.params, fine.mesh, fine.state, fine.scheme).real
     g1 = pair_160(x1).real
     for _ in range(6):
