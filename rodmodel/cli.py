@@ -332,13 +332,19 @@ def _cmd_trace(args):
     if not args.chi_max > args.chi_min:
         raise ValueError(f"--chi-max = {args.chi_max:g} is out of range: allowed "
                          f"--chi-max > --chi-min = {args.chi_min:g}")
+    return _written(run_trace, params, args, "trace")
+
+
+def _written(run, params, args, command):
+    """The tail of `trace` and `phase`: the flags checked, the run, and a
+    line naming the files, or exit 1 where the run could not converge."""
     _check_rtol_flag(args)
     _check_outputs(args)
     from .solve import ConvergenceError
     try:
-        run_trace(params, args, args.output, args.plot)
+        run(params, args, args.output, args.plot)
     except ConvergenceError as e:
-        sys.stderr.write(f"twirl trace: {e}\n")
+        sys.stderr.write(f"twirl {command}: {e}\n")
         return 1
     print(f"wrote {args.output}" + (f" and {args.plot}" if args.plot else ""))
     return 0
@@ -529,17 +535,7 @@ def _cmd_phase(args):
                          f"{args.alpha_max:g})")
     if args.jobs < 1:
         raise ValueError(f"--jobs = {args.jobs} is out of range: allowed >= 1")
-    params = _parameters(args)
-    _check_rtol_flag(args)
-    _check_outputs(args)
-    from .solve import ConvergenceError
-    try:
-        run_phase(params, args, args.output, args.plot)
-    except ConvergenceError as e:
-        sys.stderr.write(f"twirl phase: {e}\n")
-        return 1
-    print(f"wrote {args.output}" + (f" and {args.plot}" if args.plot else ""))
-    return 0
+    return _written(run_phase, _parameters(args), args, "phase")
 
 
 def _ends(reasons):
