@@ -51,6 +51,20 @@ class ContinuationOptions:
         Folds are located until |dlam/ds| at the fold is below this.
     locate_folds : bool
         Locate folds (otherwise only detect them).
+    bent_start : bool
+        Start each corrector from the tangent predictor bent by the
+        curvature of the last step, and plan no step to turn the tangent
+        by more than TURN_SHARE of what min_cos allows.  The points are
+        those of the tangent's hyperplanes, but the corrector takes fewer
+        iterations, so steps grow longer where the curve bends throughout
+        (a rod with spin drag, whose d1 winds round at every node: on the
+        way to chi = 1e5 with kappa_r 0.01, 737 points where there were
+        1349 and half the iterations on 42 nodes at alpha 90; at alpha 45,
+        l1 0.4 on 68 nodes, 471 where there were 1250 and a third).  Longer steps step over a narrow fold pair more easily (two
+        folds within one step are not seen), so it is for paths whose end
+        alone is wanted, not for branches whose folds are the result: a
+        diagram's seed trace with it missed the pair 0.03 deg from a cusp
+        that starts one of its fold curves.
     """
     ds: float = 0.05
     ds_min: float = 1e-7
@@ -69,6 +83,7 @@ class ContinuationOptions:
     min_cos: float = 0.95
     fold_tol: float = 1e-9
     locate_folds: bool = True
+    bent_start: bool = False
 
     def __post_init__(self):
         # (each kept as the plain number checked: a 0-d array or 8.0 for
@@ -102,7 +117,8 @@ class ContinuationOptions:
         put("shrink", real("shrink", self.shrink, 0.0, 1.0, lo_open=True, hi_open=True))
         put("min_cos", real("min_cos", self.min_cos, -1.0, 1.0))
         put("fold_tol", real("fold_tol", self.fold_tol, 0.0, lo_open=True))
-        if not isinstance(self.locate_folds, (bool, np.bool_)):
-            raise ValueError(f"locate_folds = {self.locate_folds!r} is out of range: allowed "
-                             f"True or False")
-        put("locate_folds", bool(self.locate_folds))
+        for name in ("locate_folds", "bent_start"):
+            v = getattr(self, name)
+            if not isinstance(v, (bool, np.bool_)):
+                raise ValueError(f"{name} = {v!r} is out of range: allowed True or False")
+            put(name, bool(v))

@@ -193,11 +193,35 @@ def initial_point(cp, Y0, lam0, direction, opts, index=0):
     return pt
 
 
-def _step(cp, pt, ds, opts, w):
-    """Predictor and corrector from pt by ds."""
+def _step(cp, pt, ds, opts, w, bend=None):
+    """Predictor and corrector from pt by ds: the point of the curve on
+    the hyperplane through the tangent predictor, normal to the tangent.
+    With `bend`, the curvature vector dt/ds from the last step
+    (ContinuationOptions.bent_start), Newton starts ds^2/2 bend off the
+    tangent predictor, nearer the curve: the same point, fewer
+    iterations."""
     Yp = pt.Y + ds * pt.t[0]
     lp = pt.lam + ds * pt.t[1]
-    return correct(cp, Yp, lp, pt.t, _dot(pt.t, (Yp, lp), w), opts)
+    target = _dot(pt.t, (Yp, lp), w)
+    if bend is not None:
+        q = 0.5 * ds * ds
+        Yp = Yp + q * bend[0]
+        lp = lp + q * bend[1]
+    return correct(cp, Yp, lp, pt.t, target, opts)
+
+
+# the share of the turn min_cos allows that a step is planned to take,
+# from the curvature of the last one, with bent_start (steps grown past it
+# were rejected by the tangent test: 119 of 846 on the way to chi = 1e5
+# with spin drag)
+TURN_SHARE = 0.8
+
+
+def _bend(prev, new, step):
+    """(d t_Y/ds, d t_lam/ds) between two consecutive points `step` apart."""
+    if not step > 0:
+        return None
+    return ((new.t[0] - prev.t[0]) / step, (new.t[1] - prev.t[1]) / step)
 
 
 def _land(cp, pt, i, bound, opts):
@@ -377,6 +401,8 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
     br.step_size.append(0.0)
     ds = min(opts.ds, opts.ds_max)
     steps = 0
+    bend = None  # the curvature at pt, from the step that reached it
+    turn_max = math.acos(opts.min_cos)
     while True:
         if steps >= opts.max_steps:
             br.stop_reason = f"step budget ({opts.max_steps} steps) used"
@@ -387,7 +413,11 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
         ti = pt.t[1][index]
         if ti != 0 and math.isfinite(opts.dlam_max):
             ds_try = min(ds, opts.dlam_max / abs(ti))
-        new = _step(cp, pt, ds_try, opts, w)
+        if bend is not None:
+            kappa = math.sqrt(_dot(bend, bend, w))
+            if kappa * ds_try > TURN_SHARE * turn_max:
+                ds_try = max(opts.ds_min, TURN_SHARE * turn_max / kappa)
+        new = _step(cp, pt, ds_try, opts, w, bend)
         landed = None
         if new is not None:
             new, landed = _land_first(cp, pt, new, lo, hi, opts)
@@ -422,7 +452,8 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
             ds = max(opts.ds_min, ds_try * opts.shrink)
             continue
         dx = (new.Y - pt.Y, new.lam - pt.lam)
-        s_total += math.sqrt(_dot(dx, dx, w))
+        step = math.sqrt(_dot(dx, dx, w))
+        s_total += step
         if hasattr(cp, "renormalize"):
             # problems with a normalization row may move it with the curve
             new.Y, tY = cp.renormalize(new.Y, new.t[0])
@@ -434,6 +465,9 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
             br.indicator_mismatches.append(len(br.lam) - 1)
         _record(br, cp, new, s_total, observe, False, profile_stride)
         br.step_size.append(ds_try if landed is None else float("nan"))
+        # (a step that turned at a bound is two pieces: no curvature)
+        bend = (_bend(pt, new, step) if opts.bent_start and landed is None and not turns
+                else None)
         pt = new
         if progress is not None and progress(_scalar(cp.value_of(pt.lam), k)):
             br.stop_reason = "stopped by the caller"

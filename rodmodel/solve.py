@@ -733,10 +733,13 @@ def _solve_with_connected(params, nodes, branch, mesh, chi_start, scheme, newton
         from .trace import _reached, connected_branch, default_options, label_of, other_state
         # the path's folds are only counted (a pilot whose path turns is
         # checked), not located: 8 of them on the way to chi = 1e4 at
-        # alpha 45, l1 0.4, kappa_r 0.1 on gauss3/60 (10 on 34 nodes)
+        # alpha 45, l1 0.4, kappa_r 0.1 on gauss3/60 (10 on 34 nodes); only
+        # its end is kept, so its correctors start bent (bent_start: with
+        # spin drag, kappa_r 0.01 at chi 1e5 on 42 nodes, 737 points where
+        # there were 1349, 3.3 s where there were 7.5)
         br = connected_branch(params, mesh, min(chi_start, chi), chi,
-                              default_options(locate_folds=False), scheme=scheme,
-                              progress=hook)
+                              default_options(locate_folds=False, bent_start=True),
+                              scheme=scheme, progress=hook)
         if not _reached(br, math.log(chi)):
             # where the branch turned back below chi, say so: the stop
             # reason alone ("reached the lower bound") hides why

@@ -394,3 +394,22 @@ def test_a_start_the_corrector_cannot_take_leaves_no_last_point():
     assert br.stop_reason.startswith("corrector failed at the start")
     with pytest.raises(BranchNotFound, match=r"corrector failed at the start \(alpha = 150 deg\)"):
         solve(rod, nodes=16, branch="second")
+
+
+def test_a_bent_start_follows_the_same_path_to_the_same_end_in_fewer_points():
+    """`bent_start` (solve's path to chi) against the tangent start, on a
+    rod whose path to chi = 1e4 folds 12 times (alpha 45, l1 0.4, kappa_r
+    0.1, gauss3 on 20 nodes): the same folds counted, the same state at
+    chi (1.8e-12 apart), in 303 points where the tangent start took 414
+    (1089 corrector iterations against 1627)."""
+    rod = RodParameters(chi=1e4, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
+    mesh = rod_mesh(rod, 20)
+    plain, bent = (connected_branch(rod, mesh, 1e-2, 1e4,
+                                    default_options(locate_folds=False, bent_start=b),
+                                    scheme="gauss3") for b in (False, True))
+    for br in (plain, bent):
+        assert br.stop_reason == "reached the upper bound chi = 10000"
+    assert len(bent.folds) == len(plain.folds) == 12
+    assert np.abs(bent.last_state - plain.last_state).max() < 1e-10
+    assert len(bent.value) < 0.8 * len(plain.value)
+    assert sum(bent.newton_iterations) < 0.8 * sum(plain.newton_iterations)

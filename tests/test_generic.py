@@ -203,7 +203,8 @@ def test_a_branch_back_at_its_start_value_on_another_sheet_is_not_closed():
     (dict(max_steps=2.5), "max_steps"), (dict(xtol=-1.0), "xtol"),
     (dict(max_corrector=0), "max_corrector"), (dict(shrink=2.0), "shrink"),
     (dict(grow=0.5), "grow"), (dict(min_cos=2.0), "min_cos"), (dict(fold_tol=-1.0), "fold_tol"),
-    (dict(lam_min=5.0, lam_max=2.0), "lam_min"), (dict(ds=float("nan")), "ds")])
+    (dict(lam_min=5.0, lam_max=2.0), "lam_min"), (dict(ds=float("nan")), "ds"),
+    (dict(locate_folds=1), "locate_folds"), (dict(bent_start="yes"), "bent_start")])
 def test_continuation_options_out_of_range_are_named(change, name):
     with pytest.raises(ValueError, match=f"^{name} = "):
         ContinuationOptions(**change)
@@ -376,3 +377,32 @@ def test_a_bound_with_lam_min_equal_to_lam_max_is_the_side_the_branch_heads_to()
     for direction, side in ((1, "upper"), (-1, "lower")):
         curve = _fold_curve([0.05, 0.0], [20.0, 0.0], direction)
         assert curve.stop_reason == f"reached the {side} bound mu = 0"
+
+
+def test_the_bent_predictor_starts_nearer_and_ends_at_the_same_point():
+    """Newton starts from the tangent predictor bent by the last step's
+    curvature (`palc._step` with `bend`): on Bratu's branch as it turns
+    into its fold that start is 5 times nearer the corrected point than
+    the tangent's own (0.0099 against 0.050 for a step of 0.3, 0.0023
+    against 0.012 for 0.15), it takes no more iterations, and the point
+    is the same, since the hyperplane it is corrected on is the
+    tangent's."""
+    from continuation.palc import _bend, _dot, _step, _weights, initial_point
+    mesh = _mesh(50)
+    cp = ContinuationProblem(make_system(BRATU, mesh, "gauss3"), _p(), 0, name="lam")
+    opts = ContinuationOptions(theta=1.0)
+    a = initial_point(cp, _lower(mesh.s, 3.3), 3.3, 1, opts)
+    w = _weights(a.Y.size, opts.theta)
+    dist = lambda x, y: math.sqrt(_dot((x[0] - y[0], x[1] - y[1]), (x[0] - y[0], x[1] - y[1]),
+                                       w))
+    ds = 0.3
+    b = _step(cp, a, ds, opts, w)
+    bend = _bend(a, b, dist((b.Y, b.lam), (a.Y, a.lam)))
+    for h in (ds, ds / 2):
+        c0, c = _step(cp, b, h, opts, w), _step(cp, b, h, opts, w, bend)
+        assert np.abs(c.Y - c0.Y).max() < 1e-9 and abs(c.lam[0] - c0.lam[0]) < 1e-10
+        line = (b.Y + h * b.t[0], b.lam + h * b.t[1])
+        bent = (line[0] + 0.5 * h * h * bend[0], line[1] + 0.5 * h * h * bend[1])
+        off_line, off_bent = dist(line, (c.Y, c.lam)), dist(bent, (c.Y, c.lam))
+        assert off_bent < 0.25 * off_line, (h, off_bent, off_line)
+        assert c.iterations <= c0.iterations
