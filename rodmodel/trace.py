@@ -123,7 +123,10 @@ def label_of(z_end, params):
 
 
 def _observer(params, mesh):
-    return lambda Y, p: _observables(params, mesh, Y)
+    # at the point's own chi (p[CHI]): with spin drag the leg means of the
+    # twist use chi (model._twist_moment_derivatives), and the trace's
+    # params have chi = 0, which gave the plain trapezoid mean
+    return lambda Y, p: _observables(params.replace(chi=float(p[CHI])), mesh, Y)
 
 
 def _chi_problem(params, mesh, scheme="box"):
