@@ -121,13 +121,22 @@ def read_trace(path):
         branches = {}
         for name, g in f["branches"].items():
             need = ("chi", "z_end", "twist_held")
-            if not all(k in g for k in need) or "folds" not in g:
+            if not isinstance(g, h5py.Group) or not all(k in g for k in need) \
+                    or "folds" not in g:
                 raise TraceFileError(f"{path!r}: branch {name!r} lacks {need} or folds")
             b = {k: np.asarray(g[k]) for k in g if isinstance(g[k], h5py.Dataset)}
-            b["folds"] = {k: np.asarray(v) for k, v in g["folds"].items()}
+            n = b["chi"].shape
+            if len(n) != 1 or any(b[k].shape != n for k in need):
+                raise TraceFileError(f"{path!r}: branch {name!r}: {need} are not 1-d arrays "
+                                     "of one length")
+            # what the figure reads, named when missing (not a KeyError and
+            # a traceback; campaign 17)
+            folds = _datasets(path, g["folds"], need)
+            folds.update({k: np.asarray(v) for k, v in g["folds"].items()
+                          if isinstance(v, h5py.Dataset)})
+            b["folds"] = folds
             if "stability" in g:
-                b["stability"] = {k: np.asarray(g["stability"][k])
-                                  for k in ("index", "unstable_modes")}
+                b["stability"] = _datasets(path, g["stability"], ("index", "unstable_modes"))
             b["label"] = str(g.attrs.get("label", ""))
             b["contains_rest"] = bool(g.attrs.get("contains_rest", False))
             branches[name] = b
@@ -239,12 +248,16 @@ def read_phase(path):
             raise TraceFileError(f"{path!r} is not a twirl phase file")
         attrs = dict(f.attrs)
         cusp = dict(f["cusp"].attrs) if "cusp" in f else None
+        if cusp is not None and not all(k in cusp for k in ("alpha_deg", "chi")):
+            raise TraceFileError(f"{path!r}: /cusp lacks its attribute alpha_deg or chi")
         if cusp is not None and "cusps" in f:
             cusp["all"] = {d: np.asarray(v) for d, v in f["cusps"].items()}
         curves = {k: _datasets(path, v, ("alpha_deg", "chi", "z_end"))
                   for k, v in f["fold_curves"].items()}
         sweeps = {}
         for chi, g in f["alpha_sweeps"].items():
+            if not isinstance(g, h5py.Group):
+                raise TraceFileError(f"{path!r}: {g.name} is not a group")
             sweeps[float(chi)] = {b: _datasets(path, v, ("alpha_deg", "z_end"))
                                   for b, v in g.items()}
             for b, v in g.items():
