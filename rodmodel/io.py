@@ -44,7 +44,8 @@ def write_trace(path, result, before_replace=None):
                 grp.attrs[f"end_{k}_error_estimate"] = e
             grp["profiles"].create_dataset("s", data=result.mesh.s)
             if rb.stability is not None:
-                _write_stability(grp, rb.stability, "chi", rb.branch.value)
+                _write_stability(grp, rb.stability, "chi", rb.branch.value,
+                                 box=result.scheme == "box")
 
 
 def in_degrees(reason):
@@ -57,9 +58,10 @@ def in_degrees(reason):
                   lambda m: f"alpha = {math.degrees(float(m.group(1))):.5g} deg", reason)
 
 
-def _write_stability(grp, st, name, values, degrees=False):
+def _write_stability(grp, st, name, values, degrees=False, box=False):
     """A `stability` group: the rates of the points `st["index"]` of a
-    branch whose parameter `name` has `values`."""
+    branch whose parameter `name` has `values` (`box`: states of the box
+    scheme, whose Hopf points have Richardson values)."""
     g = grp.create_group("stability")
     g.attrs["nodes"] = st["nodes"]
     g.create_dataset("index", data=st["index"])
@@ -75,7 +77,9 @@ def _write_stability(grp, st, name, values, degrees=False):
         key = "alpha" if degrees else name  # (the keys of stability.hopf_along)
         # (Richardson values for box states only: the rates of Gauss ones
         # are of order 2s, `rates.refine`)
-        for suffix in ("", "_error_estimate", "_richardson"):
+        # (not by `all` alone: of no Hopf point at all it is true, and gauss3
+        # files got an empty `_richardson` that the layout says is box only)
+        for suffix in ("", "_error_estimate") + (("_richardson",) if box else ()):
             if not all(key + suffix in h for h in ok):
                 continue
             at = np.array([h[key + suffix] for h in ok], dtype=float)
@@ -220,7 +224,8 @@ def write_phase(path, result, before_replace=None):
                              start_label=sw["start_label"],
                              end_label=sw.get("end_label", ""))
             if sw.get("stability") is not None:
-                _write_stability(grp, sw["stability"], "alpha_deg", sw["alpha"], degrees=True)
+                _write_stability(grp, sw["stability"], "alpha_deg", sw["alpha"], degrees=True,
+                                 box=result.scheme == "box")
             fo = grp.create_group("folds")
             fo.create_dataset("alpha_deg", data=np.degrees([x[0] for x in sw["folds"]]))
             fo.create_dataset("z_end", data=np.array([x[1] for x in sw["folds"]], float))
