@@ -413,3 +413,20 @@ def test_a_bent_start_follows_the_same_path_to_the_same_end_in_fewer_points():
     assert np.abs(bent.last_state - plain.last_state).max() < 1e-10
     assert len(bent.value) < 0.8 * len(plain.value)
     assert sum(bent.newton_iterations) < 0.8 * sum(plain.newton_iterations)
+
+
+def test_a_traced_branch_with_spin_drag_stores_each_point_s_own_twist():
+    """With kappa_r > 0 the twist's leg means use chi (the sixth-order rule
+    of `observables`); the trace stored those of chi = 0 (its params'),
+    plain trapezoid means, 2.6e-4 off at chi = 1000 (campaign 17, D1):
+    every stored point's observables are those of its state at its chi."""
+    from rodmodel import observables
+    rod = RodParameters(chi=0.0, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
+    res = trace(rod, chi_max=300.0, nodes=20, scheme="gauss3", profile_stride=1)
+    for rb in res.branches:
+        b = rb.branch
+        assert b.state_index == list(range(len(b.value)))
+        for j, Y in zip(b.state_index, b.states):
+            want = observables(rod.replace(chi=b.value[j]), res.mesh, Y)
+            for k in ("twist_held", "twist_free", "moment_held", "z_end"):
+                assert b.values[k][j] == want[k], (rb.name, j, k)

@@ -277,6 +277,11 @@ def test_cli_trace_stability_is_written_only_when_asked(tmp_path, capsys):
     assert out.count("checked on 82 nodes inside") == 2
     with h5py.File(tmp_path / "a.h5") as a, h5py.File(tmp_path / "b.h5") as b:
         assert "stability" not in a["branches/connected"]
+        # Richardson values are the box scheme's alone: a gauss3 branch
+        # with no Hopf point got an empty one (campaign 17, D3)
+        for name in ("connected", "second"):
+            assert "chi" in b[f"branches/{name}/stability/hopf"]
+            assert "chi_richardson" not in b[f"branches/{name}/stability/hopf"]
         st = b["branches/second/stability"]
         ck = st["check"]
         assert ck.attrs["nodes"] == 82 and len(ck["index"]) == 2

@@ -639,3 +639,28 @@ def test_a_closed_stdout_or_stderr_is_no_error():
         r = subprocess.run(f"{cmd} {redirect}", shell=True, capture_output=redirect == ">&-",
                            timeout=120)
         assert r.returncode == 0, (redirect, r.stderr)
+
+
+def _damaged_trace(trace_file, path, damage):
+    import shutil
+    shutil.copy(trace_file, path)
+    with h5py.File(path, "r+") as f:
+        damage(f)
+    return path
+
+
+@pytest.mark.parametrize("damage,says", [
+    (lambda f: f.__delitem__("branches/second/folds/z_end"), "lacks 'z_end'"),
+    (lambda f: f.__delitem__("branches/second/folds/twist_held"), "lacks 'twist_held'"),
+    (lambda f: (f.__delitem__("branches/second/chi"),
+                f.create_dataset("branches/second/chi", data=1.0)), "not 1-d arrays"),
+    (lambda f: (f.__delitem__("branches/second"),
+                f.create_dataset("branches/second", data=np.ones(3))), "branch 'second'")])
+def test_plot_of_a_damaged_trace_file_is_one_line(trace_file, tmp_path, capsys, damage, says):
+    # what the figure reads and the file lacks gave a KeyError, IndexError
+    # or TypeError traceback and exit 1 (campaign 17, D2)
+    path = _damaged_trace(trace_file, tmp_path / "d.h5", damage)
+    assert main(["plot", str(path), "-o", str(tmp_path / "d.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err, err
+    assert not (tmp_path / "d.png").exists()
