@@ -216,7 +216,11 @@ def write_phase(path, result, before_replace=None):
             _write_hopf_curves(f.create_group("hopf_curves"), result.hopf_curves)
         s = f.create_group("alpha_sweeps")
         for sw in result.sweeps:
-            grp = s.require_group(f"{sw['chi']:g}").create_group(f"from_{sw['start']}")
+            at = s.require_group(f"{sw['chi']:g}")
+            # (the name has 6 digits, as the sweeps are told apart; the
+            # value itself is kept whole: campaign 17, D5)
+            at.attrs["chi"] = sw["chi"]
+            grp = at.create_group(f"from_{sw['start']}")
             grp.create_dataset("alpha_deg", data=np.degrees(sw["alpha"]))
             grp.create_dataset("z_end", data=sw["z_end"])
             grp.create_dataset("twist_held", data=sw["twist_held"])
@@ -260,14 +264,14 @@ def read_phase(path):
         curves = {k: _datasets(path, v, ("alpha_deg", "chi", "z_end"))
                   for k, v in f["fold_curves"].items()}
         sweeps = {}
-        for chi, g in f["alpha_sweeps"].items():
+        for name, g in f["alpha_sweeps"].items():
             if not isinstance(g, h5py.Group):
                 raise TraceFileError(f"{path!r}: {g.name} is not a group")
-            sweeps[float(chi)] = {b: _datasets(path, v, ("alpha_deg", "z_end"))
-                                  for b, v in g.items()}
+            chi = float(g.attrs.get("chi", name))
+            sweeps[chi] = {b: _datasets(path, v, ("alpha_deg", "z_end")) for b, v in g.items()}
             for b, v in g.items():
                 if "stability" in v:
-                    sweeps[float(chi)][b]["stability"] = _datasets(
+                    sweeps[chi][b]["stability"] = _datasets(
                         path, v["stability"], ("index", "unstable_modes"))
     return attrs, curves, cusp, sweeps
 

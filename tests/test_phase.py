@@ -472,3 +472,19 @@ def test_a_sweep_in_this_process_answers_progress_at_every_point():
     lo, hi = math.radians(80) - 1e-9, math.radians(100) + 1e-9
     alphas = [v for v in seen if lo <= np.ravel(v)[0] <= hi]  # (and a few of the chi trace's)
     assert len(seen) > len(alphas) >= len(out["alpha"]) - 1 > 5
+
+
+def test_a_sweep_keeps_its_chi_whole(tmp_path):
+    """A sweep's group is named with 6 digits (as sweeps are told apart),
+    and its chi is kept whole in an attribute, which read_phase returns:
+    1234.5678 came back as 1234.57 (campaign 17, D5)."""
+    import h5py
+    from rodmodel.io import read_phase, write_phase
+    chi = 1234.5678
+    res = phase(RodParameters(chi=0.0), chi_max=1500.0, sweeps=[chi], nodes=12,
+                alpha_min=math.radians(85), alpha_max=math.radians(95))
+    write_phase(tmp_path / "p.h5", res)
+    sweeps = read_phase(tmp_path / "p.h5")[3]
+    assert list(sweeps) == [chi]
+    with h5py.File(tmp_path / "p.h5") as f:
+        assert list(f["alpha_sweeps"]) == ["1234.57"]
