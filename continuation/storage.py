@@ -47,14 +47,15 @@ def atomic_h5(path, before_replace=None):
             yield f
 
 
-def write_branch(group, branch, param_name, stable=None):
+def write_branch(group, branch, param_name, stable=None, estimated=()):
     """A continuation.Branch into an h5py group.
 
     Datasets: `param_name` (the parameter), every observable, `arclength`,
     `newton_iterations`, `residual_norm`, `tangent_lam`, `det_sign` and
     `stable` (if given); subgroup ``folds`` (parameter, observables,
     `located`, `det_sign_changed`, `after_point`, ``<name>_error_estimate``
-    per estimated value when folds carry error estimates, and on a branch
+    for each name of `estimated` (the folds' estimates asked for: empty on
+    a branch with no fold) and each that a fold carries, and on a branch
     in k parameters the `component` that turned and the `point`, all k
     values), subgroup ``profiles`` (`index`, `state`).
     """
@@ -79,12 +80,13 @@ def write_branch(group, branch, param_name, stable=None):
     folds.create_dataset("located", data=np.array([f.located for f in branch.folds], dtype=bool))
     folds.create_dataset("det_sign_changed",
                          data=np.array([f.det_sign_changed for f in branch.folds], dtype=bool))
-    estimated = [f for f in branch.folds if f.error_estimate]
-    if estimated:
+    names = dict.fromkeys(estimated)
+    for f in branch.folds:
+        names.update(dict.fromkeys(f.error_estimate or ()))
+    for k in names:
         # absolute error of each located value; nan where a fold has none
-        for k in estimated[0].error_estimate:
-            folds.create_dataset(f"{k}_error_estimate", data=np.array(
-                [(f.error_estimate or {}).get(k, np.nan) for f in branch.folds], dtype=float))
+        folds.create_dataset(f"{k}_error_estimate", data=np.array(
+            [(f.error_estimate or {}).get(k, np.nan) for f in branch.folds], dtype=float))
     folds.create_dataset("after_point", data=np.array([f.after_point for f in branch.folds],
                                                       dtype=np.int64))
     if np.ndim(branch.value[0] if branch.value else 0.0) == 1:

@@ -35,7 +35,8 @@ def write_trace(path, result, before_replace=None):
             f.attrs["rtol"] = result.rtol
         g = f.create_group("branches")
         for rb in result.branches:
-            grp = write_branch(g.create_group(rb.name), rb.branch, "chi", rb.stable())
+            grp = write_branch(g.create_group(rb.name), rb.branch, "chi", rb.stable(),
+                               ("chi", "z_end") if result.folds_estimated else ())
             grp.attrs["label"] = rb.label
             grp.attrs["contains_rest"] = rb.contains_rest
             for k, e in (rb.end_error_estimate or {}).items():

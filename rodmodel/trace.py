@@ -114,6 +114,9 @@ class TraceResult:
     notes: list = field(default_factory=list)
     scheme: str = "box"
     rtol: float = None
+    # whether the folds' error estimates were made (`_estimate_folds`):
+    # then a branch with none has empty datasets of them, as the layout says
+    folds_estimated: bool = False
 
 
 def label_of(z_end, params):
@@ -514,6 +517,7 @@ def _worst_relative(out, floor=0.0, rtol=None):
 
 def _estimate_folds(out):
     from .accuracy import fold_estimate
+    out.folds_estimated = True
     for rb in out.branches:
         for f in rb.branch.folds:
             if not f.located:

@@ -277,6 +277,14 @@ def test_cli_trace_stability_is_written_only_when_asked(tmp_path, capsys):
     assert out.count("checked on 82 nodes inside") == 2
     with h5py.File(tmp_path / "a.h5") as a, h5py.File(tmp_path / "b.h5") as b:
         assert "stability" not in a["branches/connected"]
+        # the default mesh's check estimates every fold: the estimates'
+        # datasets are there on a branch with no fold too (campaign 17, D4)
+        for f in (a, b):
+            folds = [f[f"branches/{name}/folds"] for name in ("connected", "second")]
+            assert [len(g["chi"]) for g in folds] == [0, 1]
+            for g in folds:
+                for k in ("chi", "z_end"):
+                    assert g[f"{k}_error_estimate"].shape == g["chi"].shape
         # Richardson values are the box scheme's alone: a gauss3 branch
         # with no Hopf point got an empty one (campaign 17, D3)
         for name in ("connected", "second"):
