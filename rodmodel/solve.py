@@ -268,7 +268,8 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
         interpolated solution) and report in `error_estimate` the estimated
         error of every observable, |q_N - q_2N| 2^p / (2^p - 1) for a scheme
         of order p; for the box scheme `richardson` holds the extrapolated
-        values q_2N + (q_2N - q_N) / 3.
+        values q_2N + (q_2N - q_N) / 3.  With `rtol`, on the mesh rtol
+        chose, in place of rtol's own estimates of the four it aims at.
     rtol : float, optional
         Accuracy target instead of a mesh: the scheme (`scheme_for`) and
         the mesh are chosen so that the estimated relative error of
@@ -326,13 +327,17 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
                              "chi = 0 is not on: ask for a small chi > 0 (say 1e-3)")
     if rtol is not None:
         check_rtol(rtol)
-        return solve_to_rtol(params, branch, chi_start, scheme or scheme_for(rtol), rtol,
-                              newton_options, progress=progress)
-    scheme = scheme or DEFAULT_SCHEME
-    sol = _sequenced(params, nodes, branch, mesh, chi_start, scheme, newton_options, progress)
+        sol = solve_to_rtol(params, branch, chi_start, scheme or scheme_for(rtol), rtol,
+                            newton_options, progress=progress)
+    else:
+        scheme = scheme or DEFAULT_SCHEME
+        sol = _sequenced(params, nodes, branch, mesh, chi_start, scheme, newton_options,
+                         progress)
     if error_estimate:
+        # (with rtol too: its own estimates are of the four it aims at, and
+        # error_estimate asks for every observable; campaign 17, D6)
         _estimate(sol, _halved(sol, branch, chi_start, newton_options, progress))
-    elif default:
+    elif default and rtol is None:
         _check_default(sol, newton_options)
     return sol
 

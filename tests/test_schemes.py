@@ -382,3 +382,17 @@ def test_largest_distance_from_the_axis_between_nodes_keeps_the_scheme_order():
     assert 0.05 < sols[-1].mesh.s[j] < 0.45
     obs = orders([s.r_perp_max for s in sols])
     assert np.all(np.abs(obs - 6) < 0.2), obs
+
+
+def test_error_estimate_with_rtol_is_of_every_observable_on_the_mesh_rtol_chose(paper_rod):
+    """`error_estimate` with `rtol` gave rtol's estimates of the four it
+    aims at alone, and no Richardson values (campaign 17, D6): now the
+    halved mesh's of every observable, as on that mesh asked for."""
+    from rodmodel import OBSERVABLES
+    sol = solve(paper_rod, rtol=1e-6, scheme="box", error_estimate=True)
+    on = solve(paper_rod, mesh=sol.mesh, scheme="box", error_estimate=True)
+    assert sorted(sol.error_estimate) == sorted(OBSERVABLES)
+    for k in OBSERVABLES:
+        assert sol.error_estimate[k] == pytest.approx(on.error_estimate[k], rel=1e-6, abs=1e-15)
+        assert sol.richardson[k] == pytest.approx(on.richardson[k], rel=1e-12, abs=1e-15)
+    assert sol.error_estimate["z_end"] < 1e-6 * abs(sol.z_end)
