@@ -359,7 +359,9 @@ def _cmd_plot(args):
         raise ValueError(f"-o {args.output!r} is the input file: the figure would replace it")
     try:
         with h5py.File(args.input, "r") as f:
-            kind = f.attrs.get("kind", "")
+            # (by its groups where the attribute is gone: a phase file
+            # without it was called "not a twirl trace file"; campaign 17)
+            kind = f.attrs.get("kind", "twirl phase" if "fold_curves" in f else "")
     except (OSError, ValueError):
         kind = ""
     if kind == "twirl phase":

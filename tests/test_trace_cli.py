@@ -585,14 +585,18 @@ def test_a_signal_during_the_plot_ends_the_run_as_one(tmp_path, monkeypatch, cap
     assert not _Signals.pending  # (main leaves no flag behind)
 
 
+@pytest.mark.parametrize("kind", [True, False])
 @pytest.mark.parametrize("drop", ["fold_curves/fold_curve_0/chi",
                                   "alpha_sweeps/1500/from_extended/z_end"])
-def test_plot_of_a_damaged_phase_file_is_one_line(tmp_path, capsys, drop):
+def test_plot_of_a_damaged_phase_file_is_one_line(tmp_path, capsys, drop, kind):
     # a phase file without one dataset gave h5py's KeyError, 31 lines and
-    # exit 1; a trace file so damaged already got one line and exit 2
+    # exit 1; a trace file so damaged already got one line and exit 2.  One
+    # without its `kind` too is read as a phase file (by its groups), not
+    # called "not a twirl trace file" (campaign 17, S4)
     path = tmp_path / "p.h5"
     with h5py.File(path, "w") as f:
-        f.attrs["kind"] = "twirl phase"
+        if kind:
+            f.attrs["kind"] = "twirl phase"
         for name in ("alpha_deg", "chi", "z_end"):
             f[f"fold_curves/fold_curve_0/{name}"] = np.ones(3)
         for name in ("alpha_deg", "z_end"):
