@@ -126,7 +126,8 @@ def read_trace(path):
         branches = {}
         for name, g in f["branches"].items():
             need = ("chi", "z_end", "twist_held")
-            if not isinstance(g, h5py.Group) or not all(k in g for k in need) \
+            if not isinstance(g, h5py.Group) or \
+                    not all(isinstance(g.get(k), h5py.Dataset) for k in need) \
                     or "folds" not in g:
                 raise TraceFileError(f"{path!r}: branch {name!r} lacks {need} or folds")
             b = {k: np.asarray(g[k]) for k in g if isinstance(g[k], h5py.Dataset)}
@@ -256,6 +257,9 @@ def read_phase(path):
     with f:
         if "fold_curves" not in f or "alpha_sweeps" not in f:
             raise TraceFileError(f"{path!r} is not a twirl phase file")
+        for name in ("fold_curves", "alpha_sweeps", "cusps", "hopf_curves"):
+            if name in f and not isinstance(f[name], h5py.Group):
+                raise TraceFileError(f"{path!r}: /{name} is not a group")
         attrs = dict(f.attrs)
         cusp = dict(f["cusp"].attrs) if "cusp" in f else None
         if cusp is not None and not all(k in cusp for k in ("alpha_deg", "chi")):
