@@ -587,7 +587,7 @@ def test_a_signal_during_the_plot_ends_the_run_as_one(tmp_path, monkeypatch, cap
 
 @pytest.mark.parametrize("kind", [True, False])
 @pytest.mark.parametrize("drop", ["fold_curves/fold_curve_0/chi",
-                                  "alpha_sweeps/1500/from_extended/z_end"])
+                                  "alpha_sweeps/1500/from_extended/z_end", "alpha_sweeps"])
 def test_plot_of_a_damaged_phase_file_is_one_line(tmp_path, capsys, drop, kind):
     # a phase file without one dataset gave h5py's KeyError, 31 lines and
     # exit 1; a trace file so damaged already got one line and exit 2.  One
@@ -602,9 +602,13 @@ def test_plot_of_a_damaged_phase_file_is_one_line(tmp_path, capsys, drop, kind):
         for name in ("alpha_deg", "z_end"):
             f[f"alpha_sweeps/1500/from_extended/{name}"] = np.ones(3)
         del f[drop]
+        if drop == "alpha_sweeps":  # a dataset in place of the group (review 18, D1)
+            f[drop] = np.ones(3)
     assert main(["plot", str(path), "-o", str(tmp_path / "p.png")]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and f"lacks {drop.rsplit('/', 1)[1]!r}" in err
+    assert err.count("\n") == 1
+    assert ("/alpha_sweeps is not a group" if drop == "alpha_sweeps" else
+            f"lacks {drop.rsplit('/', 1)[1]!r}") in err, err
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
@@ -658,8 +662,8 @@ def _damaged_trace(trace_file, path, damage):
     (lambda f: f.__delitem__("branches/second/folds/twist_held"), "lacks 'twist_held'"),
     (lambda f: (f.__delitem__("branches/second/chi"),
                 f.create_dataset("branches/second/chi", data=1.0)), "not 1-d arrays"),
-    (lambda f: (f.__delitem__("branches/second"),
-                f.create_dataset("branches/second", data=np.ones(3))), "branch 'second'")])
+    (lambda f: (f.__delitem__("branches/second/chi"),
+                f.create_group("branches/second/chi")), "branch 'second' lacks")])
 def test_plot_of_a_damaged_trace_file_is_one_line(trace_file, tmp_path, capsys, damage, says):
     # what the figure reads and the file lacks gave a KeyError, IndexError
     # or TypeError traceback and exit 1 (campaign 17, D2)
