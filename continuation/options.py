@@ -60,11 +60,15 @@ class ContinuationOptions:
         (a rod with spin drag, whose d1 winds round at every node: on the
         way to chi = 1e5 with kappa_r 0.01, 737 points where there were
         1349 and half the iterations on 42 nodes at alpha 90; at alpha 45,
-        l1 0.4 on 68 nodes, 471 where there were 1250 and a third).  Longer steps step over a narrow fold pair more easily (two
-        folds within one step are not seen), so it is for paths whose end
-        alone is wanted, not for branches whose folds are the result: a
-        diagram's seed trace with it missed the pair 0.03 deg from a cusp
-        that starts one of its fold curves.
+        l1 0.4 on 68 nodes, 471 where there were 1250 and a third).
+        Longer steps step over a narrow fold pair more easily (two folds
+        within one step are not seen), and on a branch that folds many
+        times they can land on another stretch of it: so it is for paths
+        whose end alone is wanted, not for branches whose folds are the
+        result (a diagram's seed trace with it missed the pair 0.03 deg
+        from a cusp that starts one of its fold curves), and a path that
+        does not arrive is best followed again without it (as
+        `rodmodel.solve` does).
     """
     ds: float = 0.05
     ds_min: float = 1e-7

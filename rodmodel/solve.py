@@ -746,6 +746,15 @@ def _solve_with_connected(params, nodes, branch, mesh, chi_start, scheme, newton
                               default_options(locate_folds=False, bent_start=True),
                               scheme=scheme, progress=hook)
         if not _reached(br, math.log(chi)):
+            # the bent start's longer steps can jump onto another stretch
+            # of a branch that folds many times and follow it back to rest
+            # (alpha 120, kappa_r 0.3, gauss3/18: "turns back near chi =
+            # 2.86e3", 38 folds into the tangent start's path, which runs
+            # out of steps; review 18, D2): say what the tangent start says
+            br = connected_branch(params, mesh, min(chi_start, chi), chi,
+                                  default_options(locate_folds=False), scheme=scheme,
+                                  progress=hook)
+        if not _reached(br, math.log(chi)):
             # where the branch turned back below chi, say so: the stop
             # reason alone ("reached the lower bound") hides why
             top = max(br.value) if br.value else None

@@ -430,3 +430,29 @@ def test_a_traced_branch_with_spin_drag_stores_each_point_s_own_twist():
             want = observables(rod.replace(chi=b.value[j]), res.mesh, Y)
             for k in ("twist_held", "twist_free", "moment_held", "z_end"):
                 assert b.values[k][j] == want[k], (rb.name, j, k)
+
+
+def test_a_bent_path_that_does_not_arrive_is_followed_again_with_the_tangent_start(
+        monkeypatch, paper_rod):
+    """Where solve's bent path to chi does not arrive (its longer steps
+    can jump onto another stretch of a branch that folds many times and
+    follow it back to rest: alpha 120, kappa_r 0.3 on 18 nodes, review 18,
+    D2), the path is followed again with the tangent start, and what it
+    says, or reaches, is the answer; here the bent one is cut short."""
+    import dataclasses
+
+    import rodmodel.trace as tr
+    from rodmodel import solve
+    plain = solve(paper_rod, nodes=20)
+    calls = []
+    original = tr.connected_branch
+
+    def cut(params, mesh, chi_min, chi_max, opts=None, **kw):
+        calls.append(opts.bent_start)
+        if opts.bent_start:
+            opts = dataclasses.replace(opts, max_steps=5)
+        return original(params, mesh, chi_min, chi_max, opts, **kw)
+    monkeypatch.setattr(tr, "connected_branch", cut)
+    again = solve(paper_rod, nodes=20)
+    assert calls == [True, False]
+    assert np.abs(again.state - plain.state).max() < 1e-10
