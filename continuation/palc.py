@@ -416,7 +416,8 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
         if bend is not None:
             kappa = math.sqrt(_dot(bend, bend, w))
             if kappa * ds_try > TURN_SHARE * turn_max:
-                ds_try = max(opts.ds_min, TURN_SHARE * turn_max / kappa)
+                # (never above the step the dlam_max cap left, nor below ds_min)
+                ds_try = min(ds_try, max(opts.ds_min, TURN_SHARE * turn_max / kappa))
         new = _step(cp, pt, ds_try, opts, w, bend)
         landed = None
         if new is not None:

@@ -337,6 +337,14 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
         # (with rtol too: its own estimates are of the four it aims at, and
         # error_estimate asks for every observable; campaign 17, D6)
         _estimate(sol, _halved(sol, branch, chi_start, newton_options, progress))
+        rel = target_relative(sol.error_estimate, sol) if rtol is not None else None
+        if rel is not None and rel > rtol:
+            # (rtol's own estimate, from its pilot meshes, chose the mesh;
+            # the one reported is this: review 18, S3)
+            import warnings
+            warnings.warn(f"rtol = {rtol:g}: the halved mesh estimates relative error "
+                          f"{rel:.1e} on the {sol.mesh.nodes} nodes rtol chose, above it",
+                          RuntimeWarning, stacklevel=2)
     elif default and rtol is None:
         _check_default(sol, newton_options)
     return sol

@@ -396,3 +396,17 @@ def test_error_estimate_with_rtol_is_of_every_observable_on_the_mesh_rtol_chose(
         assert sol.error_estimate[k] == pytest.approx(on.error_estimate[k], rel=1e-6, abs=1e-15)
         assert sol.richardson[k] == pytest.approx(on.richardson[k], rel=1e-12, abs=1e-15)
     assert sol.error_estimate["z_end"] < 1e-6 * abs(sol.z_end)
+
+
+def test_error_estimate_with_rtol_warns_where_it_is_above_rtol(paper_rod, monkeypatch):
+    """rtol's pilots chose the mesh; the halved mesh's estimate is the one
+    reported, and one above rtol is said (review 18, S3): here the
+    'halved' state is made a coarse one."""
+    import importlib
+    sv = importlib.import_module("rodmodel.solve")  # (rodmodel.solve is the function)
+    coarse = solve(paper_rod, nodes=10, scheme="box")
+    monkeypatch.setattr(sv, "_halved", lambda sol, *a, **k: coarse)
+    with pytest.warns(RuntimeWarning, match="the halved mesh estimates relative error .* rtol "
+                                            "chose, above it"):
+        sol = solve(paper_rod, rtol=1e-6, scheme="box", error_estimate=True)
+    assert sol.error_estimate["z_end"] > 1e-6 * abs(sol.z_end)
