@@ -142,7 +142,7 @@ def read_trace(path):
                           if isinstance(v, h5py.Dataset)})
             b["folds"] = folds
             if "stability" in g:
-                b["stability"] = _datasets(path, g["stability"], ("index", "unstable_modes"))
+                b["stability"] = _stability(path, g["stability"], n[0])
             b["label"] = str(g.attrs.get("label", ""))
             b["contains_rest"] = bool(g.attrs.get("contains_rest", False))
             branches[name] = b
@@ -276,8 +276,8 @@ def read_phase(path):
             sweeps[chi] = {b: _datasets(path, v, ("alpha_deg", "z_end")) for b, v in g.items()}
             for b, v in g.items():
                 if "stability" in v:
-                    sweeps[chi][b]["stability"] = _datasets(
-                        path, v["stability"], ("index", "unstable_modes"))
+                    sweeps[chi][b]["stability"] = _stability(
+                        path, v["stability"], sweeps[chi][b]["alpha_deg"].size)
     return attrs, curves, cusp, sweeps
 
 
@@ -313,4 +313,23 @@ def _datasets(path, group, names):
     missing = [d for d in names if not isinstance(group.get(d), h5py.Dataset)]
     if missing:
         raise TraceFileError(f"{path!r}: {group.name} lacks {missing[0]!r}")
-    return {d: np.asarray(group[d]) for d in names}
+    out = {d: np.asarray(group[d]) for d in names}
+    # the figure pairs them point by point: arrays of other lengths failed
+    # inside matplotlib, with a message that named none of them (review 18, S2)
+    n = out[names[0]].shape
+    odd = [d for d in names if out[d].ndim != 1 or out[d].shape != n]
+    if len(n) != 1 or odd:
+        raise TraceFileError(f"{path!r}: {group.name}: {', '.join(names)} are not 1-d arrays "
+                             "of one length")
+    return out
+
+
+def _stability(path, group, points):
+    """A `stability` group whose `index` must point into a branch of
+    `points` points (an index past its end was an IndexError in the plot)."""
+    st = _datasets(path, group, ("index", "unstable_modes"))
+    i = st["index"]
+    if i.size and (not np.issubdtype(i.dtype, np.integer) or i.min() < 0 or i.max() >= points):
+        raise TraceFileError(f"{path!r}: {group.name}/index must be integers in "
+                             f"[0, {points - 1}]")
+    return st

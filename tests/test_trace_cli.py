@@ -611,6 +611,36 @@ def test_plot_of_a_damaged_phase_file_is_one_line(tmp_path, capsys, drop, kind):
             f"lacks {drop.rsplit('/', 1)[1]!r}") in err, err
 
 
+@pytest.mark.parametrize("short,says", [
+    ("fold_curves/fold_curve_0/z_end", "alpha_deg, chi, z_end are not 1-d arrays of one length"),
+    ("alpha_sweeps/1500/from_extended/z_end", "alpha_deg, z_end are not 1-d arrays"),
+    ("alpha_sweeps/1500/from_extended/stability/unstable_modes", "index, unstable_modes are"),
+    ("alpha_sweeps/1500/from_extended/stability/index", "index must be integers in [0, 2]")])
+def test_plot_of_a_phase_file_whose_arrays_do_not_pair_is_one_line(tmp_path, capsys, short,
+                                                                    says):
+    # arrays that the figure pairs point by point, of other lengths, failed
+    # inside matplotlib with a line that named none of them (review 18, S2)
+    path = tmp_path / "p.h5"
+    with h5py.File(path, "w") as f:
+        f.attrs["kind"] = "twirl phase"
+        for name in ("alpha_deg", "chi", "z_end"):
+            f[f"fold_curves/fold_curve_0/{name}"] = np.ones(3)
+        sw = "alpha_sweeps/1500/from_extended"
+        for name in ("alpha_deg", "z_end"):
+            f[f"{sw}/{name}"] = np.ones(3)
+        f[f"{sw}/stability/index"] = np.arange(3)
+        f[f"{sw}/stability/unstable_modes"] = np.zeros(3, int)
+    # (the same file, undamaged, plots)
+    assert main(["plot", str(path), "-o", str(tmp_path / "good.png")]) == 0
+    with h5py.File(path, "r+") as f:
+        del f[short]
+        f[short] = np.array([0, 1, 3]) if short.endswith("index") else np.ones(2)
+    assert main(["plot", str(path), "-o", str(tmp_path / "p.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err, err
+    assert not (tmp_path / "p.png").exists()
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_after_the_run_still_ends_it_with_130_and_its_line(sig):
     """The command ends its process itself: Python's shutdown (a few
@@ -663,7 +693,11 @@ def _damaged_trace(trace_file, path, damage):
     (lambda f: (f.__delitem__("branches/second/chi"),
                 f.create_dataset("branches/second/chi", data=1.0)), "not 1-d arrays"),
     (lambda f: (f.__delitem__("branches/second/chi"),
-                f.create_group("branches/second/chi")), "branch 'second' lacks")])
+                f.create_group("branches/second/chi")), "branch 'second' lacks"),
+    # (review 18, S2: folds the figure pairs point by point)
+    (lambda f: (f.__delitem__("branches/second/folds/z_end"),
+                f.create_dataset("branches/second/folds/z_end", data=np.ones(7))),
+     "folds: chi, z_end, twist_held are not 1-d arrays of one length")])
 def test_plot_of_a_damaged_trace_file_is_one_line(trace_file, tmp_path, capsys, damage, says):
     # what the figure reads and the file lacks gave a KeyError, IndexError
     # or TypeError traceback and exit 1 (campaign 17, D2)
