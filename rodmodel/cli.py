@@ -13,6 +13,7 @@ from relax import SCHEMES
 
 from ._processes import _Side, _Signals
 from .model import OBSERVABLES
+from .parameters import degrees_as_given
 
 
 
@@ -103,7 +104,7 @@ def _parameters(args):
 
 
 def _parameter_record(params):
-    return dict(chi=params.chi, alpha_deg=math.degrees(params.alpha), l1=params.l1,
+    return dict(chi=params.chi, alpha_deg=degrees_as_given(params.alpha), l1=params.l1,
                 gravity=params.G, gamma=params.Gamma, rho=params.rho, kappa_r=params.kappa_r)
 
 

@@ -9,11 +9,12 @@ import numpy as np
 from continuation.storage import atomic_h5, write_branch
 
 from .model import OBSERVABLES
+from .parameters import degrees_as_given
 
 
 def root_attributes(params, nodes, options, chi_min=None, chi_max=None):
     from . import __version__
-    a = dict(alpha_deg=math.degrees(params.alpha), l1=params.l1, gravity=params.G,
+    a = dict(alpha_deg=degrees_as_given(params.alpha), l1=params.l1, gravity=params.G,
              gamma=params.Gamma, rho=params.rho, kappa_r=params.kappa_r, nodes=nodes,
              xtol=options.xtol, ftol=options.ftol, fold_tol=options.fold_tol,
              version=__version__, command_line=" ".join(sys.argv))
@@ -160,9 +161,9 @@ def write_phase(path, result, before_replace=None):
     with atomic_h5(path, before_replace) as f:
         f.attrs.update(root_attributes(result.params, result.mesh.nodes, result.options))
         f.attrs.update(kind="twirl phase", notes="; ".join(result.notes),
-                       alpha_min_deg=math.degrees(result.alpha_min),
-                       alpha_max_deg=math.degrees(result.alpha_max), chi_max=result.chi_max,
-                       seed_alpha_deg=math.degrees(result.seed_alpha), scheme=result.scheme)
+                       alpha_min_deg=degrees_as_given(result.alpha_min),
+                       alpha_max_deg=degrees_as_given(result.alpha_max), chi_max=result.chi_max,
+                       seed_alpha_deg=degrees_as_given(result.seed_alpha), scheme=result.scheme)
         if result.rtol is not None:
             f.attrs["rtol"] = result.rtol
         f.attrs.pop("alpha_deg", None)

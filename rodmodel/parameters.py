@@ -143,3 +143,16 @@ def rest_end(kinks):
     for (t, _), a, b in zip(_rest_frames(kinks), breaks[:-1], breaks[1:]):
         r = r + (b - a) * t
     return r
+
+
+def degrees_as_given(angle):
+    """`angle` (radians) in degrees, as short as names the same radians:
+    30 deg came back from a file as 29.999999999999996 (campaign 17, S3).
+    Only a round-off is dropped: a shorter value is returned only where
+    it converts back to `angle` exactly; otherwise it is math.degrees."""
+    deg = math.degrees(angle)
+    for digits in range(1, 16):
+        short = float(f"{deg:.{digits}g}")
+        if math.radians(short) == angle:
+            return short
+    return deg

@@ -404,3 +404,30 @@ def test_stop_reasons_give_the_bound_in_degrees_as_set():
     for deg in (95.0, 80.0, 30.0):  # (95 came out 94.9998)
         reason = f"reached the upper bound alpha = {math.radians(deg):.6g}"
         assert in_degrees(reason) == f"reached the upper bound alpha = {deg:g} deg"
+
+
+def test_angles_given_in_degrees_come_back_as_given(tmp_path, capsys):
+    # 30 deg was written as 29.999999999999996 (campaign 17, S3); what is
+    # written converts back to the very radians the run used
+    import json
+
+    import h5py
+
+    from rodmodel.parameters import degrees_as_given
+    rng = np.random.default_rng(3)
+    for a in np.concatenate([rng.uniform(0, math.pi, 2000), rng.uniform(0, 1e-6, 50)]):
+        g = degrees_as_given(a)
+        assert g == math.degrees(a) or math.radians(g) == a  # (shorter only if exact)
+        if math.radians(math.degrees(a)) == a:
+            assert math.radians(g) == a
+        assert abs(degrees_as_given(a) - math.degrees(a)) <= 4e-16 * max(1.0, math.degrees(a))
+    for d in range(181):
+        assert degrees_as_given(math.radians(d)) == d
+    assert math.degrees(math.radians(30)) != 30  # (what the files had)
+    assert main(["solve", "--chi", "10", "--alpha", "30", "--nodes", "8", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["parameters"]["alpha_deg"] == 30
+    out = tmp_path / "t.h5"
+    assert main(["trace", "--alpha", "30", "--chi-max", "10", "--nodes", "8", "--quiet",
+                 "-o", str(out)]) == 0
+    with h5py.File(out) as f:
+        assert f.attrs["alpha_deg"] == 30
