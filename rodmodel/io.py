@@ -132,10 +132,7 @@ def read_trace(path):
                     or "folds" not in g:
                 raise TraceFileError(f"{path!r}: branch {name!r} lacks {need} or folds")
             b = {k: np.asarray(g[k]) for k in g if isinstance(g[k], h5py.Dataset)}
-            n = b["chi"].shape
-            if len(n) != 1 or any(b[k].shape != n for k in need):
-                raise TraceFileError(f"{path!r}: branch {name!r}: {need} are not 1-d arrays "
-                                     "of one length")
+            _one_length(path, f"branch {name!r}", {k: b[k] for k in need})
             # what the figure reads, named when missing (not a KeyError and
             # a traceback; campaign 17)
             folds = _datasets(path, g["folds"], need)
@@ -143,7 +140,7 @@ def read_trace(path):
                           if isinstance(v, h5py.Dataset)})
             b["folds"] = folds
             if "stability" in g:
-                b["stability"] = _stability(path, g["stability"], n[0])
+                b["stability"] = _stability(path, g["stability"], b["chi"].size)
             b["label"] = str(g.attrs.get("label", ""))
             b["contains_rest"] = bool(g.attrs.get("contains_rest", False))
             branches[name] = b
@@ -314,15 +311,19 @@ def _datasets(path, group, names):
     missing = [d for d in names if not isinstance(group.get(d), h5py.Dataset)]
     if missing:
         raise TraceFileError(f"{path!r}: {group.name} lacks {missing[0]!r}")
-    out = {d: np.asarray(group[d]) for d in names}
-    # the figure pairs them point by point: arrays of other lengths failed
-    # inside matplotlib, with a message that named none of them (review 18, S2)
-    n = out[names[0]].shape
-    odd = [d for d in names if out[d].ndim != 1 or out[d].shape != n]
-    if len(n) != 1 or odd:
-        raise TraceFileError(f"{path!r}: {group.name}: {', '.join(names)} are not 1-d arrays "
+    return _one_length(path, group.name, {d: np.asarray(group[d]) for d in names})
+
+
+def _one_length(path, where, arrays):
+    """`arrays` (name -> array), or a TraceFileError where they are not
+    1-d of one length: the figure pairs them point by point, and arrays of
+    other lengths failed inside matplotlib, with a message that named none
+    of them (review 18, S2)."""
+    n = next(iter(arrays.values())).shape
+    if len(n) != 1 or any(a.shape != n for a in arrays.values()):
+        raise TraceFileError(f"{path!r}: {where}: {', '.join(arrays)} are not 1-d arrays "
                              "of one length")
-    return out
+    return arrays
 
 
 def _stability(path, group, points):
