@@ -750,19 +750,19 @@ def _solve_with_connected(params, nodes, branch, mesh, chi_start, scheme, newton
         # its end is kept, so its correctors start bent (bent_start: with
         # spin drag, kappa_r 0.01 at chi 1e5 on 42 nodes, 737 points where
         # there were 1349, 3.3 s where there were 7.5)
-        br = connected_branch(params, mesh, min(chi_start, chi), chi,
-                              default_options(locate_folds=False, bent_start=True),
-                              scheme=scheme, progress=hook)
-        if not _reached(br, math.log(chi)):
-            # the bent start's longer steps can jump onto another stretch
-            # of a branch that folds many times and follow it back to rest
-            # (alpha 120, kappa_r 0.3, gauss3/18: "turns back near chi =
-            # 2.86e3", 38 folds into the tangent start's path, which runs
-            # out of steps; review 18, D2): say what the tangent start says
+        # The bent start's longer steps can jump onto another stretch of a
+        # branch that folds many times and follow it back to rest (alpha
+        # 120, kappa_r 0.3, gauss3/18: "turns back near chi = 2.86e3", 38
+        # folds into the tangent start's path, which runs out of steps;
+        # review 18, D2): a path that does not arrive is followed again with
+        # the tangent start, and what that one says is said
+        for bent in (True, False):
             br = connected_branch(params, mesh, min(chi_start, chi), chi,
-                                  default_options(locate_folds=False), scheme=scheme,
-                                  progress=hook)
-        if not _reached(br, math.log(chi)):
+                                  default_options(locate_folds=False, bent_start=bent),
+                                  scheme=scheme, progress=hook)
+            if _reached(br, math.log(chi)):
+                break
+        else:
             # where the branch turned back below chi, say so: the stop
             # reason alone ("reached the lower bound") hides why
             top = max(br.value) if br.value else None
