@@ -13,6 +13,12 @@ import pytest
 from rodmodel.cli import main
 
 TRACE = ["trace", "--alpha", "90", "--chi-max", "1e4", "--nodes", "40", "--quiet"]
+# A child that a test interrupts with SIGINT starts with its default action:
+# a test run started with SIGINT ignored (`pytest &` from a script) passes
+# that on, and twirl rightly keeps it ignored (then the trace ran on for
+# 30 s and the phase to its end, exit 0: two failures that said nothing
+# about twirl)
+SIGINT_DEFAULT = dict(preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 BRANCH_SETS = ("chi", "z_end", "x_end", "y_end", "twist_held", "twist_free", "moment_held",
                "r_perp_max", "arclength", "newton_iterations", "residual_norm")
 
@@ -169,7 +175,8 @@ def test_interrupt_leaves_no_partial_file(tmp_path, sig):
     out.write_bytes(b"previous result")
     cmd = [sys.executable, "-m", "rodmodel.cli", "trace", "--alpha", "90", "--chi-max", "1e6",
            "--nodes", "400", "-o", str(out)]
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE)
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE,
+                            **SIGINT_DEFAULT)
     os.set_blocking(proc.stderr.fileno(), False)
     seen = b""
     deadline = time.time() + 60
@@ -319,7 +326,8 @@ def test_interrupted_phase_leaves_no_file(tmp_path):
     out = tmp_path / "p.h5"
     out.write_bytes(b"previous result")
     cmd = [sys.executable, "-m", "rodmodel.cli", "phase", "--nodes", "200", "-o", str(out)]
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                            **SIGINT_DEFAULT)
     time.sleep(2.5)
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=60)
