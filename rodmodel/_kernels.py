@@ -16,8 +16,6 @@ from numba import njit
 
 from relax import jit
 
-jit.register(__name__)
-
 N_STATE = 15
 N_LEFT = 9
 
@@ -187,3 +185,6 @@ def free_end(y, p, E, J, want_jac):
             for q in range(N_STATE):
                 J[r, q] = 0.0
             J[r, 9 + r] = 1.0
+
+
+jit.register(__name__)  # (below the last kernel: it locks their cache)
