@@ -7,10 +7,11 @@ file.  Two processes that save two signatures of one kernel at once (test
 workers, twirl paper's children, phase jobs, on a cold cache) both pick
 `.1.nbc`: the index can then send one signature to the other's machine
 code, a crash or a wrong result in every later run (numba issues 4807 and
-10128).  `register` puts each save of a registered kernel under an
+10128).  `lock_caches` puts each save of a registered kernel under an
 exclusive lock on a file in its cache directory, and each load under a
 shared one, so that they happen one after another (POSIX only: elsewhere
-numba's own unlocked writes stay).
+numba's own unlocked writes stay).  relax locks its own kernels when it is
+imported, and `register` those of a problem's module.
 
 A stale, corrupt or foreign cache file makes numba raise while loading it
 (for instance a ValueError from its index).  `without_cache` turns caching
