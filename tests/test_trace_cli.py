@@ -307,6 +307,9 @@ def test_corrupt_numba_cache_falls_back_to_compiling(tmp_path):
     assert first.returncode == 0
     files = [p for p in cache.rglob("*") if p.is_file()]
     assert files
+    # that cold run's cache loads and saves went through relax.jit's lock
+    from relax.jit import LOCK_NAME
+    assert LOCK_NAME in {p.name for p in files}
     for p in files:
         p.write_bytes(b"garbage\n")
     again = subprocess.run(cmd, env=env, capture_output=True, text=True)
