@@ -13,12 +13,6 @@ import pytest
 from rodmodel.cli import main
 
 TRACE = ["trace", "--alpha", "90", "--chi-max", "1e4", "--nodes", "40", "--quiet"]
-# A child that a test interrupts with SIGINT starts with its default action:
-# a test run started with SIGINT ignored (`pytest &` from a script) passes
-# that on, and twirl rightly keeps it ignored (then the trace ran on for
-# 30 s and the phase to its end, exit 0: two failures that said nothing
-# about twirl)
-SIGINT_DEFAULT = dict(preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 BRANCH_SETS = ("chi", "z_end", "x_end", "y_end", "twist_held", "twist_free", "moment_held",
                "r_perp_max", "arclength", "newton_iterations", "residual_norm")
 
@@ -28,6 +22,20 @@ def trace_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("trace") / "t.h5"
     assert main(TRACE + ["-o", str(path), "--profile-stride", "5"]) == 0
     return path
+
+
+def _popen_interruptible(cmd, **kwargs):
+    """Popen, the child starting with SIGINT's default action.  A test run
+    started with SIGINT ignored (`pytest &` from a script) passes that on,
+    and twirl rightly keeps it ignored: the trace ran on for 30 s and the
+    phase to its end (exit 0), two failures that said nothing about twirl.
+    Only SIG_IGN outlives exec, so a Python handler here for the moment of
+    the fork is enough (a preexec_fn is unsafe beside the worker's threads)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen(cmd, **kwargs)
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_layout_readable_with_plain_h5py(trace_file):
@@ -175,8 +183,7 @@ def test_interrupt_leaves_no_partial_file(tmp_path, sig):
     out.write_bytes(b"previous result")
     cmd = [sys.executable, "-m", "rodmodel.cli", "trace", "--alpha", "90", "--chi-max", "1e6",
            "--nodes", "400", "-o", str(out)]
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE,
-                            **SIGINT_DEFAULT)
+    proc = _popen_interruptible(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE)
     os.set_blocking(proc.stderr.fileno(), False)
     seen = b""
     deadline = time.time() + 60
@@ -329,8 +336,7 @@ def test_interrupted_phase_leaves_no_file(tmp_path):
     out = tmp_path / "p.h5"
     out.write_bytes(b"previous result")
     cmd = [sys.executable, "-m", "rodmodel.cli", "phase", "--nodes", "200", "-o", str(out)]
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                            **SIGINT_DEFAULT)
+    proc = _popen_interruptible(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
     time.sleep(2.5)
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=60)
