@@ -270,6 +270,11 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
         of order p; for the box scheme `richardson` holds the extrapolated
         values q_2N + (q_2N - q_N) / 3.  With `rtol`, on the mesh rtol
         chose, in place of rtol's own estimates of the four it aims at.
+        A RuntimeWarning where the estimate may understate the error: the
+        halved mesh's path to chi turns another number of times, reaches
+        another state, or Newton cannot carry the state there; or the two
+        differ by more than ASYMPTOTIC (relative, as rtol measures) and the
+        mesh halved again shows them short of the scheme's order.
     rtol : float, optional
         Accuracy target instead of a mesh: the scheme (`scheme_for`) and
         the mesh are chosen so that the estimated relative error of
@@ -336,7 +341,15 @@ def solve(params, nodes=None, branch="connected", mesh=None, chi_start=CHI_START
     if error_estimate:
         # (with rtol too: its own estimates are of the four it aims at, and
         # error_estimate asks for every observable; campaign 17, D6)
-        _estimate(sol, _halved(sol, branch, chi_start, newton_options, progress))
+        fine, doubts = _halved(sol, branch, chi_start, newton_options, progress)
+        _estimate(sol, fine)
+        doubts += _far_apart(sol, fine, newton_options)
+        if doubts:
+            import warnings
+            warnings.warn(f"the error estimate at chi = {sol.params.chi:g} on {sol.mesh.nodes} "
+                          f"nodes ({sol.scheme}) may understate the error: "
+                          + "; ".join(doubts) + " (ask for rtol, or more nodes)",
+                          RuntimeWarning, stacklevel=2)
         rel = target_relative(sol.error_estimate, sol) if rtol is not None else None
         if rel is not None and rel > rtol:
             # (rtol's own estimate, from its pilot meshes, chose the mesh;
@@ -385,26 +398,74 @@ def _check_default(sol, newton_options):
 
 
 def _halved(sol, branch, chi_start, newton_options, progress=None):
-    """The solution on sol's mesh halved, for its error estimate: Newton
+    """The solution on sol's mesh halved, for its error estimate, and what
+    makes the estimate doubtful (phrases; `solve` warns with them): Newton
     from sol; but where sol's path to chi turned, or Newton cannot carry
     it, the state the path reaches there (`_sequenced`: the halved mesh
-    may follow the branch to another state, and the estimate must say so;
-    a RuntimeWarning where the two differ)."""
+    may follow the branch to another state, and the estimate must say
+    so).  A path that turns another number of times than sol's went
+    along another stretch of the branch: with spin drag at chi 1e4 to
+    8e4, where coarse paths turn 4 to 12 times, the 6 such pairs of an
+    audit of 32 random rods (2026-12-21) understated the error by 3 to
+    33x."""
     mesh = sol.mesh.refined(2)
     try:
         fine = refine(sol, mesh, **newton_options)
     except ConvergenceError:
         fine = None
     if fine is not None and not sol.path_folds:
-        return fine
+        return fine, []
     path = _sequenced(sol.params, None, branch, mesh, chi_start, sol.scheme, newton_options,
                       progress)
-    if fine is not None and not same_state(fine.state, path.state):
-        import warnings
-        warnings.warn(f"at chi = {sol.params.chi:g} the {branch} branch on {mesh.nodes} nodes "
-                      f"reaches another state than on {sol.mesh.nodes}: the error estimate is "
-                      f"against that state", RuntimeWarning, stacklevel=3)
-    return path
+    doubts = []
+    if fine is None:
+        doubts.append(f"Newton cannot carry the state to the halved mesh ({mesh.nodes} nodes), "
+                      f"so the estimate is against the state that mesh's own path reaches")
+    elif not same_state(fine.state, path.state):
+        doubts.append(f"the {branch} branch on {mesh.nodes} nodes reaches another state than "
+                      f"on {sol.mesh.nodes}, and the estimate is against that state")
+    if path.path_folds != sol.path_folds:
+        doubts.append(f"the path to chi turns {path.path_folds} times on {mesh.nodes} nodes "
+                      f"and {sol.path_folds} on {sol.mesh.nodes}")
+    return path, doubts
+
+
+def _far_apart(sol, fine, newton_options):
+    """The doubt of a pair (sol, fine) not in its asymptotic range, where
+    the next halving need not shrink the difference by 2^p and an estimate
+    from it can be low.  Only a pair further apart than ASYMPTOTIC (as rtol
+    trusts its pilots; relative as rtol measures) is checked, by Newton on
+    the mesh halved again: an observed order below half the scheme's in
+    any observable (differences above round-off) is the doubt.  In an
+    audit of random rods the pairs 1e-3 to 6e-2 apart whose estimates held
+    (to 1.17x) showed orders from 1.29 (box) and 3.69 (gauss2) up;
+    gauss4/16 at chi 4.2e4 with spin drag showed -3.0 (z_end 4.3e-4
+    estimated, 3.9e-3 true), gauss2/30 at 3.7e3 -0.30 (y_end understated
+    2.2x)."""
+    step = {k: abs(getattr(sol, k) - getattr(fine, k)) for k in TARGETED}
+    rel, worst = max((relative(step[k], getattr(sol, k), FLOORS.get(k, 0.0)), k)
+                     for k in TARGETED)
+    if rel <= ASYMPTOTIC:
+        return []
+    apart = f"the halved mesh moves {worst} by {rel:.1e} (relative)"
+    try:
+        finer = refine(fine, fine.mesh.refined(2), **newton_options)
+    except ConvergenceError:
+        return [f"{apart}, and Newton cannot carry its state to the mesh halved again to "
+                f"check that the pair is in its asymptotic range"]
+    p = ORDERS[sol.scheme]
+    seen = []
+    for k in TARGETED:
+        d2 = abs(getattr(fine, k) - getattr(finer, k))
+        if relative(step[k], getattr(sol, k), FLOORS.get(k, 0.0)) > 0.0 and d2 > 0.0:
+            q = math.log2(step[k] / d2)
+            if q < 0.5 * p:
+                seen.append((q, k))
+    if not seen:
+        return []
+    q, k = min(seen)
+    return [f"{apart}, and its observed order in {k}, from the mesh halved again, is {q:.1f} "
+            f"where {sol.scheme}'s is {p}: the pair is not yet in its asymptotic range"]
 
 
 def refine(sol, mesh, **newton_options):
@@ -415,7 +476,9 @@ def refine(sol, mesh, **newton_options):
     if not result.converged:
         raise ConvergenceError(f"Newton on the refined mesh: {result.message}", result,
                                sol.params.chi)
-    return _solution(sol.params, mesh, result, sol.scheme)
+    out = _solution(sol.params, mesh, result, sol.scheme)
+    out.path_folds = sol.path_folds  # (the path that led to sol led here)
+    return out
 
 
 def halved_mesh_estimate(coarse, fine, scheme):

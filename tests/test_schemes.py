@@ -153,6 +153,9 @@ def test_accuracy_target_is_met_where_the_pilot_is_far_off():
     from rodmodel.solve import refine
     rod = RodParameters(chi=1e4, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
     sol = solve(rod, rtol=1e-6)
+    # the turns of the path that led to the state, which rtol's Newton
+    # carries from its pilots reported as 0
+    assert sol.path_folds == 8
     coarse = solve(rod, nodes=64, scheme="gauss3")
     ref = refine(coarse, Mesh(coarse.mesh.breaks, [16 * k for k in coarse.mesh.intervals]))
     for k in ("z_end", "twist_held"):
@@ -169,12 +172,41 @@ def test_error_estimate_says_when_the_halved_mesh_follows_the_branch_elsewhere()
     against the state continuation reaches on the halved mesh, it is the
     true error to 25 %, and a warning says why."""
     rod = RodParameters(chi=1e4, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
-    with pytest.warns(RuntimeWarning, match="reaches another state"):
+    with pytest.warns(RuntimeWarning, match="reaches another state .*; the path to chi turns "
+                                            "8 times on 70 nodes and 10 on 36"):
         sol = solve(rod, nodes=34, scheme="gauss3", error_estimate=True)
     connected = 0.2560143  # z_end of the connected state (see above)
     true = abs(sol.z_end - connected)
     assert true > 0.01
     assert 0.8 * true < sol.error_estimate["z_end"] < 1.25 * true
+
+
+def test_error_estimate_says_when_its_pair_is_short_of_the_order():
+    """Spin drag at chi 4.2e4: gauss4 on 16 nodes and its halved mesh are
+    2.4e-2 apart in x_end, and their estimates of z_end and y_end were
+    3 to 4x low, silently (an audit of random rods); the mesh halved
+    again shows order -2.3 where gauss4's is 8.  A rod whose pair is as
+    far apart but shows the order stays silent, its estimates right."""
+    import warnings
+    from rodmodel.solve import ASYMPTOTIC, target_relative
+    keys = ("z_end", "twist_held", "x_end", "y_end")
+    short = RodParameters(chi=4.2e4, alpha=math.radians(63.8), l1=0.51, G=16.7, Gamma=2.4,
+                          rho=0.84, kappa_r=0.01)
+    with pytest.warns(RuntimeWarning, match="observed order in .* is -?[0-9.]+ where gauss4's is "
+                                            "8: the pair is not yet in its asymptotic range"):
+        sol = solve(short, scheme="gauss4", nodes=16, error_estimate=True)
+    ref = solve(short, scheme="gauss4", nodes=60)  # (within 4e-5 of 100 nodes in z_end)
+    low = max(abs(getattr(sol, k) - getattr(ref, k)) / sol.error_estimate[k] for k in keys)
+    assert low > 2.5, low
+    held = RodParameters(chi=3700.0, alpha=math.radians(170.66), l1=0.584, G=19.03,
+                         Gamma=0.42, rho=1.8, kappa_r=0.01)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sol = solve(held, scheme="gauss4", nodes=16, error_estimate=True)
+    assert target_relative(sol.error_estimate, sol) > ASYMPTOTIC  # (so the order was checked)
+    ref = solve(held, scheme="gauss4", nodes=40)
+    for k in keys:
+        assert 0.8 < abs(getattr(sol, k) - getattr(ref, k)) / sol.error_estimate[k] < 1.25, k
 
 
 def test_accuracy_target_when_newton_cannot_carry_a_state_to_the_finer_mesh(monkeypatch):
@@ -405,7 +437,7 @@ def test_error_estimate_with_rtol_warns_where_it_is_above_rtol(paper_rod, monkey
     import importlib
     sv = importlib.import_module("rodmodel.solve")  # (rodmodel.solve is the function)
     coarse = solve(paper_rod, nodes=10, scheme="box")
-    monkeypatch.setattr(sv, "_halved", lambda sol, *a, **k: coarse)
+    monkeypatch.setattr(sv, "_halved", lambda sol, *a, **k: (coarse, []))
     with pytest.warns(RuntimeWarning, match="the halved mesh estimates relative error .* rtol "
                                             "chose, above it"):
         sol = solve(paper_rod, rtol=1e-6, scheme="box", error_estimate=True)
