@@ -23,11 +23,12 @@ merge, is a regular point of this curve where it turns back in one
 parameter (and the other parameter's rate vanishes too); it is located like
 a fold, by the sign change of that parameter's tangent component.
 """
-import math
 
 import numpy as np
 
 from relax import Workspace
+
+from .problem import exp_of
 
 
 # Relative steps of the central differences (of the blocks along V, and of
@@ -106,7 +107,7 @@ class FoldProblem:
 
     def value_of(self, lam):
         lam = np.asarray(lam, dtype=float)
-        return np.array([math.exp(x) if lg else float(x) for x, lg in zip(lam, self.logs)])
+        return np.array([exp_of(x) if lg else float(x) for x, lg in zip(lam, self.logs)])
 
     def params(self, lam):
         p = self.p.copy()

@@ -10,10 +10,24 @@ scalar equations g besides the system's own F = 0.  Its interface, used by
 ``value_of(lam)``, ``params(lam)``, ``k``, ``name``, ``workspace``.
 """
 import math
+import sys
 
 import numpy as np
 
 from relax import Workspace
+
+
+# the log of the largest double: a corrector that diverges can send a log
+# parameter past it, where math.exp raised OverflowError out of the trace
+# (a fold located again on the halved mesh, gauss4/16 with spin drag);
+# inf instead makes the residual non-finite, which a corrector takes as a
+# failed step
+LOG_MAX = math.log(sys.float_info.max)
+
+
+def exp_of(lam):
+    """exp(lam), inf where it would overflow."""
+    return math.exp(lam) if lam < LOG_MAX else math.inf
 
 
 class ContinuationProblem:
@@ -81,7 +95,7 @@ class ContinuationProblem:
     def value_of(self, lam):
         """Parameter value of a continuation variable (scalar or (1,) array)."""
         lam = float(np.asarray(lam).reshape(-1)[0])
-        return math.exp(lam) if self.log else lam
+        return exp_of(lam) if self.log else lam
 
     def params(self, lam):
         p = self.p.copy()

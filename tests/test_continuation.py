@@ -146,6 +146,28 @@ def test_a_point_whose_residual_cannot_be_made_is_not_stored():
     assert np.all(np.isfinite(br.residual_norm)) and max(br.value) <= 50.0 * (1 + 1e-12)
 
 
+def test_a_corrector_sent_past_the_largest_double_fails_instead_of_raising():
+    """A corrector that diverges can put a log parameter beyond exp's range:
+    math.exp raised OverflowError out of `trace(..., error_estimate=True)`
+    (a fold located again on the halved mesh, gauss4/16 with spin drag at
+    chi 8.8e3; an audit, 2026-12-21).  Past it the parameter is inf and the
+    residual non-finite, a failed correction, for the plain and the fold
+    problem alike."""
+    from continuation.palc import _fix, correct
+    from rodmodel import rest_state
+    from rodmodel.phase import fold_problem
+    p = PAPER.replace(chi=1.0)
+    mesh = rod_mesh(p, 20)
+    cp = ContinuationProblem(rod_system(p, mesh), p.as_array(), 0, log=True, name="chi")
+    fp = fold_problem(p, mesh)
+    for lam in (709.0, 710.0, 1e4):
+        assert cp.value_of(lam) == (math.exp(lam) if lam < 709.5 else math.inf)
+        assert fp.value_of([p.alpha, lam])[1] == cp.value_of(lam)
+    Y = rest_state(p, mesh)
+    lam = np.array([800.0])
+    assert correct(cp, Y, lam, _fix(Y, 1, 0), 800.0, default_options()) is None
+
+
 def test_a_turn_is_located_when_a_stored_tangent_has_the_wrong_sign():
     """Near a turn the stored tangent of a point (from its corrector's last
     linearization) can have a lam component of the wrong sign; this is how
