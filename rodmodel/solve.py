@@ -431,41 +431,52 @@ def _halved(sol, branch, chi_start, newton_options, progress=None):
 
 
 def _far_apart(sol, fine, newton_options):
-    """The doubt of a pair (sol, fine) not in its asymptotic range, where
-    the next halving need not shrink the difference by 2^p and an estimate
-    from it can be low.  Only a pair further apart than ASYMPTOTIC (as rtol
-    trusts its pilots; relative as rtol measures) is checked, by Newton on
-    the mesh halved again: an observed order below half the scheme's in
-    any observable (differences above round-off) is the doubt.  In an
-    audit of random rods the pairs 1e-3 to 6e-2 apart whose estimates held
-    (to 1.17x) showed orders from 1.29 (box) and 3.69 (gauss2) up;
-    gauss4/16 at chi 4.2e4 with spin drag showed -3.0 (z_end 4.3e-4
-    estimated, 3.9e-3 true), gauss2/30 at 3.7e3 -0.30 (y_end understated
-    2.2x)."""
-    step = {k: abs(getattr(sol, k) - getattr(fine, k)) for k in TARGETED}
-    rel, worst = max((relative(step[k], getattr(sol, k), FLOORS.get(k, 0.0)), k)
-                     for k in TARGETED)
+    """`order_doubt` of the pair (sol, fine), as a list of doubts."""
+    def finer():
+        try:
+            return refine(fine, fine.mesh.refined(2), **newton_options).values
+        except ConvergenceError:
+            return None
+    doubt = order_doubt(sol.values, fine.values, finer, sol.scheme)
+    return [doubt] if doubt else []
+
+
+def order_doubt(coarse, fine, finer, scheme):
+    """Whether a pair of values of TARGETED, on a mesh (`coarse`) and on it
+    halved (`fine`), is short of its asymptotic range, where the next
+    halving need not shrink the difference by 2^p and an estimate from it
+    can be low: the doubt in words, or None.  Only a pair further apart
+    than ASYMPTOTIC (as rtol trusts its pilots; relative as rtol measures)
+    is checked, by `finer()`, the values on the mesh halved again (None
+    where Newton cannot make them): an observed order below half the
+    scheme's in any observable (differences above round-off) is the doubt.
+    In an audit of random rods the pairs 1e-3 to 6e-2 apart whose
+    estimates held (to 1.17x) showed orders from 1.29 (box) and 3.69
+    (gauss2) up; gauss4/16 at chi 4.2e4 with spin drag showed -3.0 (z_end
+    4.3e-4 estimated, 3.9e-3 true), gauss2/30 at 3.7e3 -0.30 (y_end
+    understated 2.2x)."""
+    step = {k: abs(coarse[k] - fine[k]) for k in TARGETED}
+    rel, worst = max((relative(step[k], coarse[k], FLOORS.get(k, 0.0)), k) for k in TARGETED)
     if rel <= ASYMPTOTIC:
-        return []
+        return None
     apart = f"the halved mesh moves {worst} by {rel:.1e} (relative)"
-    try:
-        finer = refine(fine, fine.mesh.refined(2), **newton_options)
-    except ConvergenceError:
-        return [f"{apart}, and Newton cannot carry its state to the mesh halved again to "
-                f"check that the pair is in its asymptotic range"]
-    p = ORDERS[sol.scheme]
+    third = finer()
+    if third is None:
+        return (f"{apart}, and Newton cannot carry its state to the mesh halved again to "
+                f"check that the pair is in its asymptotic range")
+    p = ORDERS[scheme]
     seen = []
     for k in TARGETED:
-        d2 = abs(getattr(fine, k) - getattr(finer, k))
-        if relative(step[k], getattr(sol, k), FLOORS.get(k, 0.0)) > 0.0 and d2 > 0.0:
+        d2 = abs(fine[k] - third[k])
+        if relative(step[k], coarse[k], FLOORS.get(k, 0.0)) > 0.0 and d2 > 0.0:
             q = math.log2(step[k] / d2)
             if q < 0.5 * p:
                 seen.append((q, k))
     if not seen:
-        return []
+        return None
     q, k = min(seen)
-    return [f"{apart}, and its observed order in {k}, from the mesh halved again, is {q:.1f} "
-            f"where {sol.scheme}'s is {p}: the pair is not yet in its asymptotic range"]
+    return (f"{apart}, and its observed order in {k}, from the mesh halved again, is {q:.1f} "
+            f"where {scheme}'s is {p}: the pair is not yet in its asymptotic range")
 
 
 def refine(sol, mesh, **newton_options):

@@ -27,9 +27,9 @@ from .model import rod_mesh, rod_system
 from .parameters import CHI, KINK0, RodParameters
 from .solve import (CHI_START, DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, FLOORS, TARGETED,
                     ConvergenceError, beneath_roundoff, check_int, check_mesh, check_nodes,
-                    check_real, check_rtol, check_scheme, halved_mesh_estimate, relative,
-                    roundoff_note, same_state, scaled_for, scheme_for, solve, solve_at,
-                    solve_to_rtol, unresolved)
+                    check_real, check_rtol, check_scheme, halved_mesh_estimate, order_doubt,
+                    relative, roundoff_note, same_state, scaled_for, scheme_for, solve,
+                    solve_at, solve_to_rtol, unresolved)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -487,6 +487,17 @@ def _estimate_ends(out):
                                                      {k: fin[k] for k in TARGETED},
                                                      out.scheme)[0]
         rb.end_values = {k: coarse[k] for k in TARGETED}
+
+        def finer(Yf=r.y):
+            # (box/80 at chi 2.1e4 with spin drag: y_end estimated 2.6e-2,
+            # truly 0.19, with no note; an audit, 2026-12-21)
+            mesh = fine.refined(2)
+            r2 = solve_at(p, mesh, fine.transfer(Yf, mesh), out.scheme)
+            return _observables(p, mesh, r2.y) if r2.converged else None
+        doubt = order_doubt(coarse, fin, finer, out.scheme)
+        if doubt:
+            out.notes.append(f"the error estimate at the end of {rb.name} may understate the "
+                             f"error: {doubt}")
 
 
 def _worst_relative(out, floor=0.0, rtol=None):

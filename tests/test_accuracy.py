@@ -79,6 +79,24 @@ KAPPA_R_ROD = RodParameters(chi=1e4, alpha=math.radians(45), l1=0.4, kappa_r=0.1
 FOLLOWS_OTHERWISE = "this mesh does not follow the branch"
 
 
+def test_trace_end_estimate_notes_a_pair_short_of_the_order():
+    """box/80 at chi 1.06e4 with spin drag: the connected end and its
+    halved mesh are 3.8e-2 apart in x_end and twist_held's estimate is
+    2.9x low, with no note (an audit, 2026-12-21); the mesh halved again
+    shows order -1.8 where box's is 2, and the trace says so, as `solve`
+    does."""
+    rod = RodParameters(chi=0.0, alpha=0.98763, l1=0.41028, G=1.6006, Gamma=1.3072,
+                        rho=1.3551, kappa_r=0.01)
+    res = trace(rod, 10638.0, scheme="box", nodes=80, error_estimate=True)
+    (note,) = [n for n in res.notes if "may understate" in n]
+    assert note.startswith("the error estimate at the end of connected") and \
+        "observed order in twist_held, from the mesh halved again, is -1.8" in note
+    rb = res.branches[0]
+    ref = solve(rod.replace(chi=10638.0), scheme="gauss4", nodes=120)  # (gauss3/200: 1e-7)
+    assert abs(rb.end_values["twist_held"] - ref.twist_held) > 2.5 * \
+        rb.end_error_estimate["twist_held"]
+
+
 def test_trace_error_estimate_notes_a_mesh_that_follows_the_branch_otherwise():
     # 36 gauss3 nodes fold 10 times on the way to chi = 1e4 and arrive at
     # z_end 0.2304; the halved mesh folds 8 times and arrives at 0.2562 (the
