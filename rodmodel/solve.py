@@ -456,7 +456,8 @@ def order_doubt(coarse, fine, finer, scheme):
     4.3e-4 estimated, 3.9e-3 true), gauss2/30 at 3.7e3 -0.30 (y_end
     understated 2.2x)."""
     step = {k: abs(coarse[k] - fine[k]) for k in TARGETED}
-    rel, worst = max((relative(step[k], coarse[k], FLOORS.get(k, 0.0)), k) for k in TARGETED)
+    rels = {k: relative(step[k], coarse[k], FLOORS.get(k, 0.0)) for k in TARGETED}
+    rel, worst = max((v, k) for k, v in rels.items())
     if rel <= ASYMPTOTIC:
         return None
     apart = f"the halved mesh moves {worst} by {rel:.1e} (relative)"
@@ -468,7 +469,7 @@ def order_doubt(coarse, fine, finer, scheme):
     seen = []
     for k in TARGETED:
         d2 = abs(fine[k] - third[k])
-        if relative(step[k], coarse[k], FLOORS.get(k, 0.0)) > 0.0 and d2 > 0.0:
+        if rels[k] > 0.0 and d2 > 0.0:
             q = math.log2(step[k] / d2)
             if q < 0.5 * p:
                 seen.append((q, k))

@@ -488,11 +488,11 @@ def _estimate_ends(out):
                                                      out.scheme)[0]
         rb.end_values = {k: coarse[k] for k in TARGETED}
 
-        def finer(Yf=r.y):
+        def finer():
             # (box/80 at chi 2.1e4 with spin drag: y_end estimated 2.6e-2,
             # truly 0.19, with no note; an audit, 2026-12-21)
             mesh = fine.refined(2)
-            r2 = solve_at(p, mesh, fine.transfer(Yf, mesh), out.scheme)
+            r2 = solve_at(p, mesh, fine.transfer(r.y, mesh), out.scheme)
             return _observables(p, mesh, r2.y) if r2.converged else None
         doubt = order_doubt(coarse, fin, finer, out.scheme)
         if doubt:

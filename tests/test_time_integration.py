@@ -59,14 +59,14 @@ class BackwardEuler:
         t, u = self._mid(Y, slice(3, 6)), self._mid(Ydot, slice(0, 3))
         tu = np.einsum("ji,ji->j", t, u)[:, None]
         force = u + (p.rho - 1.0) * t * tu
-        c = -self.h[:, None] * p.chi
+        c = -self.h * p.chi
         for a in range(3):
-            out[self.rows + 9 + a] += c[:, 0] * force[:, a]
+            out[self.rows + 9 + a] += c * force[:, a]
         if p.kappa_r:
             d2 = np.cross(t, self._mid(Y, slice(6, 9)))
-            spin = np.einsum("ji,ji->j", d2, self._mid(Ydot, slice(6, 9)))[:, None]
+            spin = np.einsum("ji,ji->j", d2, self._mid(Ydot, slice(6, 9)))
             for a in range(3):
-                out[self.rows + 12 + a] += p.kappa_r * c[:, 0] * t[:, a] * spin[:, 0]
+                out[self.rows + 12 + a] += p.kappa_r * c * t[:, a] * spin
         return out
 
     def drag_jacobian(self, Y, dt):
