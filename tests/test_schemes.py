@@ -402,6 +402,27 @@ def test_twist_moment_follows_the_rotational_drag():
         1e-8 * abs(sol.moment_held)
 
 
+def test_free_leg_twist_is_the_rotational_drag_on_its_height():
+    # as above, M.d3 - chi kappa_r z is constant on the free leg, and M = 0
+    # at the free end, so M.d3 = -chi kappa_r (z_end - z) there: twist_free
+    # is -chi kappa_r (z_end - <z>_free) / Gamma, <z>_free the mean height
+    # over the leg's length 1 - l1.  (Dividing the free leg's integral by 1
+    # instead passed every test; with kappa_r = 0 twist_free is 0.)
+    rod = RodParameters(chi=800.0, alpha=math.radians(87), G=6.79, Gamma=0.7, kappa_r=0.05)
+    sol = solve(rod, nodes=40, scheme="gauss3")
+    sol = refine(sol, sol.mesh.refined(4))  # (an even number of intervals per leg)
+    free = sol.mesh.segment_nodes[-1]
+    z, s, dz = sol.state[free, 2], sol.mesh.s[free], sol.state[free, 5]
+
+    def trapezoid(k):
+        # with its Euler-Maclaurin end term (z' = d3.z): fourth order
+        h = s[k] - s[0]
+        return np.trapezoid(z[::k], s[::k]) - h * h / 12 * (dz[-1] - dz[0])
+    zbar = (16 * trapezoid(1) - trapezoid(2)) / 15 / (1 - rod.l1)
+    expected = -rod.chi * rod.kappa_r * (sol.z_end - zbar) / rod.Gamma
+    assert abs(sol.twist_free / expected - 1) < 1e-12, (sol.twist_free, expected)
+
+
 def test_largest_distance_from_the_axis_between_nodes_keeps_the_scheme_order():
     # a sharply kinked rod at chi = 3000 is farthest from the axis inside
     # the held leg: the largest node value alone would be second order
