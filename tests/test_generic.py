@@ -406,3 +406,40 @@ def test_the_bent_predictor_starts_nearer_and_ends_at_the_same_point():
         off_line, off_bent = dist(line, (c.Y, c.lam)), dist(bent, (c.Y, c.lam))
         assert off_bent < 0.25 * off_line, (h, off_bent, off_line)
         assert c.iterations <= c0.iterations
+
+
+@njit(cache=True)
+def _straight(s, y, p, f, J, want_jac):
+    # y'' = 0
+    for i in range(y.shape[0]):
+        f[i, 0] = y[i, 1]
+        f[i, 1] = 0.0
+        if want_jac:
+            J[i, 0, 0] = 0.0
+            J[i, 0, 1] = 1.0
+            J[i, 1, 0] = 0.0
+            J[i, 1, 1] = 0.0
+
+
+@njit(cache=True)
+def _atan_zero(y, p, E, J, want_jac):
+    E[0] = math.atan(y[0])
+    if want_jac:
+        J[0, 0] = 1.0 / (1.0 + y[0] * y[0])
+        J[0, 1] = 0.0
+
+
+@pytest.mark.parametrize("memory", ["factor", "stream"])
+def test_damping_brings_in_a_newton_that_would_run_away(memory):
+    """y'' = 0, atan(y(0)) = 0, y'(1) = 0 from y = 3: the full Newton step
+    is Newton's on atan, which runs away from there (3, -9.5, 124, ...);
+    its simplified correction is 1.17x its own, which the monotonicity
+    test (below 1 - lam/4) refuses, and damped Newton arrives at y = 0.
+    (Loosened to 1 + lam/4, the test passed every other one.)"""
+    mesh = _mesh(10)
+    problem = BVProblem(2, 1, _straight, _continuous, _atan_zero, _flat, name="atan",
+                        n_params=0)
+    Y0 = np.column_stack([np.full(mesh.nodes, 3.0), np.zeros(mesh.nodes)])
+    r = newton(make_system(problem, mesh, "box"), Y0, np.zeros(0), memory=memory)
+    assert r.converged and np.abs(r.y).max() < 1e-10, (r.message, r.y[0])
+    assert min(r.damping_history) < 1.0
