@@ -443,3 +443,31 @@ def test_damping_brings_in_a_newton_that_would_run_away(memory):
     r = newton(make_system(problem, mesh, "box"), Y0, np.zeros(0), memory=memory)
     assert r.converged and np.abs(r.y).max() < 1e-10, (r.message, r.y[0])
     assert min(r.damping_history) < 1.0
+
+
+def test_a_moved_normalization_keeps_the_tangent_a_tangent():
+    """After every point of a fold curve the null vector's normalization
+    <ell, V> = 1 moves to the current V (`FoldProblem.renormalize`), and
+    the tangent must move with it: the mapped tangent solves the extended
+    system linearized with the new ell, every row of it (on Bratu's fold
+    curve, from a normalization far from V).  (Without its projection
+    onto <ell, tV> = 0 every other test passed.)"""
+    from continuation.codim2 import FoldProblem
+    from continuation.palc import initial_point
+    from relax import staircase_to_sparse
+    mesh = _mesh(10)
+    (f,) = _fold(BRATU, 10, "gauss3").folds
+    fp = FoldProblem(make_system(BRATU, mesh, "gauss3"), _p(), (0, 1), names=("lam", "mu"))
+    Z0, _ = FoldProblem.start(f.state, f.tangent[0])
+    ell = np.random.default_rng(3).random(Z0[:, 2:].shape)
+    fp.ell = ell / float(np.sum(ell * Z0[:, 2:]))
+    lam0 = np.array([f.value, 0.0])
+    pt = initial_point(fp, Z0, lam0, 1, ContinuationOptions(), index=1)
+    Z, tZ = fp.renormalize(pt.Y, pt.t[0])
+    assert abs(np.max(np.abs(Z[:, 2:])) - 1.0) < 1e-15
+    t = np.concatenate([tZ.ravel(), pt.t[1]])
+    R, Lb, S, T, Rb, Rl, g, gY, gl = fp.linearize(Z, pt.lam)
+    A = np.hstack([staircase_to_sparse(Lb, S, T, Rb).toarray(), Rl])
+    B = np.hstack([gY, np.atleast_2d(gl)])
+    assert np.abs(A @ t).max() < 1e-9 * np.abs(A).max() * np.abs(t).max()
+    assert np.abs(B @ t).max() < 1e-12 * np.abs(B).max() * np.abs(t).max()
