@@ -119,6 +119,12 @@ def test_several_kinks():
     for sl in sol.mesh.segment_nodes:
         assert np.ptp(mu[sl]) < 1e-10
     assert sol.z_end != pytest.approx(float(Y0[-1, 2]), abs=1e-3)
+    # the observables read the first and the last leg: the last is free of
+    # torsion (M = 0 at its end), the middle one is not
+    held, middle, free = (mu[sl] for sl in sol.mesh.segment_nodes)
+    assert abs(sol.twist_held - held[0]) < 1e-12 * abs(held[0])
+    assert abs(sol.twist_free) < 1e-12 and abs(free).max() < 1e-12
+    assert abs(middle[0]) > 1e-2 * abs(held[0])
 
 
 def test_twist_sign_and_linear_scaling():
