@@ -26,8 +26,8 @@ from .parameters import CHI, KINK0
 from .solve import (DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, BranchNotFound, ConvergenceError,
                     check_int, check_mesh, check_nodes, check_real, check_rtol, check_scheme,
                     beneath_roundoff, relative, roundoff_note, solve, unresolved)
-from .trace import (_reached, _rtol_solution, _trace_from_rest, default_options, fold_tol_for,
-                    label_of, run_to_rtol, trace)
+from .trace import (_check_end, _reached, _rtol_solution, _same_end, _trace_from_rest,
+                    default_options, fold_tol_for, label_of, run_to_rtol, trace)
 
 # where the fold curves stop in chi, below the cusp (by default)
 CHI_FLOOR = 10.0
@@ -279,6 +279,9 @@ class PhaseResult:
     scheme: str = "box"
     rtol: float = None
     hopf_curves: list = None  # of `rodmodel.hopf.HopfCurve`, when asked for
+    # the trace at seed_alpha whose folds start the fold curves (for the
+    # checks of `_check_seed`; its states are not written)
+    seed_trace: object = None
 
 
 def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_max=1e4,
@@ -300,6 +303,10 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
     (the curve's `ends`, one `Estimate` of alpha and z_end each), and every
     fold of every sweep (the sweep's ``fold_estimates``, one `Estimate` of
     alpha and z_end per fold, None for one not located or not found).
+    The seed trace is made again on the halved mesh, and a note says
+    where it folds otherwise there, or finds another set of branches, or
+    another state at chi_max (`_check_seed_path`): the fold curves start
+    at its folds, and their estimates cannot see a curve this mesh misses.
 
     Without `nodes`, `mesh`, `rtol` and `error_estimate`, the mesh is
     DEFAULT_PHASE_NODES and checks itself: every fold curve's seed fold
@@ -399,6 +406,8 @@ def phase(params, alpha_min=math.radians(30), alpha_max=math.radians(150), chi_m
                     ESTIMATE_FOLD_TOL if error_estimate else None)
     if error_estimate:
         _estimate(out)
+        _check_seed(out, lambda seed: _check_seed_path(
+            seed, (lambda phase, v: progress(v)) if progress else None))
     elif default:
         _check_default(out)
     return _dynamics(out, chi_floor, progress, hopf_curves)
@@ -482,6 +491,7 @@ def _phase_to_rtol(run, scheme, rtol):
     def checked(mesh):
         out = _phase_on(run, mesh, scheme, fold_tol)
         _estimate(out)
+        _check_seed(out, lambda seed: _check_end(seed, sol))
         return out, _worst_relative(out, rtol=rtol)
     out, where = run_to_rtol(checked, mesh, rtol, scheme)
     if where is None:
@@ -545,6 +555,51 @@ def _estimate(out):
                 est = None
                 out.notes.append(f"no error estimate: {e}")
             sw["fold_estimates"].append(est)
+
+
+def _check_seed(out, check):
+    """A check of `trace`'s on the seed trace (``check(seed)``, which adds
+    to its notes), its notes made the diagram's."""
+    seed = out.seed_trace
+    before = len(seed.notes)
+    check(seed)
+    out.notes += [f"the seed trace at alpha = {math.degrees(out.seed_alpha):g} deg: {n}"
+                  for n in seed.notes[before:]]
+
+
+def _check_seed_path(seed, progress=None):
+    """A note (in the seed trace's notes) where the seed trace made again
+    on the halved mesh has other folds on any branch, or a second branch
+    where this one has none, or the other way round, or its connected
+    branch arrives at another state: the fold curves start at the seed's
+    folds, and the estimates of each (Newton carries of those folds to
+    the halved mesh) cannot see fold pairs this mesh adds or misses on the
+    way, nor a branch it does not find.  (Box/30 at l1 0.4 with spin drag
+    drew 6 fold curves for 10, with a seed fold 3.1x further off than
+    estimated; gauss3/40 to chi 1e4 found no second branch, whose fold at
+    chi 9173 starts a curve on the halved mesh: both without a note, an
+    audit, 2026-12-21.)"""
+    fine = trace(seed.params, seed.chi_max, chi_min=seed.chi_min, mesh=seed.mesh.refined(2),
+                 options=seed.options, scheme=seed.scheme, progress=progress)
+
+    def folds(t):
+        counts = {rb.name: sum(f.located for f in rb.branch.folds) for rb in t.branches}
+        return counts, ", ".join([f"{k} {v} time{'' if v == 1 else 's'}"
+                                  for k, v in counts.items()] +
+                                 (["no second branch"] if "second" not in counts else []))
+    (here, said), (there, told) = folds(seed), folds(fine)
+    why = [f"folds {told} (here {said})"] if here != there else []
+    conn, other = seed.branches[0].branch, fine.branches[0].branch
+    end = math.log(seed.chi_max)
+    if _reached(conn, end) and _reached(other, end) and _same_end(
+            seed, conn.last_state, seed.mesh, other.last_state, fine.mesh) is False:
+        why.append(f"its connected branch arrives at chi_max at z_end "
+                   f"{other.last_state[-1, 2]:.6g} (not {conn.last_state[-1, 2]:.6g})")
+    if why:
+        seed.notes.append(f"on the halved mesh ({fine.mesh.nodes} nodes) it {' and '.join(why)}: "
+                          f"the fold curves start at its folds, so this mesh may miss or add "
+                          f"curves, which the error estimates do not cover (more nodes, or "
+                          f"--rtol)")
 
 
 def _estimate_curves(out):
@@ -650,7 +705,7 @@ def _phase_on(run, mesh, scheme, fold_tol=None):
     cusps = [c for cv in curves for c in cv.cusps]
     notes += _folds_on_no_curve(sweeps_out, curves)
     return PhaseResult(params, mesh, alpha_min, alpha_max, chi_max, seed_alpha, curves, cusps,
-                       sweeps_out, notes, opts, [], scheme)
+                       sweeps_out, notes, opts, [], scheme, seed_trace=seed)
 
 
 def _same_ends(a, b):

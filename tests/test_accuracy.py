@@ -431,6 +431,8 @@ def test_gauss3_phase_cusp_is_sixth_order_and_its_sweeps_agree(tmp_path):
     (c1,), (c2,) = r1.fold_curves, r2.fold_curves
     true = abs(c1.seed.value - c2.seed.value)
     assert 0.8 < c1.seed_estimate["chi"] / true < 1.25
+    # the seed trace folds alike on the halved mesh: no note of it
+    assert not [n for r in (r1, r2) for n in r.notes if n.startswith("the seed trace")]
     # the sweeps run on the diagram's own mesh (42 nodes for r2, not the
     # default of `nodes`: 20 nodes would be off by 1e-6 from r2's curve)
     for r, tol in ((r1, 1e-7), (r2, 1e-9)):
@@ -456,6 +458,26 @@ def test_gauss3_phase_cusp_is_sixth_order_and_its_sweeps_agree(tmp_path):
         fo = f["alpha_sweeps/1500/from_extended/folds"]
         assert np.allclose(fo["alpha_deg_error_estimate"][()],
                            np.degrees([e.error["alpha"] for e in s1["fold_estimates"]]))
+
+
+def test_phase_error_estimate_notes_a_seed_trace_that_folds_otherwise_on_the_halved_mesh():
+    """Box/30 with spin drag: the seed trace at 90 deg folds 6 times and
+    finds no second branch, where gauss3/40 folds 10 times and has a
+    second branch that folds once: the diagram draws 6 fold curves for
+    10, and each curve's estimate, a Newton carry of its own seed fold,
+    cannot see the ones missing (a seed fold 3.1x further off than
+    estimated, with no note, before the check; an audit, 2026-12-21).
+    The seed trace made again on the halved mesh folds otherwise, and the
+    diagram says so."""
+    rod = RodParameters(chi=1.0, alpha=math.pi / 2, l1=0.4, kappa_r=0.1)
+    r = phase(rod, math.radians(85), math.radians(95), 3000.0, nodes=30, scheme="box",
+              sweeps=(), error_estimate=True)
+    (note,) = [n for n in r.notes if n.startswith("the seed trace at alpha = 90 deg")]
+    assert "on the halved mesh (62 nodes) it folds connected 8 times, second 1 time (here " \
+           "connected 6 times, no second branch)" in note
+    ref = trace(rod, 3000.0, nodes=40, scheme="gauss3")
+    assert [len(b.branch.folds) for b in ref.branches] == [10, 1]
+    assert len(r.fold_curves) < 10
 
 
 # the phase diagrams checked for rtol stop at chi = 2000: the cusp (963) and
