@@ -435,7 +435,9 @@ def test_damping_brings_in_a_newton_that_would_run_away(memory):
     is Newton's on atan, which runs away from there (3, -9.5, 124, ...);
     its simplified correction is 1.17x its own, which the monotonicity
     test (below 1 - lam/4) refuses, and damped Newton arrives at y = 0.
-    (Loosened to 1 + lam/4, the test passed every other one.)"""
+    (Loosened to 1 + lam/4, the factored test passed every test of Newton
+    and was caught only by a stability test whose Newton at chi 1e5 then
+    failed; this one fails on it directly.)"""
     mesh = _mesh(10)
     problem = BVProblem(2, 1, _straight, _continuous, _atan_zero, _flat, name="atan",
                         n_params=0)

@@ -119,6 +119,12 @@ def test_several_kinks():
     for sl in sol.mesh.segment_nodes:
         assert np.ptp(mu[sl]) < 1e-10
     assert sol.z_end != pytest.approx(float(Y0[-1, 2]), abs=1e-3)
+    # at chi = 0 the solved rod is the rest state, each kink turned by its
+    # own angle (the rest state is built in Python, the kink kernel solved)
+    rest = solve(params.replace(chi=0.0), mesh=mesh, scheme="gauss3")
+    assert np.abs(rest.state - Y0).max() < 1e-12
+    assert abs(rest.z_end - (0.4 + 0.3 * math.cos(math.radians(60)) +
+                             0.3 * math.cos(math.radians(110)))) < 1e-14
     # the observables read the first and the last leg: the last is free of
     # torsion (M = 0 at its end), the middle one is not
     held, middle, free = (mu[sl] for sl in sol.mesh.segment_nodes)
