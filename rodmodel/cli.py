@@ -664,7 +664,9 @@ def _add_trace_arguments(p, rtol=True):
 def _add_error_estimate(p):
     p.add_argument("--error-estimate", action="store_true",
                    help="estimate the error of every fold (and cusp) by locating it again on "
-                   "the mesh with every interval halved, and of the states at chi_max")
+                   "the mesh with every interval halved, and of the states at chi_max; and "
+                   "trace again there (phase: its seed trace; trace: where the connected "
+                   "branch folds), noting branches that fold otherwise")
 
 
 def build_parser():

@@ -26,8 +26,8 @@ from .parameters import CHI, KINK0
 from .solve import (DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, BranchNotFound, ConvergenceError,
                     check_int, check_mesh, check_nodes, check_real, check_rtol, check_scheme,
                     beneath_roundoff, relative, roundoff_note, solve, unresolved)
-from .trace import (_check_end, _reached, _rtol_solution, _same_end, _trace_from_rest,
-                    default_options, fold_tol_for, label_of, run_to_rtol, trace)
+from .trace import (_check_end, _reached, _rtol_solution, _trace_from_rest, default_options,
+                    fold_tol_for, halved_differences, label_of, run_to_rtol, trace)
 
 # where the fold curves stop in chi, below the cusp (by default)
 CHI_FLOOR = 10.0
@@ -569,9 +569,8 @@ def _check_seed(out, check):
 
 def _check_seed_path(seed, progress=None):
     """A note (in the seed trace's notes) where the seed trace made again
-    on the halved mesh has other folds on any branch, or a second branch
-    where this one has none, or the other way round, or its connected
-    branch arrives at another state: the fold curves start at the seed's
+    on the halved mesh differs (`halved_differences`), whether its
+    connected branch turns or not: the fold curves start at the seed's
     folds, and the estimates of each (Newton carries of those folds to
     the halved mesh) cannot see fold pairs this mesh adds or misses on the
     way, nor a branch it does not find.  (Box/30 at l1 0.4 with spin drag
@@ -579,27 +578,11 @@ def _check_seed_path(seed, progress=None):
     estimated; gauss3/40 to chi 1e4 found no second branch, whose fold at
     chi 9173 starts a curve on the halved mesh: both without a note, an
     audit, 2026-12-21.)"""
-    fine = trace(seed.params, seed.chi_max, chi_min=seed.chi_min, mesh=seed.mesh.refined(2),
-                 options=seed.options, scheme=seed.scheme, progress=progress)
-
-    def folds(t):
-        counts = {rb.name: sum(f.located for f in rb.branch.folds) for rb in t.branches}
-        return counts, ", ".join([f"{k} {v} time{'' if v == 1 else 's'}"
-                                  for k, v in counts.items()] +
-                                 (["no second branch"] if "second" not in counts else []))
-    (here, said), (there, told) = folds(seed), folds(fine)
-    why = [f"folds {told} (here {said})"] if here != there else []
-    conn, other = seed.branches[0].branch, fine.branches[0].branch
-    end = math.log(seed.chi_max)
-    if _reached(conn, end) and _reached(other, end) and _same_end(
-            seed, conn.last_state, seed.mesh, other.last_state, fine.mesh) is False:
-        why.append(f"its connected branch arrives at chi_max at z_end "
-                   f"{other.last_state[-1, 2]:.6g} (not {conn.last_state[-1, 2]:.6g})")
+    why, fine = halved_differences(seed, progress)
     if why:
-        seed.notes.append(f"on the halved mesh ({fine.mesh.nodes} nodes) it {' and '.join(why)}: "
-                          f"the fold curves start at its folds, so this mesh may miss or add "
-                          f"curves, which the error estimates do not cover (more nodes, or "
-                          f"--rtol)")
+        seed.notes.append(f"on the halved mesh ({fine.nodes} nodes) {'; '.join(why)}: the fold "
+                          f"curves start at its folds, so this mesh may miss or add curves, "
+                          f"which the error estimates do not cover (more nodes, or --rtol)")
 
 
 def _estimate_curves(out):

@@ -257,9 +257,11 @@ def trace(params, chi_max, chi_min=1e-2, nodes=None, options=None,
         z_end, twist_held and the end's (x, y) at every branch's stable end
         at chi_max are estimated there too (`end_error_estimate`; x and y
         relative to the rod's length).
-        Where the connected branch folds, it is also traced on that mesh,
-        and a note says so if it folds another number of times or ends on
-        another state there (the estimates cannot see that; `_check_path`).
+        Where the connected branch folds, the whole trace is made on that
+        mesh too, and a note says so if a branch folds another number of
+        times there, a second branch is found on one mesh only, or the
+        connected branch ends on another state (the estimates cannot see
+        that; `_check_path`).
     rtol : float, optional
         Accuracy target instead of a mesh (`nodes` is then ignored).  The
         mesh is the one `solve(..., rtol=rtol)` picks at chi_max on the
@@ -380,33 +382,48 @@ def _trace_to_rtol(run, scheme, rtol):
 
 def _check_path(out, progress=None):
     """Where the connected branch turned, a note if the mesh with every
-    interval halved follows it otherwise: the fold estimates are Newton
-    carries of this trace's folds to that mesh, blind to fold pairs the
-    coarser mesh adds or misses on the way and to another state at chi_max
-    (rotational drag: alpha 45, l1 0.4, kappa_r 0.1 on 36 gauss3 nodes
-    folds 10 times to z_end 0.230 at chi = 1e4, on 69 nodes 8 times to
-    0.256).  So the connected branch is traced there too, and its number of
-    folds and its end (against this end carried there by Newton) compared."""
-    conn = out.branches[0].branch
-    if not conn.folds:
+    interval halved follows the branches otherwise: the fold estimates
+    are Newton carries of this trace's folds to that mesh, blind to fold
+    pairs the coarser mesh adds or misses on the way, to another state at
+    chi_max (rotational drag: alpha 45, l1 0.4, kappa_r 0.1 on 36 gauss3
+    nodes folds 10 times to z_end 0.230 at chi = 1e4, on 69 nodes 8 times
+    to 0.256) and to a second branch found on one mesh only.  So the trace
+    is made there too (`halved_differences`)."""
+    if not out.branches[0].branch.folds:
         return
-    fine = out.mesh.refined(2)
-    br = connected_branch(out.params, fine, out.chi_min, out.chi_max, out.options,
-                          scheme=out.scheme, progress=_phase_hook(progress)("check"))
-    end = math.log(out.chi_max)
-    why = []
-    if len(br.folds) != len(conn.folds):
-        why.append(f"folds {len(br.folds)} times (not {len(conn.folds)})")
-    if _reached(br, end) and _reached(conn, end):
-        if not _same_end(out, conn.last_state, out.mesh, br.last_state, fine):
-            why.append(f"arrives at chi_max at z_end {br.last_state[-1, 2]:.6g} (not "
-                       f"{conn.last_state[-1, 2]:.6g})")
-    elif _reached(conn, end):
-        why.append(f"stops before chi_max ({br.stop_reason})")
+    why, fine = halved_differences(out, progress)
     if why:
-        out.notes.append(f"on the halved mesh ({fine.nodes} nodes) the connected branch "
-                         f"{' and '.join(why)}: this mesh does not follow the branch, and the "
-                         f"error estimates do not cover that (more nodes, or --rtol)")
+        out.notes.append(f"on the halved mesh ({fine.nodes} nodes) {'; '.join(why)}: this mesh "
+                         f"does not follow the branches, and the error estimates do not cover "
+                         f"that (more nodes, or --rtol)")
+
+
+def halved_differences(out, progress=None):
+    """The trace `out` made again on the mesh with every interval halved,
+    and what differs there, in words: a branch's number of folds, a second
+    branch on one mesh only, the connected branch's state at chi_max (this
+    end carried there by Newton) or its stopping short.  `progress(phase,
+    value)` as for `trace`, its phase ``check``.  A second branch starts
+    from this one's, carried by Newton (`_second_start`), where there is
+    one.  Returns the differences and the halved mesh."""
+    fine = _trace_on((out.params, out.chi_min, out.chi_max, out.options, 0,
+                      (lambda phase, v: progress("check", v)) if progress else None),
+                     out.mesh.refined(2), out.scheme, before=out)
+    why = [f"the {a.name} branch folds {len(b.branch.folds)} times (not {len(a.branch.folds)})"
+           for a, b in zip(out.branches, fine.branches)
+           if len(a.branch.folds) != len(b.branch.folds)]
+    if len(out.branches) != len(fine.branches):
+        why.append("there is a second branch (here none)" if len(fine.branches) == 2
+                   else "there is no second branch (here one)")
+    conn, br = out.branches[0].branch, fine.branches[0].branch
+    end = math.log(out.chi_max)
+    if _reached(br, end) and _reached(conn, end):
+        if not _same_end(out, conn.last_state, out.mesh, br.last_state, fine.mesh):
+            why.append(f"the connected branch arrives at chi_max at z_end "
+                       f"{br.last_state[-1, 2]:.6g} (not {conn.last_state[-1, 2]:.6g})")
+    elif _reached(conn, end):
+        why.append(f"the connected branch stops before chi_max ({br.stop_reason})")
+    return why, fine.mesh
 
 
 def _same_end(out, Y, mesh, ref, ref_mesh):

@@ -473,8 +473,8 @@ def test_phase_error_estimate_notes_a_seed_trace_that_folds_otherwise_on_the_hal
     r = phase(rod, math.radians(85), math.radians(95), 3000.0, nodes=30, scheme="box",
               sweeps=(), error_estimate=True)
     (note,) = [n for n in r.notes if n.startswith("the seed trace at alpha = 90 deg")]
-    assert "on the halved mesh (62 nodes) it folds connected 8 times, second 1 time (here " \
-           "connected 6 times, no second branch)" in note
+    assert "on the halved mesh (62 nodes) the connected branch folds 8 times (not 6); there " \
+           "is a second branch (here none)" in note
     ref = trace(rod, 3000.0, nodes=40, scheme="gauss3")
     assert [len(b.branch.folds) for b in ref.branches] == [10, 1]
     assert len(r.fold_curves) < 10
