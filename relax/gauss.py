@@ -344,6 +344,41 @@ class GaussSystem(System):
         rows[act] = E[act]  # (the doubled nodes' rows are with_edges')
         return out
 
+    def transfer(self, Y, p, other):
+        """Node values Y on this mesh carried onto the mesh `other` (same
+        segments) by the scheme's own interpolant: on each interval the
+        collocation polynomial, through the left node and the stage values
+        solved from it, of order s + 1 between the nodes where linear
+        interpolation is of order 2.  A fold of gauss4 on 10 nodes (l1 0.5,
+        G 20, chi 5169) was not found again on the halved mesh from its
+        linear interpolant, 8.8 off the polynomial's in a moment, and is
+        found from this one in 4 Newton steps.  Linear where the stages
+        cannot be solved at Y."""
+        Y = np.ascontiguousarray(Y, dtype=float)
+        if other.segments != self.mesh.segments:
+            raise ValueError("meshes must have the same segments")
+        R = self.residual(Y, p)  # (solves the stages of every interval)
+        if not np.all(np.isfinite(R)):
+            return self.mesh.transfer(Y, other)
+        knots = np.concatenate([[0.0], self.c])
+        out = np.empty((other.nodes, Y.shape[1]))
+        for a, b in zip(self.mesh.segment_nodes, other.segment_nodes):
+            ta, tb = self.mesh._t[a], other._t[b]
+            i = np.clip(np.searchsorted(ta, tb, side="right") - 1, 0, len(ta) - 2)
+            x = (tb - ta[i]) / (ta[i + 1] - ta[i])
+            # Lagrange weights of the knots (0, c_1 .. c_s) at x
+            L = np.ones((len(x), len(knots)))
+            for l, kl in enumerate(knots):
+                for m, km in enumerate(knots):
+                    if m != l:
+                        L[:, l] *= (x - km) / (kl - km)
+            k = a.start + i
+            pts = np.concatenate([Y[k][:, None], self._Ys[k]], axis=1)
+            out[b] = np.einsum("fl,fln->fn", L, pts)
+            # (the segment's last node is a node of this mesh: its value)
+            out[b.stop - 1] = Y[a.stop - 1]
+        return out
+
     def uncondensed(self, Y, p, banded=False):
         """``(A, stages)`` of `uncondensed_entries`, A the CSR Jacobian."""
         (rows, cols, vals, N), stages = self.uncondensed_entries(Y, p, banded)

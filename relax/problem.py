@@ -142,6 +142,12 @@ class System:
         """Residual vector (n*M,) in staircase row order."""
         return self._fill(self._state(Y), self._params(p), False)[0]
 
+    def transfer(self, Y, p, other):
+        """Node values Y on this mesh carried onto the mesh `other` (same
+        segments) by the scheme's own interpolant: a starting guess there.
+        The box scheme's is linear between nodes (`Mesh.transfer`)."""
+        return self.mesh.transfer(Y, other)
+
     @small_pages
     def linearize(self, Y, p, reuse=False):
         """Residual and staircase blocks ``(R, Lb, S, T, Rb)``.

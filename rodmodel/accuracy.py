@@ -19,6 +19,7 @@ from continuation import continuation
 from continuation.codim2 import FoldProblem
 from continuation.palc import _fix, correct
 
+from .model import carried
 from .phase import _cusps, _tol, crossings, fold_problem
 from .solve import ConvergenceError, halved_mesh_estimate
 from .trace import default_options
@@ -45,11 +46,16 @@ def _fold_on_halved(params, mesh, state, null, lam, fixed, scheme, what, options
     ConvergenceError naming `what` when Newton fails there."""
     fine = mesh.refined(2)
     fp = fold_problem(params, fine, scheme=scheme)
-    Z, fp.ell = FoldProblem.start(mesh.transfer(state, fine), mesh.transfer(null, fine))
-    pt = correct(fp, Z, lam, _fix(Z, 2, fixed), lam[fixed], options or default_options())
-    if pt is None:
-        raise ConvergenceError(f"{what} was not found on the halved mesh ({fine.nodes} nodes)")
-    return fp, pt
+    # the state by its scheme's interpolant first: from the linear one, 8.8
+    # off it on gauss4/10, a well resolved fold was not found (l1 0.5, G 20,
+    # chi 5169: 0.02 off on the halved mesh, found in 4 steps from the
+    # scheme's)
+    for Y in carried(fp.params(lam), mesh, state, scheme, fine):
+        Z, fp.ell = FoldProblem.start(Y, mesh.transfer(null, fine))
+        pt = correct(fp, Z, lam, _fix(Z, 2, fixed), lam[fixed], options or default_options())
+        if pt is not None:
+            return fp, pt
+    raise ConvergenceError(f"{what} was not found on the halved mesh ({fine.nodes} nodes)")
 
 
 def fold_estimate(params, mesh, fold, scheme, options=None):
@@ -84,8 +90,6 @@ def cusp_estimate(params, curve, cusp, scheme="box", box=(math.radians(2.0), 0.1
     Zc, lam0 = curve.points[i]
     n = curve.problem.n
     fp = fold_problem(params.replace(alpha=float(lam0[0])), fine, scheme=scheme)
-    Z0, fp.ell = FoldProblem.start(mesh.transfer(Zc[:, :n], fine),
-                                   mesh.transfer(Zc[:, n:], fine))
     opts = replace(default_options(dlam_max=0.02, **_tol(fold_tol)), ds=0.02, ds_max=0.1,
                    lam_min=[a_c - box[0], math.log(chi_c) - box[1]],
                    lam_max=[a_c + box[0], math.log(chi_c) + box[1]])
@@ -93,10 +97,14 @@ def cusp_estimate(params, curve, cusp, scheme="box", box=(math.radians(2.0), 0.1
     # is its turning point), and the other way only leaves the box
     toward = 1 if a_c >= float(lam0[0]) else -1
     found = []
-    for direction in (toward, -toward):
-        br = continuation(fp, Z0, np.array(lam0, dtype=float), opts, direction=direction,
-                          name="cusp refinement")
-        found += _cusps(br.folds)
+    for Y in carried(fp.params(lam0), mesh, Zc[:, :n], scheme, fine):
+        Z0, fp.ell = FoldProblem.start(Y, mesh.transfer(Zc[:, n:], fine))
+        for direction in (toward, -toward):
+            br = continuation(fp, Z0, np.array(lam0, dtype=float), opts, direction=direction,
+                              name="cusp refinement")
+            found += _cusps(br.folds)
+            if found:
+                break
         if found:
             break
     if not found:

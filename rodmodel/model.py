@@ -45,6 +45,24 @@ def rod_system(params, mesh, scheme="box"):
     return make_system(ROD, mesh, scheme)
 
 
+def carried(p, mesh, Y, scheme, to):
+    """Starting guesses on the mesh `to` (same segments) for the state Y on
+    `mesh` (by `scheme`, at the parameter array p), for Newton to try in
+    turn: the scheme's own interpolant (`relax.System.transfer`: of order
+    s + 1 between the nodes for gauss schemes, where the linear one is of
+    order 2), then the linear one.  Where the mesh does not resolve the
+    state its collocation polynomials can swing between the nodes
+    (gauss3/42 at chi 1e5 with kappa_r 0.01, 1.5 off the linear
+    interpolant in d1): Newton then failed from them and converged from
+    the linear one."""
+    if to is mesh:
+        return (Y,)
+    linear = mesh.transfer(Y, to)
+    if scheme == "box":
+        return (linear,)
+    return make_system(ROD, mesh, scheme).transfer(Y, p, to), linear
+
+
 def rest_state(params, mesh):
     """The undeformed rod (the exact solution at chi = 0), shape (M, 15)."""
     Y = np.zeros((mesh.nodes, _kernels.N_STATE))

@@ -6,7 +6,7 @@ import numpy as np
 
 from relax import newton
 
-from .model import OBSERVABLES, observables, rest_state, rod_mesh, rod_system
+from .model import OBSERVABLES, carried, observables, rest_state, rod_mesh, rod_system
 from .parameters import RodParameters, check_real
 
 # gauss3 on 40 nodes, as for trace and phase: against gauss3 on 320 nodes
@@ -101,6 +101,19 @@ class RodSolution:
 def solve_at(params, mesh, Y0, scheme="box", **newton_options):
     """Newton at `params` from the guess Y0 on `mesh`; a `relax.NewtonResult`."""
     return newton(rod_system(params, mesh, scheme), Y0, params.as_array(), **newton_options)
+
+
+def solve_carried(params, mesh, Y, scheme, to, **newton_options):
+    """Newton at `params` on the mesh `to` from the state Y on `mesh`,
+    carried there by each guess of `model.carried` in turn: the result of
+    the first that converges, else of the first."""
+    first = None
+    for guess in carried(params.as_array(), mesh, Y, scheme, to):
+        r = solve_at(params, to, guess, scheme, **newton_options)
+        if r.converged:
+            return r
+        first = first or r
+    return first
 
 
 class BranchNotFound(RuntimeError):
@@ -482,9 +495,8 @@ def order_doubt(coarse, fine, finer, scheme):
 
 def refine(sol, mesh, **newton_options):
     """The solution on another mesh (same segments), by Newton from `sol`
-    interpolated onto it."""
-    result = solve_at(sol.params, mesh, sol.mesh.transfer(sol.state, mesh), sol.scheme,
-                      **newton_options)
+    carried onto it by its scheme's interpolant."""
+    result = solve_carried(sol.params, sol.mesh, sol.state, sol.scheme, mesh, **newton_options)
     if not result.converged:
         raise ConvergenceError(f"Newton on the refined mesh: {result.message}", result,
                                sol.params.chi)

@@ -167,7 +167,7 @@ def _check_on_halved(sol, on, Y, lam):
     fine = on.refined(2)
     try:
         c2, lam2, _ = _count_at(chi_path(sol.params, sol.scheme), fine, sol.params.chi,
-                                on.transfer(Y, fine), fine)
+                                _carried_to(sol.params, sol.scheme, on, Y, fine), fine)
     except _NotFound as e:
         warnings.warn(f"the stability check on the halved mesh could not be made: {e}",
                       RuntimeWarning, stacklevel=3)
@@ -383,7 +383,8 @@ def check_runs(mesh, on, path, st, states, values, progress=None, turns=()):
             progress()
         try:
             lam = _count_at(path, fine, values[st["index"][m]],
-                            mesh.transfer(states[m], fine), fine)[1]
+                            _carried_to(path.at(values[st["index"][m]]), path.scheme,
+                                        mesh, states[m], fine), fine)[1]
         except _NotFound:
             count.append(-1)
             lead.append(complex(np.nan, np.nan))
@@ -546,7 +547,8 @@ def hopf_along(path, mesh, st, values, states, progress=None, turns=()):
             # halved: the mesh of the rates (on a mesh finer than
             # STABILITY_NODES both would be carried onto the same one)
             fine = on.refined(2)
-            x2 = _located_near(path, fine, int(cnt[k]), v[i], x, mesh.transfer(Y, fine),
+            x2 = _located_near(path, fine, int(cnt[k]), v[i], x,
+                               _carried_to(path.at(x), path.scheme, mesh, Y, fine),
                                pair, progress)
             # (the crossing pair is a target of `rates.refine`: of the
             # states' scheme's order)
@@ -574,6 +576,16 @@ def _rates_at(p, scheme, mesh, guess, on, where):
     Y = _solved(p, scheme, mesh, guess, where)
     Yon = Y if on is mesh else mesh.transfer(Y, on)
     return growth_rates(p, on, Yon, scheme, converged=on is mesh), Y
+
+
+def _carried_to(p, scheme, mesh, Y, fine):
+    """The state Y of the rod `p` on `mesh` as a guess on `fine`: the steady
+    state there by Newton from the scheme's interpolant or the linear one
+    (`solve_carried`), or the linear one where neither converges (Newton
+    from it then fails again, and says where)."""
+    from .solve import solve_carried
+    r = solve_carried(p, mesh, Y, scheme, fine)
+    return r.y if r.converged else mesh.transfer(Y, fine)
 
 
 def _solved(p, scheme, mesh, guess, where):

@@ -29,7 +29,7 @@ from .solve import (CHI_START, DEFAULT_CHECK_FLOOR, DEFAULT_CHECK_RTOL, FLOORS, 
                     ConvergenceError, beneath_roundoff, check_int, check_mesh, check_nodes,
                     check_real, check_rtol, check_scheme, halved_mesh_estimate, order_doubt,
                     relative, roundoff_note, same_state, scaled_for, scheme_for, solve,
-                    solve_at, solve_to_rtol, unresolved)
+                    solve_carried, solve_to_rtol, unresolved)
 
 ALPHA_FOLDS = math.radians(150.0)
 ALPHA_EXTENDS = math.radians(30.0)
@@ -436,7 +436,7 @@ def _same_end(out, Y, mesh, ref, ref_mesh):
 
 def _carried(params, chi, Y, mesh, to, scheme):
     """The state Y on `mesh` at chi carried to the mesh `to` by Newton, or None."""
-    r = solve_at(params.replace(chi=chi), to, mesh.transfer(Y, to), scheme)
+    r = solve_carried(params.replace(chi=chi), mesh, Y, scheme, to)
     return r.y if r.converged else None
 
 
@@ -494,7 +494,7 @@ def _estimate_ends(out):
         Y = _stable_end(rb, out.chi_max)
         if Y is None:
             continue
-        r = solve_at(p, fine, out.mesh.transfer(Y, fine), out.scheme)
+        r = solve_carried(p, out.mesh, Y, out.scheme, fine)
         if not r.converged:
             out.notes.append(f"no error estimate at the end of {rb.name}: Newton on the halved "
                              f"mesh: {r.message}")
@@ -509,7 +509,7 @@ def _estimate_ends(out):
             # (box/80 at chi 2.1e4 with spin drag: y_end estimated 2.6e-2,
             # truly 0.19, with no note; an audit, 2026-12-21)
             mesh = fine.refined(2)
-            r2 = solve_at(p, mesh, fine.transfer(r.y, mesh), out.scheme)
+            r2 = solve_carried(p, fine, r.y, out.scheme, mesh)
             return _observables(p, mesh, r2.y) if r2.converged else None
         doubt = order_doubt(coarse, fin, finer, out.scheme)
         if doubt:

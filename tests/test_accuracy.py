@@ -41,6 +41,29 @@ def test_fold_error_estimate_predicts_the_error(reference_fold, scheme, nodes):
         assert 0.8 < est / true < 1.25, (key, est, true)
 
 
+def test_a_well_resolved_fold_of_a_coarse_gauss4_trace_is_found_on_the_halved_mesh():
+    """The second branch's fold of l1 0.5, G 20, kappa_r 1e-3 on gauss4/8
+    (10 nodes), 0.02 off in chi 5169: from the state interpolated linearly
+    (8.8 off the collocation polynomials in a moment) Newton on the halved
+    mesh lost it, and the fold had no estimate ("not found on the halved
+    mesh", a phase audit, 2026-12-21).  From the scheme's interpolant it is
+    the fold that the trace on the halved mesh finds by continuation, to
+    round-off, and the estimate is their difference at order 8."""
+    from rodmodel.accuracy import fold_estimate
+    rod = RodParameters(chi=0.0, alpha=math.pi / 2, l1=0.5, G=20.0, kappa_r=1e-3)
+    coarse = trace(rod, 1e4, nodes=8, scheme="gauss4")
+    halved = trace(rod, 1e4, nodes=16, scheme="gauss4")
+    assert halved.mesh.nodes == coarse.mesh.refined(2).nodes
+    assert [rb.name for rb in coarse.branches] == [rb.name for rb in halved.branches] \
+        == ["connected", "second"]
+    (f,), (f2,) = coarse.branches[1].branch.folds, halved.branches[1].branch.folds
+    e = fold_estimate(rod, coarse.mesh, f, "gauss4")
+    assert e.fine["chi"] == pytest.approx(f2.value, rel=1e-12)
+    assert e.fine["z_end"] == pytest.approx(f2.values["z_end"], rel=1e-9)
+    assert e.error["chi"] == pytest.approx(abs(f.value - f2.value) * 256 / 255, rel=1e-6)
+    assert 1e-2 < e.error["chi"] < 3e-2
+
+
 def test_fold_estimate_written_and_richardson_improves(reference_fold, tmp_path):
     from rodmodel.accuracy import fold_estimate
     from rodmodel.io import read_trace, write_trace

@@ -473,3 +473,31 @@ def test_a_moved_normalization_keeps_the_tangent_a_tangent():
     B = np.hstack([gY, np.atleast_2d(gl)])
     assert np.abs(A @ t).max() < 1e-9 * np.abs(A).max() * np.abs(t).max()
     assert np.abs(B @ t).max() < 1e-12 * np.abs(B).max() * np.abs(t).max()
+
+
+@pytest.mark.parametrize("scheme", ["gauss2", "gauss3", "gauss4"])
+def test_a_gauss_state_carried_to_another_mesh_is_of_order_s_plus_one(scheme):
+    """`System.transfer` follows the collocation polynomial of each
+    interval: against Bratu's closed form at the nodes of a mesh that does
+    not nest in the source (3m/5 + 1 and 7m/5 + 1 intervals from 2m/5 and
+    3m/5), of order s + 1 over two halvings, where linear interpolation
+    (the box scheme's interpolant, and what `Mesh.transfer` does) is of
+    order 2; nodes the two meshes share keep their values."""
+    s = int(scheme[-1])
+    errs, lin = [], []
+    for m in (10, 40):
+        mesh = _mesh(m)
+        system = make_system(BRATU, mesh, scheme)
+        r = newton(system, np.zeros((mesh.nodes, 2)), _p(2.0))
+        assert r.converged
+        other = Mesh([0.0, 0.4, 1.0], [3 * m // 5 + 1, 7 * m // 5 + 1])
+        exact = _lower(other.s, 2.0)
+        errs.append(np.abs(system.transfer(r.y, _p(2.0), other) - exact).max())
+        lin.append(np.abs(mesh.transfer(r.y, other) - exact).max())
+        box = make_system(BRATU, mesh, "box").transfer(r.y, _p(2.0), other)
+        assert np.array_equal(box, mesh.transfer(r.y, other))
+        fine = mesh.refined(2)
+        assert np.array_equal(system.transfer(r.y, _p(2.0), fine)[::2][:mesh.segment_nodes[0].stop],
+                              r.y[:mesh.segment_nodes[0].stop])
+    assert math.log2(errs[0] / errs[1]) / 2 == pytest.approx(s + 1, abs=0.2)
+    assert math.log2(lin[0] / lin[1]) / 2 == pytest.approx(2.0, abs=0.2)
