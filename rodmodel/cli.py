@@ -767,8 +767,8 @@ def build_parser():
                    "a stable state starts to whirl (implies --stability)")
     p.set_defaults(func=_cmd_phase, alpha=90.0)
 
-    p = sub.add_parser("plot", help="figures of a trace file")
-    p.add_argument("input", help="HDF5 file written by twirl trace")
+    p = sub.add_parser("plot", help="figures of a trace or phase file")
+    p.add_argument("input", help="HDF5 file written by twirl trace, phase or paper")
     p.add_argument("-o", "--output", required=True, help="PNG to write")
     p.set_defaults(func=_cmd_plot)
 

@@ -157,7 +157,7 @@ def beneath_roundoff(value, rtol, floor=0.0):
     """Whether a relative target rtol on `value` (relative to max(|value|,
     floor)) asks for an absolute error below ROUNDOFF where the value itself
     is above it: such a target can be neither met nor checked (z_end =
-    -5.1e-9 at rtol 1e-8 asks for 5e-17; its estimate, 8.5e-15, counted as
+    -5.43e-9 at rtol 1e-8 asks for 5.4e-17; its estimate, 8.5e-15, counted as
     round-off, and rtol said nothing)."""
     return abs(value) > ROUNDOFF and rtol * max(abs(value), floor) < ROUNDOFF
 
