@@ -205,13 +205,12 @@ def write_phase(path, result, before_replace=None):
             all_.create_dataset("z_end", data=np.array([c.values.get("z_end", np.nan)
                                                         for c in result.cusps], float))
             ests = result.cusp_estimates
-            # only where every cusp has one (a missing one is in notes)
-            if len(ests) == len(result.cusps) and all(e is not None for e in ests):
+            # (nan for a cusp whose estimate could not be made, named in the notes)
+            if len(ests) == len(result.cusps):
                 all_.create_dataset("alpha_deg_error_estimate",
-                                    data=np.degrees([e.error["alpha"] for e in ests]))
+                                    data=np.degrees(_errors(ests, "alpha")))
                 for k in ("chi", "z_end"):
-                    all_.create_dataset(f"{k}_error_estimate",
-                                        data=np.array([e.error[k] for e in ests], float))
+                    all_.create_dataset(f"{k}_error_estimate", data=_errors(ests, k))
         if result.hopf_curves is not None:
             _write_hopf_curves(f.create_group("hopf_curves"), result.hopf_curves)
         s = f.create_group("alpha_sweeps")
@@ -236,12 +235,18 @@ def write_phase(path, result, before_replace=None):
             fo.create_dataset("det_sign_changed", data=np.array([x[3] for x in sw["folds"]],
                                                                 bool))
             est = sw.get("fold_estimates")
-            # only where every fold of the sweep has one (a missing one is in notes)
-            if est is not None and all(e is not None for e in est):
+            # nan for a fold whose estimate could not be made (named in the
+            # notes), as for a trace's folds: one such fold dropped the
+            # estimates of every other fold of its sweep
+            if est is not None:
                 fo.create_dataset("alpha_deg_error_estimate",
-                                  data=np.degrees([e.error["alpha"] for e in est]))
-                fo.create_dataset("z_end_error_estimate",
-                                  data=np.array([e.error["z_end"] for e in est], float))
+                                  data=np.degrees(_errors(est, "alpha")))
+                fo.create_dataset("z_end_error_estimate", data=_errors(est, "z_end"))
+
+
+def _errors(estimates, key):
+    """The estimated errors of `key`, nan where an estimate is None."""
+    return np.array([np.nan if e is None else e.error[key] for e in estimates], float)
 
 
 def read_phase(path):

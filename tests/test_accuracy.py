@@ -481,6 +481,21 @@ def test_gauss3_phase_cusp_is_sixth_order_and_its_sweeps_agree(tmp_path):
         fo = f["alpha_sweeps/1500/from_extended/folds"]
         assert np.allclose(fo["alpha_deg_error_estimate"][()],
                            np.degrees([e.error["alpha"] for e in s1["fold_estimates"]]))
+    # a fold or cusp whose estimate could not be made is nan, and the
+    # others keep theirs (one such fold dropped its whole sweep's)
+    kept = s1["fold_estimates"][1]
+    s1["fold_estimates"][0] = None
+    r1.cusp_estimates[0] = None
+    write_phase(tmp_path / "q.h5", r1)
+    with h5py.File(tmp_path / "q.h5") as f:
+        fo = f["alpha_sweeps/1500/from_extended/folds"]
+        for k, key in (("alpha_deg", "alpha"), ("z_end", "z_end")):
+            est = fo[f"{k}_error_estimate"][()]
+            assert np.isnan(est[0]) and len(est) == 2
+            assert est[1] == (np.degrees(kept.error[key]) if key == "alpha" else kept.error[key])
+        assert all(np.isnan(f[f"cusps/{k}_error_estimate"][()]).all()
+                   for k in ("alpha_deg", "chi", "z_end"))
+        assert "alpha_deg_error_estimate" not in f["cusp"].attrs
 
 
 def test_phase_error_estimate_notes_a_seed_trace_that_folds_otherwise_on_the_halved_mesh():
