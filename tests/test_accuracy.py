@@ -140,8 +140,13 @@ def test_default_trace_checks_its_ends_and_the_estimates_hold(reference):
     assert not [n for n in res.notes if UNRESOLVED in n]
     at = ROD.replace(chi=1e4)
     assert [rb.name for rb in res.branches] == ["connected", "second"]
-    for rb, rr in zip(res.branches, reference.branches):
-        ref = observables(at, reference.mesh, _stable_end(rr, 1e4))
+    # (the second branch's stable end from `solve`, not from `_stable_end`
+    # of the reference trace: a fault there, its unstable last point taken,
+    # moved both alike, z_end 0.785 for 0.350)
+    second = solve(at, branch="second", nodes=160, scheme="gauss3")
+    refs = [observables(at, reference.mesh, reference.branches[0].branch.last_state),
+            {k: getattr(second, k) for k in ("z_end", "twist_held", "x_end", "y_end")}]
+    for rb, ref in zip(res.branches, refs):
         for k, est in rb.end_error_estimate.items():
             true = abs(rb.end_values[k] - ref[k])
             assert est < DEFAULT_CHECK_RTOL * abs(ref[k]), (rb.name, k, est)
@@ -481,6 +486,22 @@ def test_gauss3_phase_cusp_is_sixth_order_and_its_sweeps_agree(tmp_path):
         fo = f["alpha_sweeps/1500/from_extended/folds"]
         assert np.allclose(fo["alpha_deg_error_estimate"][()],
                            np.degrees([e.error["alpha"] for e in s1["fold_estimates"]]))
+    # where the curve meets chi_max: each end's own estimate, in degrees in
+    # the file as on the command line (a deliberate-fault audit, 2026-12-22:
+    # radians in the file, and the first end's estimate printed for both,
+    # passed every test)
+    from rodmodel.cli import _chi_max_lines
+    ends = sorted(r1.fold_curves[0].ends, key=lambda e: e.coarse["alpha"])
+    errs = [math.degrees(e.error["alpha"]) for e in ends]
+    assert len(ends) == 2 and f"{errs[0]:.2g}" != f"{errs[1]:.2g}"
+    with h5py.File(tmp_path / "p.h5") as f:
+        attrs = f["fold_curves/fold_curve_0"].attrs
+        assert sorted(attrs["chi_max_alpha_deg_error_estimate"]) == pytest.approx(sorted(errs),
+                                                                                 rel=1e-12)
+        assert sorted(attrs["chi_max_alpha_deg"]) == pytest.approx(
+            [math.degrees(e.coarse["alpha"]) for e in ends], rel=1e-12)
+    (line,) = [x for x in _chi_max_lines(r1.fold_curves, r1.chi_max) if x.startswith("bistable")]
+    assert line.endswith(f"(estimated errors {errs[0]:.2g}, {errs[1]:.2g} deg)")
     # a fold or cusp whose estimate could not be made is nan, and the
     # others keep theirs (one such fold dropped its whole sweep's)
     kept = s1["fold_estimates"][1]

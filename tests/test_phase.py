@@ -186,6 +186,31 @@ def test_a_closed_fold_curve_is_traced_once_round():
     assert abs(c.chi[0] / c.chi[-1] - 1) < 0.05 and abs(c.first[0] - c.first[-1]) < 0.05
 
 
+def test_a_phase_file_has_its_turns_in_degrees_and_each_sweep_its_own_labels(diagram, tmp_path):
+    """The turns of a curve lie in the diagram's alpha range, in degrees,
+    the cusp among them; a sweep's start and end labels are those of its
+    first and last z_end (a deliberate-fault audit, 2026-12-22: turns in
+    radians, and the two labels swapped, passed every test)."""
+    import h5py
+    from rodmodel.io import write_phase
+    from rodmodel.trace import label_of
+    write_phase(tmp_path / "p.h5", diagram)
+    with h5py.File(tmp_path / "p.h5") as f:
+        lo, hi = f.attrs["alpha_min_deg"], f.attrs["alpha_max_deg"]
+        a = f["fold_curves/fold_curve_0/turns/alpha_deg"][()]
+        assert len(a) and np.all((lo <= a) & (a <= hi)), a
+        assert np.abs(a - f["cusp"].attrs["alpha_deg"]).min() < 1e-9
+        labels = set()
+        for chi in f["alpha_sweeps"]:
+            for start in f[f"alpha_sweeps/{chi}"]:
+                g = f[f"alpha_sweeps/{chi}/{start}"]
+                z = g["z_end"][()]
+                assert g.attrs["start_label"] == label_of(z[0], G0) == start[len("from_"):]
+                assert g.attrs["end_label"] == label_of(z[-1], G0)
+                labels.add((g.attrs["start_label"], g.attrs["end_label"]))
+    assert ("extended", "folded") in labels  # (a sweep that crosses the bistable range)
+
+
 def test_every_cusp_is_written_and_read(tmp_path):
     # with rotational drag (l1 0.4, kappa_r 0.1) the fold curve has three
     # cusps below chi 450, a swallowtail; the file used to keep the first

@@ -556,3 +556,20 @@ def test_the_alpha_path_speaks_degrees():
     assert Path(None, "gauss3", "alpha", degrees=True).show(math.radians(72.597)) == \
         "alpha = 72.597 deg"
     assert Path(None, "gauss3").show(2063.54) == "chi = 2063.54"
+
+
+def test_box_rates_are_made_at_the_box_schemes_own_steady_state(paper_rod):
+    """From a gauss3 state the box rates are those of the box scheme's own
+    steady state on the mesh (`box_equilibrium`), to round-off: made at
+    the gauss3 state itself they were 6x off in the leading rate of a
+    soft rod (test campaign 6; a deliberate fault, 2026-12-22, that the
+    suite did not see).  The paper rod's whirl at chi 3000 on 42 nodes."""
+    p = paper_rod.replace(chi=3000.0)
+    g3 = solve(p, branch="second", nodes=40, scheme="gauss3")
+    box = solve_at(p, g3.mesh, g3.state, "box")
+    assert box.converged and np.abs(box.y - g3.state).max() > 1e-4
+    from_g3 = growth_rates(p, g3.mesh, g3.state, "box")
+    from_box = growth_rates(p, g3.mesh, box.y, "box", converged=True)
+    assert len(from_g3) == len(from_box)
+    assert np.abs(from_g3[:8] - from_box[:8]).max() < 1e-8 * np.abs(from_box[:8]).max()
+    assert from_box[0].real > 0.1  # (the whirl)
