@@ -78,6 +78,13 @@ def test_cli_phase_hopf_curves(tmp_path, capsys, whirl_onset):
         assert c.attrs["seed_chi"] == 3000.0
         seed = float(c.attrs["seed_alpha_deg"])
         a, chi = c["alpha_deg"][()], c["chi"][()]
+        # each end's stop reason names the bound that end lies on (swapped
+        # in the file, they passed the suite: a deliberate fault, 2026-12-22)
+        first, last = c.attrs["stop_reason_first"], c.attrs["stop_reason_last"]
+    for reason, i in ((first, 0), (last, -1)):
+        bound = float(reason.split(" = ")[1].split()[0])
+        on = a[i] if "alpha" in reason else chi[i]
+        assert on == pytest.approx(bound, rel=1e-9), (reason, a[i], chi[i])
     k = int(np.argmin(np.abs(whirl_onset.chi - 3000.0)))
     assert seed == pytest.approx(math.degrees(whirl_onset.alpha[k]), abs=1e-6)
     assert len(a) == len(whirl_onset.alpha)

@@ -270,7 +270,7 @@ def test_cli_json_has_every_field(capsys):
     assert rec["z_end"] == sol.z_end
 
 
-def test_a_connected_branch_that_turns_back_below_chi_says_where(capsys):
+def test_a_connected_branch_that_turns_back_below_chi_says_where(capsys, tmp_path):
     """A rod standing against its weight (G = -50) folds back at chi of
     about 7 and returns to chi_min: solve says where it turned, at the fold
     that a trace locates, besides the stop reason; the CLI in one line with
@@ -290,6 +290,14 @@ def test_a_connected_branch_that_turns_back_below_chi_says_where(capsys):
     assert main(["solve", "--chi", "2000", "--gravity", "-50", "--branch", "second"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "sought from the connected one" in err
+    # trace with rtol picks its mesh at chi_max on the connected branch,
+    # which it cannot reach: exit 1 and no file (0 passed the suite, a
+    # deliberate fault, 2026-12-22)
+    out = tmp_path / "t.h5"
+    assert main(["trace", "--gravity", "-50", "--chi-max", "2000", "--rtol", "1e-6",
+                 "--quiet", "-o", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "reached the lower bound" in err and not out.exists()
 
 
 def test_trace_and_phase_say_that_they_need_one_kink():
