@@ -517,6 +517,17 @@ def test_gauss3_phase_cusp_is_sixth_order_and_its_sweeps_agree(tmp_path):
         assert all(np.isnan(f[f"cusps/{k}_error_estimate"][()]).all()
                    for k in ("alpha_deg", "chi", "z_end"))
         assert "alpha_deg_error_estimate" not in f["cusp"].attrs
+    # every estimate counts towards the diagram's worst (which the default
+    # check and rtol compare with their targets): the z_end of the ends at
+    # chi_max left out passed every test (a deliberate fault, 2026-12-22)
+    from rodmodel.phase import _worst_relative
+    for key in ("alpha", "z_end"):
+        e = r1.fold_curves[0].ends[1]
+        saved = e.error[key]
+        e.error[key] = 0.5 * abs(e.coarse[key])
+        assert _worst_relative(r1) == (pytest.approx(0.5),
+                                       f"{key} where fold_curve_0 meets chi_max")
+        e.error[key] = saved
 
 
 def test_phase_error_estimate_notes_a_seed_trace_that_folds_otherwise_on_the_halved_mesh():

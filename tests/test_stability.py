@@ -573,3 +573,23 @@ def test_box_rates_are_made_at_the_box_schemes_own_steady_state(paper_rod):
     assert len(from_g3) == len(from_box)
     assert np.abs(from_g3[:8] - from_box[:8]).max() < 1e-8 * np.abs(from_box[:8]).max()
     assert from_box[0].real > 0.1  # (the whirl)
+
+
+def test_the_straight_rods_twist_rates_are_kept_to_four_nodes_a_wavelength():
+    """Straight along z with weak spin drag (kappa_r 1e-5, chi 1000) the
+    twist decouples: chi kappa_r theta_t = Gamma theta'', clamped and free,
+    relaxes at the real rates -Gamma ((n - 1/2) pi)^2 / (chi kappa_r); the
+    slowest two on box/40 within (pi h)^2 of them.  The twists the mesh
+    resolves, four nodes a wavelength and more, are kept: `resolved_rate`
+    with Gamma (pi/h) in place of Gamma (pi/h)^2 dropped 23 of them, and
+    passed every test (a deliberate fault, 2026-12-22)."""
+    rod = RodParameters(chi=1000.0, alpha=0.0, kappa_r=1e-5)
+    mesh = rod_mesh(rod, 40)
+    lam = growth_rates(rod, mesh, rest_state(rod, mesh))
+    twist = np.sort(-lam[np.abs(lam.imag) < 1e-9 * np.abs(lam)].real)
+    c = rod.Gamma / (rod.chi * rod.kappa_r)
+    h = mesh.h.max()
+    for n in (1, 2):
+        assert twist[n - 1] == pytest.approx(c * ((n - 0.5) * math.pi) ** 2,
+                                             rel=(math.pi * h) ** 2)
+    assert twist[-1] >= c * (math.pi / (2 * h)) ** 2
