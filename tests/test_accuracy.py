@@ -130,6 +130,25 @@ def test_trace_error_estimate_notes_a_mesh_that_follows_the_branch_otherwise():
     assert "folds 8 times (not 10)" in note and "z_end 0.256242 (not 0.230391)" in note
 
 
+def test_the_path_check_says_when_the_halved_meshs_connected_branch_stops_short(monkeypatch):
+    """Where the halved mesh's connected branch does not reach chi_max
+    (here made to stop at 5000), the path check says so and why; with the
+    branch's own arrival tested in its place it said nothing and passed
+    the suite (a deliberate fault, 2026-12-22)."""
+    import rodmodel.trace as T
+    real = T._trace_on
+
+    def short(run, mesh, scheme, before=None):
+        return real(run[:2] + (5000.0,) + run[3:], mesh, scheme, before)
+    out = trace(ROD, 1e4, nodes=20, scheme="box")
+    assert out.branches[0].branch.stop_reason == "reached the upper bound chi = 10000"
+    monkeypatch.setattr(T, "_trace_on", short)
+    why, fine = T.halved_differences(out)
+    assert fine.nodes == out.mesh.refined(2).nodes
+    assert "the connected branch stops before chi_max (reached the upper bound chi = 5000)" \
+        in why
+
+
 UNRESOLVED = "does not resolve this rod"
 
 
