@@ -158,3 +158,26 @@ def test_the_phase_panel_shows_hopf_curves_below_the_fold_curves(tmp_path, monke
     ax = kept[0].axes[0]
     assert ax.get_ylim()[0] <= 1991.0 / 3 * 1.000001
     assert ax.get_legend() is not None
+
+
+def test_a_hopf_point_that_a_curve_already_passes_starts_no_second_curve(whirl_onset,
+                                                                         monkeypatch):
+    """Two sweeps that see one Hopf point (from the extended and the
+    folded end at one chi, say) start one curve: the second is at that
+    curve's seed.  Comparing with the seed as (alpha, chi) instead of
+    (chi, alpha) started a copy and passed the suite (a deliberate fault,
+    2026-12-22).  hopf_curve is the fixture's, so no curve is traced."""
+    from types import SimpleNamespace
+
+    import rodmodel.hopf as H
+    from rodmodel.phase import _hopf_curves
+    calls = []
+    monkeypatch.setattr(H, "hopf_curve", lambda *a: calls.append(a) or whirl_onset)
+    alpha, chi = whirl_onset.seed
+    hopf = [dict(alpha=alpha, unstable_modes=(0, 2), state=None, frequency=0.5)]
+    sweeps = [dict(chi=chi, stability=dict(hopf=hopf)) for _ in ("extended", "folded")]
+    out = SimpleNamespace(sweeps=sweeps, alpha_min=math.radians(100.0),
+                          alpha_max=math.radians(140.0), chi_max=5000.0, params=G0,
+                          mesh=None, scheme="gauss3", notes=[])
+    _hopf_curves(out, 1000.0)
+    assert len(calls) == 1 and out.hopf_curves == [whirl_onset] and not out.notes
