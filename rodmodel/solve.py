@@ -107,13 +107,12 @@ def solve_carried(params, mesh, Y, scheme, to, **newton_options):
     """Newton at `params` on the mesh `to` from the state Y on `mesh`,
     carried there by each guess of `model.carried` in turn: the result of
     the first that converges, else of the first."""
-    first = None
+    results = []
     for guess in carried(params.as_array(), mesh, Y, scheme, to):
-        r = solve_at(params, to, guess, scheme, **newton_options)
-        if r.converged:
-            return r
-        first = first or r
-    return first
+        results.append(solve_at(params, to, guess, scheme, **newton_options))
+        if results[-1].converged:
+            return results[-1]
+    return results[0]
 
 
 class BranchNotFound(RuntimeError):
