@@ -120,13 +120,29 @@ def crossing_estimates(params, curve, chi, scheme="box"):
     """Error estimates of the folds where the fold curve `curve` meets
     `chi` (alpha and z_end; the ends of the bistable range there), each
     solved again on the halved mesh with chi fixed, from its state and
-    null vector interpolated; raises ConvergenceError when one is not found
-    there."""
+    null vector interpolated: (estimates, failures).  An end not found
+    there keeps its values with nan errors (`unestimated`), and its
+    ConvergenceError's message is in `failures`: one such end had dropped
+    the other's estimate and both ends' values from the file."""
     mesh = curve.problem.system.mesh
     n = curve.problem.n
-    return [chi_fold_estimate(params, mesh, chi, (a, z, Z[:, :n], Z[:, n:]), scheme,
-                              f"the fold at alpha = {math.degrees(a):.6g} deg, chi = {chi:.6g}")
-            for a, c, z, Z in crossings(curve, 1, chi)]
+    ests, failures = [], []
+    for a, c, z, Z in crossings(curve, 1, chi):
+        what = f"the fold at alpha = {math.degrees(a):.6g} deg, chi = {chi:.6g}"
+        try:
+            ests.append(chi_fold_estimate(params, mesh, chi, (a, z, Z[:, :n], Z[:, n:]), scheme,
+                                          what))
+        except ConvergenceError as e:
+            ests.append(unestimated(dict(alpha=a, z_end=z)))
+            failures.append(str(e))
+    return ests, failures
+
+
+def unestimated(coarse):
+    """An `Estimate` of the values `coarse` that could not be made: nan
+    where the halved mesh's values and the errors would be."""
+    nan = {k: math.nan for k in coarse}
+    return Estimate(dict(coarse), dict(nan), dict(nan))
 
 
 def chi_fold_estimate(params, mesh, chi, fold, scheme="box", what=None):

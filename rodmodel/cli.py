@@ -480,6 +480,16 @@ def _check_line(st):
             + (f"; {short} run{'s' * (short != 1)} too short to check" if short else ""))
 
 
+def _deg_errors(*ends):
+    """The ends' estimated errors in alpha, in degrees; "not estimated"
+    for one whose estimate could not be made."""
+    errs = [e.error["alpha"] for e in ends]
+    if not any(math.isnan(e) for e in errs):
+        return ", ".join(f"{math.degrees(e):.2g}" for e in errs) + " deg"
+    return ", ".join("not estimated" if math.isnan(e) else f"{math.degrees(e):.2g} deg"
+                     for e in errs)
+
+
 def _chi_max_lines(curves, chi_max):
     """What the fold curves say at chi_max: the bistable range between a
     curve's two ends there, and the crossings of curves that meet it once."""
@@ -493,10 +503,7 @@ def _chi_max_lines(curves, chi_max):
             ends, hits = None, sorted(math.degrees(q[0]) for q in
                                       point_on_curve(c, 1, chi_max))
         if len(hits) >= 2:
-            est = ""
-            if ends:
-                est = (f" (estimated errors {math.degrees(ends[0].error['alpha']):.2g}, "
-                       f"{math.degrees(ends[-1].error['alpha']):.2g} deg)")
+            est = f" (estimated errors {_deg_errors(ends[0], ends[-1])})" if ends else ""
             lines.append(f"bistable at chi = {chi_max:g}: alpha in [{hits[0]:.6g}, "
                          f"{hits[-1]:.6g}] deg{est}")
         else:

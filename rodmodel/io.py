@@ -178,6 +178,7 @@ def write_phase(path, result, before_replace=None):
             for k, e in (c.seed_estimate or {}).items():
                 cg.attrs[f"seed_{k}_error_estimate"] = e
             if c.ends:
+                # (nan for an end whose estimate could not be made, named in the notes)
                 cg.attrs.update(
                     chi_max_alpha_deg=np.degrees([e.coarse["alpha"] for e in c.ends]),
                     chi_max_z_end=[e.coarse["z_end"] for e in c.ends],

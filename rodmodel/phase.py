@@ -518,7 +518,8 @@ def _worst_relative(out, floor=0.0, rtol=None):
                      (cv.seed_estimate["z_end"], cv.seed.values["z_end"],
                       f"z_end at the seed fold of {cv.name}")]
         for e in cv.ends:
-            seen += of(e, ("alpha", "z_end"), f"where {cv.name} meets chi_max")
+            if not math.isnan(e.error["alpha"]):
+                seen += of(e, ("alpha", "z_end"), f"where {cv.name} meets chi_max")
     for sw in out.sweeps:
         for e in sw.get("fold_estimates") or ():
             if e is not None:
@@ -598,11 +599,10 @@ def _estimate_curves(out):
         except ConvergenceError as e:
             made = False
             out.notes.append(f"no error estimate for the seed fold of {cv.name}: {e}")
-        try:
-            cv.ends = crossing_estimates(out.params, cv, out.chi_max, out.scheme)
-        except ConvergenceError as e:
-            made = False
-            out.notes.append(f"no error estimate for the ends of {cv.name} at chi_max: {e}")
+        cv.ends, failures = crossing_estimates(out.params, cv, out.chi_max, out.scheme)
+        made = made and not failures
+        out.notes += [f"no error estimate for an end of {cv.name} at chi_max: {e}"
+                      for e in failures]
     return made
 
 

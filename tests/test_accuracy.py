@@ -455,7 +455,7 @@ def test_cusp_error_estimate_is_second_order_and_consistent():
         assert 0.9 < e1.error[k] / true < 1.1
 
 
-def test_gauss3_phase_cusp_is_sixth_order_and_its_sweeps_agree(tmp_path):
+def test_gauss3_phase_cusp_is_sixth_order_and_its_sweeps_agree(tmp_path, monkeypatch):
     """The default phase scheme: the cusp on 22 and 42 nodes, each located
     again on the halved mesh; the estimates fall by 2^6 (within 0.2 in the
     order), the 22-node estimate is its error against the 82-node cusp, and
@@ -536,10 +536,56 @@ def test_gauss3_phase_cusp_is_sixth_order_and_its_sweeps_agree(tmp_path):
         assert all(np.isnan(f[f"cusps/{k}_error_estimate"][()]).all()
                    for k in ("alpha_deg", "chi", "z_end"))
         assert "alpha_deg_error_estimate" not in f["cusp"].attrs
+    # the same for an end at chi_max: the other end keeps its estimate, and
+    # both their values are written (one failed end dropped all four)
+    import rodmodel.accuracy as A
+    from rodmodel.phase import _estimate_curves, _worst_relative
+    cv = r1.fold_curves[0]
+    before = {round(e.coarse["alpha"], 9): e for e in cv.ends}
+    real, calls = A.chi_fold_estimate, []
+
+    def first_fails(*args):
+        calls.append(args)
+        if len(calls) == 1:
+            raise A.ConvergenceError(f"{args[-1]} was not found on the halved mesh (test)")
+        return real(*args)
+
+    monkeypatch.setattr(A, "chi_fold_estimate", first_fails)
+    notes = len(r1.notes)
+    assert _estimate_curves(r1) is False
+    (note,) = r1.notes[notes:]
+    assert note.startswith("no error estimate for an end of fold_curve_0 at chi_max: the fold "
+                           "at alpha = ") and note.endswith("(test)")
+    lost, kept = cv.ends[0], cv.ends[1]
+    assert np.isnan(lost.error["alpha"]) and np.isnan(lost.error["z_end"])
+    for e in (lost, kept):
+        old = before[round(e.coarse["alpha"], 9)]
+        assert e.coarse == pytest.approx(old.coarse, rel=1e-12)
+    assert kept.error == pytest.approx(before[round(kept.coarse["alpha"], 9)].error, rel=1e-9)
+    write_phase(tmp_path / "r.h5", r1)
+    with h5py.File(tmp_path / "r.h5") as f:
+        attrs = f["fold_curves/fold_curve_0"].attrs
+        assert list(attrs["chi_max_alpha_deg"]) == pytest.approx(
+            [math.degrees(e.coarse["alpha"]) for e in cv.ends], rel=1e-12)
+        est = attrs["chi_max_alpha_deg_error_estimate"]
+        assert np.isnan(est[0]) and est[1] == pytest.approx(math.degrees(kept.error["alpha"]))
+        assert np.isnan(attrs["chi_max_z_end_error_estimate"][0])
+    (line,) = [x for x in _chi_max_lines(r1.fold_curves, r1.chi_max) if x.startswith("bistable")]
+    lo, hi = sorted(cv.ends, key=lambda e: e.coarse["alpha"])
+    assert line.endswith("(estimated errors " + ", ".join(
+        "not estimated" if e is lost else f"{math.degrees(e.error['alpha']):.2g} deg"
+        for e in (lo, hi)) + ")")
+    # ... and the lost end counts for nothing in the diagram's worst (its
+    # nan first in line, with the seed's and the cusp's estimates gone,
+    # would be the max: nothing compares greater than nan)
+    cv.seed_estimate = None
+    worst, where = _worst_relative(r1)
+    rel = max(abs(kept.error[k] / kept.coarse[k]) for k in ("alpha", "z_end"))
+    assert math.isfinite(worst) and worst >= rel
+    monkeypatch.undo()
     # every estimate counts towards the diagram's worst (which the default
     # check and rtol compare with their targets): the z_end of the ends at
     # chi_max left out passed every test (a deliberate fault, 2026-12-22)
-    from rodmodel.phase import _worst_relative
     for key in ("alpha", "z_end"):
         e = r1.fold_curves[0].ends[1]
         saved = e.error[key]
