@@ -183,12 +183,69 @@ def _corrected(cp, Y, lam, row, target, opts, exact_tangent):
 
 def initial_point(cp, Y0, lam0, direction, opts, index=0):
     """Correct Y0 with lam_index fixed (the others free) and take the tangent
-    whose lam_index component has the sign of `direction`."""
+    whose lam_index component has the sign of `direction`.  Where that
+    correction fails (at a fold of lam_index, F_Y is singular), correct
+    along the normal to the tangent there instead (`_start_at_fold`)."""
     lam0 = np.atleast_1d(np.asarray(lam0, dtype=float))
     pt = correct(cp, Y0, lam0, _fix(Y0, cp.k, index), lam0[index], opts)
     if pt is None:
-        return None
+        return _start_at_fold(cp, Y0, lam0, direction, opts, index)
     if pt.t[1][index] * direction < 0:
+        pt.t = (-pt.t[0], -pt.t[1])
+    return pt
+
+
+# a start whose unit tangent moves lam_index less than this is at a fold of
+# it: `direction` cannot be the sign of that component there (a located
+# fold's is 1e-10 or so, of either sign)
+AT_FOLD = 1e-7
+# ... and only a start this near a fold (in the same component, before and
+# after its correction) is corrected normal to its tangent: elsewhere a
+# failed correction at fixed lam means no solution near Y0 at lam0, and a
+# start the corrector moved along the branch would not be at lam0
+NEAR_FOLD = 1e-4
+
+
+def _start_at_fold(cp, Y0, lam0, direction, opts, index):
+    """The start corrected on the hyperplane through (Y0, lam0) normal to
+    the tangent there, which the bordered matrix with a generic last row
+    gives even where F_Y is singular; None where that fails too, or where
+    the start is not near a fold of lam_index (NEAR_FOLD).  At a
+    fold of lam_index both ways along the branch move it alike, so there
+    `direction` +1 is the way along which the state grows (<t_Y, Y0> > 0),
+    -1 the other."""
+    N, k = Y0.size, cp.k
+    w = _weights(N, opts.theta)
+    try:
+        R, Lb, S, T, Rb, Rl, g, GY, Gl = cp.linearize(Y0, lam0)
+    except BreaksError:
+        return None
+    if not (np.all(np.isfinite(R)) and np.all(np.isfinite(Rl))):
+        return None
+    # (a fixed row, so that a start is reproducible; any row not normal to
+    # the tangent serves)
+    rng = np.random.default_rng(1)
+    C = np.vstack([GY, w * rng.standard_normal(N)]) if k > 1 else \
+        (w * rng.standard_normal(N))[None, :]
+    D = np.vstack([Gl, rng.standard_normal(k)]) if k > 1 else rng.standard_normal((1, k))
+    try:
+        lu = StaircaseLU(Lb, S, T, Rb, Rl, C, D, workspace=cp.workspace)
+    except SingularMatrixError:
+        return None
+    e = np.zeros(N + k)
+    e[-1] = 1.0
+    tv = lu.solve(e)
+    if not np.all(np.isfinite(tv)):
+        return None
+    t = _normalize((tv[:N].reshape(Y0.shape), tv[N:].copy()), w)
+    if not abs(t[1][index]) <= NEAR_FOLD:
+        return None
+    pt = correct(cp, Y0, lam0, t, w * _vdot(t[0].ravel(), Y0.ravel()) + _vdot(t[1], lam0), opts)
+    if pt is None or not abs(pt.t[1][index]) <= NEAR_FOLD:
+        return None
+    sign = pt.t[1][index] if abs(pt.t[1][index]) > AT_FOLD else _vdot(pt.t[0].ravel(),
+                                                                       pt.Y.ravel())
+    if sign * direction < 0:
         pt.t = (-pt.t[0], -pt.t[1])
     return pt
 
@@ -356,14 +413,17 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
         (`k` free parameters, ``k - 1`` extra equations).
     Y0 : ndarray, shape (M, n)
         A solution, or a good guess, at lam0 (corrected first with lam_index
-        fixed, so not at a fold in it, where F_Y is singular: a branch
-        through a located fold starts a little way off it).
+        fixed; at a fold of lam_index, where F_Y is singular and that
+        fails, normal to the tangent instead: a located fold's state and
+        value start a branch).
     lam0 : float or array of k floats
         Start values of the continuation variables.
     options : ContinuationOptions
         `lam_min`, `lam_max` may be scalars or one value per variable.
     direction : {+1, -1}
-        Initial direction of lam_index.
+        Initial direction of lam_index; at a fold of lam_index, where both
+        ways move it alike, +1 is the way along which the state grows
+        (the tangent's state part has <t_Y, Y0> > 0) and -1 the other.
     observe : callable, optional
         ``observe(Y, p) -> dict`` of scalar observables stored per point.
     profile_stride : int
@@ -394,6 +454,7 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
         br.stop_reason = f"corrector failed at the start ({cp.name} = {_fmt(at)})"
         return br
     w = _weights(pt.Y.size, opts.theta)
+    at_fold = abs(pt.t[1][index]) <= AT_FOLD
     s_total = 0.0
     first = pt
     farthest = 0.0
@@ -459,7 +520,14 @@ def continuation(cp, Y0, lam0, options=None, direction=1, observe=None, profile_
             # problems with a normalization row may move it with the curve
             new.Y, tY = cp.renormalize(new.Y, new.t[0])
             new.t = _normalize((tY, new.t[1]), w)
-        turned = [i for i in range(k) if new.t[1][i] * pt.t[1][i] < 0]
+        if at_fold:
+            # (a start at a fold of lam_index: the sign of its tangent's lam
+            # component and of its determinant are round-off, and the first
+            # step's change of them is no fold)
+            pt.det_sign = new.det_sign
+        turned = [i for i in range(k) if new.t[1][i] * pt.t[1][i] < 0
+                  and not (at_fold and i == index)]
+        at_fold = False
         for i in turned:
             _fold(br, cp, pt, new, opts, observe, i, turns.get(i))
         if not turned and new.det_sign != pt.det_sign:

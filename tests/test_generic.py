@@ -501,3 +501,54 @@ def test_a_gauss_state_carried_to_another_mesh_is_of_order_s_plus_one(scheme):
                               r.y[:mesh.segment_nodes[0].stop])
     assert math.log2(errs[0] / errs[1]) / 2 == pytest.approx(s + 1, abs=0.2)
     assert math.log2(lin[0] / lin[1]) / 2 == pytest.approx(2.0, abs=0.2)
+
+
+def test_continuation_starts_at_a_fold_and_follows_each_side(monkeypatch):
+    """At the located Bratu fold F_Y is singular and the start's correction
+    with lam fixed fails (the branch stopped at once, "corrector failed at
+    the start"); corrected normal to the tangent there instead, direction
+    +1 follows the upper sheet (the state grows) and -1 the lower, each to
+    the lower bound, neither reporting the start as a fold, and the upper
+    one ends where the branch traced through the fold does."""
+    from continuation.palc import _fix, _start_at_fold, correct, initial_point
+    through = _fold(BRATU, 20, "gauss3")
+    (f,) = through.folds
+    mesh = _mesh(20)
+    cp = ContinuationProblem(make_system(BRATU, mesh, "gauss3"), _p(), 0, name="lam")
+    opts = ContinuationOptions(ds=0.1, ds_max=0.5, lam_min=0.5, lam_max=10.0)
+    assert correct(cp, f.state, np.array([f.lam]), _fix(f.state, 1, 0), f.lam, opts) is None
+    ends = {}
+    for direction in (1, -1):
+        br = continuation(cp, f.state, f.lam, opts, direction=direction)
+        assert br.stop_reason == "reached the lower bound lam = 0.5"
+        assert br.folds == [] and br.indicator_mismatches == []
+        assert abs(br.value[0] - f.value) < 1e-12 and len(br.value) > 5
+        assert np.all(np.diff(br.value) < 0)  # (both ways lam falls from its fold)
+        ends[direction] = br.last_state
+    assert ends[1][:, 0].max() > 5.0 > 0.1 > ends[-1][:, 0].max()
+    assert np.abs(ends[1] - through.last_state).max() < 1e-10
+    assert np.abs(ends[-1] - _lower(mesh.s, 0.5)).max() < 1e-9
+    # past the fold, where no state is near, the start still fails: it is
+    # not moved to the fold (a start at lam0 or none)
+    br = continuation(cp, f.state, f.lam + 0.1, opts)
+    assert br.stop_reason == "corrector failed at the start (lam = 3.61383)" and len(br) == 0
+    # away from a fold none is tried; with that gate open, the same start
+    # as the plain correction's, the tangent's lam component oriented by
+    # direction: in lam on the branch (k = 1) and in mu on the fold curve
+    # (k = 2, one extra equation)
+    import continuation.palc as palc
+    from continuation.codim2 import FoldProblem
+    fp = FoldProblem(make_system(BRATU, _mesh(10), "gauss3"), _p(), (0, 1), names=("lam", "mu"))
+    (f10,) = _fold(BRATU, 10, "gauss3").folds
+    Z0, fp.ell = FoldProblem.start(f10.state, f10.tangent[0])
+    for problem, Y0, lam0, index in ((cp, _lower(mesh.s, 2.0), np.array([2.0]), 0),
+                                     (fp, Z0, np.array([f10.value, 0.0]), 1)):
+        assert _start_at_fold(problem, Y0, lam0, 1, opts, index) is None
+        for direction in (1, -1):
+            a = initial_point(problem, Y0, lam0, direction, opts, index)
+            monkeypatch.setattr(palc, "NEAR_FOLD", math.inf)
+            b = _start_at_fold(problem, Y0, lam0, direction, opts, index)
+            monkeypatch.undo()
+            assert np.abs(a.Y - b.Y).max() < 1e-10 and np.abs(a.lam - b.lam).max() < 1e-10
+            assert np.abs(a.t[0] - b.t[0]).max() < 1e-8 and np.abs(a.t[1] - b.t[1]).max() < 1e-8
+            assert a.t[1][index] * direction > 0
