@@ -4,7 +4,9 @@ interval halved.
 A fold of a trace in chi (at fixed alpha) is solved again on the halved
 mesh as a point of the extended system F = 0, F_Y V = 0, <ell, V> = 1 with
 alpha fixed (`continuation.codim2`), started from the fold state and null
-vector interpolated onto that mesh.  A cusp is located again by continuing
+vector interpolated onto that mesh (where Newton fails from there, by
+continuation of the branch on that mesh from a nearby point of it,
+`_fold_by_continuation`).  A cusp is located again by continuing
 the fold curve on the halved mesh through a small box around it.  For a
 scheme of order p the estimated error of a value q is
 |q_N - q_2N| 2^p / (2^p - 1), as for `solve(error_estimate=True)`; for the
@@ -15,9 +17,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from continuation import continuation
+from continuation import ContinuationProblem, continuation
 from continuation.codim2 import FoldProblem
-from continuation.palc import _fix, correct
+from continuation.palc import _fix, _weights, correct
 
 from .model import carried
 from .phase import _cusps, _tol, crossings, fold_problem
@@ -46,16 +48,81 @@ def _fold_on_halved(params, mesh, state, null, lam, fixed, scheme, what, options
     ConvergenceError naming `what` when Newton fails there."""
     fine = mesh.refined(2)
     fp = fold_problem(params, fine, scheme=scheme)
+    opts = options or default_options()
     # the state by its scheme's interpolant first: from the linear one, 8.8
     # off it on gauss4/10, a well resolved fold was not found (l1 0.5, G 20,
     # chi 5169: 0.02 off on the halved mesh, found in 4 steps from the
     # scheme's)
-    for Y in carried(fp.params(lam), mesh, state, scheme, fine):
-        Z, fp.ell = FoldProblem.start(Y, mesh.transfer(null, fine))
-        pt = correct(fp, Z, lam, _fix(Z, 2, fixed), lam[fixed], options or default_options())
+    guesses = carried(fp.params(lam), mesh, state, scheme, fine)
+    V = mesh.transfer(null, fine)
+    for Y in guesses:
+        Z, fp.ell = FoldProblem.start(Y, V)
+        pt = correct(fp, Z, lam, _fix(Z, 2, fixed), lam[fixed], opts)
+        if pt is not None:
+            return fp, pt
+    for Y in guesses:
+        pt = _fold_by_continuation(fp, Y, V, lam, fixed, opts)
         if pt is not None:
             return fp, pt
     raise ConvergenceError(f"{what} was not found on the halved mesh ({fine.nodes} nodes)")
+
+
+# the window of the free parameter (log chi, or alpha in radians) around
+# the fold in which `_fold_by_continuation` looks for it: far wider than
+# the fold's move between meshes where the estimate means anything (2e-4
+# in log chi at most for the soft-twist folds it was made for)
+FOLD_WINDOW = 0.05
+
+
+def _fold_by_continuation(fp, Y, V, lam, fixed, opts):
+    """The fold of `fp` (on the halved mesh) near the state Y with null
+    vector V, located by continuation of the plain branch there in the free
+    parameter (the one not `fixed`), then solved exactly as a point of the
+    extended system from the located fold; the point, or None.
+
+    Where the rod's twist is soft (Gamma 0.12 to 0.18) the steady states
+    near a fold of the second branch are nearly the same rod turned about
+    z (drag and weight are symmetric about z; only the clamp of d1 and the
+    weak twist stiffness are not): chi changes by 0.15 % over 12 deg of
+    turn, so the two meshes' fold states are the same rod turned 12 to 26
+    deg apart (gauss2/10, gauss2/14, gauss3/8, their chi 2e-4 apart,
+    relative, at most), while Newton on the extended system converges
+    from the halved mesh's fold turned by 5 to 12 deg at most, and so from
+    no carried guess.  The plain branch is followed there by a bordered
+    corrector, regular through the fold, so from any point near it."""
+    free = 1 - fixed
+    cp = ContinuationProblem(fp.system, fp.params(lam), fp.indices[free], log=fp.logs[free],
+                             name=fp.names[free])
+    lam0 = lam[free:free + 1]
+    # onto the branch across the hyperplane through Y normal to V, where it
+    # crosses at an angle (at a fixed parameter the Jacobian is nearly
+    # singular there, and on the wrong side of the fold there is no state)
+    w = _weights(Y.size, opts.theta)
+    a = correct(cp, Y, lam0, (V, np.zeros(1)), w * float(np.sum(V * Y)), opts)
+    if a is None:
+        return None
+    lo = min(float(lam0[0]), float(a.lam[0])) - FOLD_WINDOW
+    hi = max(float(lam0[0]), float(a.lam[0])) + FOLD_WINDOW
+    o = replace(opts, ds=0.02, ds_max=0.1, dlam_max=FOLD_WINDOW / 4, lam_min=lo, lam_max=hi,
+                max_steps=100)
+    # down first: from either side of a fold where chi is least (as the
+    # second branch's, traced down from chi_max) that way leads to it.  Of
+    # a fold where it is most the other way does, after the first run has
+    # ended on the window's bound (14 to 20 points for these folds)
+    for direction in (-1, 1):
+        br = continuation(cp, a.Y, a.lam, o, direction=direction, name="fold refinement",
+                          progress=_stop_when_turned(cp.value_of(a.lam), direction))
+        found = [f for f in br.folds if f.located]
+        if not found:
+            continue
+        f = min(found, key=lambda f: abs(f.lam - float(lam0[0])))
+        Z, fp.ell = FoldProblem.start(f.state, f.tangent[0])
+        at = np.array(lam, dtype=float)
+        at[free] = f.lam
+        pt = correct(fp, Z, at, _fix(Z, 2, fixed), at[fixed], opts)
+        if pt is not None:
+            return pt
+    return None
 
 
 def fold_estimate(params, mesh, fold, scheme, options=None):
@@ -68,6 +135,20 @@ def fold_estimate(params, mesh, fold, scheme, options=None):
     chi = float(fp.value_of(pt.lam)[1])
     return _estimate(dict(chi=fold.value, z_end=fold.values["z_end"]),
                      dict(chi=chi, z_end=float(pt.Y[-1, 2])), scheme)
+
+
+def _stop_when_turned(start, direction):
+    """A progress callable that stops a continuation at the first point
+    past a turn of its parameter (the turn is located by then): beyond a
+    fold as flat as those of `_fold_by_continuation` the way to the
+    window's bound took 30 more points, most of the estimate's time."""
+    last = [start]
+
+    def stop(value):
+        back = (value - last[0]) * direction < 0
+        last[0] = value
+        return back
+    return stop
 
 
 def cusp_estimate(params, curve, cusp, scheme="box", box=(math.radians(2.0), 0.1),

@@ -64,6 +64,37 @@ def test_a_well_resolved_fold_of_a_coarse_gauss4_trace_is_found_on_the_halved_me
     assert 1e-2 < e.error["chi"] < 3e-2
 
 
+def test_a_soft_twist_fold_turned_about_z_on_the_halved_mesh_is_found_there():
+    """The second branch's fold of a rod with soft twist (Gamma 0.13) on
+    gauss2/10 (12 nodes), 2e-4 off in chi 95.6: the rod near the fold is
+    nearly the same rod turned about z (only the clamp of d1, through the
+    weak twist stiffness, fixes its turn), and the halved mesh's fold is
+    the coarse one turned by 12 deg, farther than Newton on the extended
+    system reaches from any carried guess ("not found on the halved mesh",
+    an audit's cases 31-33).  Located by continuation on the halved mesh,
+    it is the fold the trace there finds, and the estimate is the error."""
+    from rodmodel.accuracy import fold_estimate
+    rod = RodParameters(chi=0.0, alpha=2.0092822257974086, l1=0.3799623060757552,
+                        G=8.134604923047203, Gamma=0.1303731721960051, rho=0.624147186838798)
+    chi_max = 3791.592449671699
+    coarse = trace(rod, chi_max, nodes=10, scheme="gauss2")
+    halved = trace(rod, chi_max, mesh=coarse.mesh.refined(2), scheme="gauss2")
+    (f,), (f2,) = coarse.branches[1].branch.folds, halved.branches[1].branch.folds
+    turn = math.degrees(math.atan2(f.values["y_end"], f.values["x_end"])
+                        - math.atan2(f2.values["y_end"], f2.values["x_end"]))
+    assert abs(turn) > 10 and abs(f.values["z_end"] - f2.values["z_end"]) < 1e-4
+    e = fold_estimate(rod, coarse.mesh, f, "gauss2")
+    assert e.fine["chi"] == pytest.approx(f2.value, rel=1e-12)
+    assert e.fine["z_end"] == pytest.approx(f2.values["z_end"], rel=1e-9)
+    assert e.error["chi"] == pytest.approx(abs(f.value - f2.value) * 16 / 15, rel=1e-6)
+    # the pair is in its asymptotic range: 4x the nodes, 1/256 the error
+    (ref,) = trace(rod, chi_max, mesh=coarse.mesh.refined(4), scheme="gauss2") \
+        .branches[1].branch.folds
+    for key, true in (("chi", abs(f.value - ref.value)),
+                      ("z_end", abs(f.values["z_end"] - ref.values["z_end"]))):
+        assert 0.8 < e.error[key] / true < 1.25, (key, e.error[key], true)
+
+
 def test_fold_estimate_written_and_richardson_improves(reference_fold, tmp_path):
     from rodmodel.accuracy import fold_estimate
     from rodmodel.io import read_trace, write_trace
