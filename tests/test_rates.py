@@ -244,3 +244,58 @@ def test_a_soft_twist_is_stable_where_the_box_state_is_out_of_reach():
     assert count_unstable(lam) == count_unstable(lam2) == 0
     assert lam[0] == pytest.approx(-0.01631 + 0.9858j, abs=1e-4)
     assert lam[0] == pytest.approx(lam2[0], rel=1e-5)
+
+
+def test_targets_are_the_leading_rate_the_pairs_near_the_axis_and_the_real_rate_nearest_0():
+    """`targets`' rules, on spectra made for them: the leading rate; the
+    complex pair nearest the axis, and every pair with |Re| <= NEAR |lambda|;
+    the real rate nearest 0 where there is no pair (a fold moves a real
+    rate through 0: a deliberate fault that dropped it when the spectrum has
+    no pair passed every test, 2026-12-22) or it is within NEAR |lambda|
+    of the nearest pair."""
+    real = np.array([3.0, -0.1, -5.0, -40.0], complex)
+    assert targets(real) == [0, 1]
+    # a pair far from the axis, |lambda| 10: the real rate -0.5 is within
+    # 0.1 * 10 of it, -2 is not
+    for r, with_r in ((-0.5, True), (-2.0, False)):
+        lam = np.array([3.0, -6 + 8j, -6 - 8j, r, -30.0], complex)
+        lam = lam[np.argsort(-lam.real, kind="stable")]
+        ks = targets(lam)
+        assert lam[ks[0]] == 3.0 and any(lam[k] == -6 + 8j for k in ks)
+        assert all(lam[k].imag >= 0 for k in ks)  # (one of each pair)
+        assert (any(lam[k] == r for k in ks)) is with_r
+        assert not any(lam[k] == -30.0 for k in ks)
+    # pairs near the axis are all carried, one far from it only if nearest
+    lam = np.array([-0.01 + 1j, -0.01 - 1j, -0.2 + 3j, -0.2 - 3j, -5 + 6j, -5 - 6j, -9.0],
+                   complex)
+    assert [lam[k] for k in targets(lam)] == [-0.01 + 1j, -0.2 + 3j]
+
+
+def test_a_target_inverse_iteration_cannot_carry_is_skipped_only_if_surely_stable(monkeypatch):
+    """Where inverse iteration does not settle on a target, `refine` keeps
+    that box rate only if it is stable beyond its error (Re < -0.1
+    |lambda|), and takes all of the scheme's rates otherwise: a rate near
+    the axis decides the count and the crossings (a fault taking every
+    stable rate as sure passed every test, 2026-12-22)."""
+    s = solve(PAPER.replace(chi=1000.0), nodes=22)
+    box = growth_rates(s.params, s.mesh, s.state)
+    dense = _Pencil(s.params, s.mesh, s.state, s.scheme).all_rates()
+    real_nearest = _Pencil.nearest
+    # behind the leading pair -0.030 +- 0.987i: a real rate nearest 0 (a
+    # target; real and negative, so surely stable), or a pair near the axis
+    # (a target, Re -0.05 |lambda|: not sure)
+    for added, sure in (([-0.05], True), ([-0.1 + 2j, -0.1 - 2j], False)):
+        fake = np.concatenate([box, np.array(added, complex)])
+        fake = fake[np.argsort(-fake.real, kind="stable")]
+        k = int(np.flatnonzero(fake == added[0])[0])
+        assert k in targets(fake) and k > 0
+        monkeypatch.setattr(_Pencil, "nearest", lambda self, sigma, x=added[0]: None
+                            if sigma == x else real_nearest(self, sigma))
+        out = refine(s.params, s.mesh, s.state, s.scheme, fake)
+        monkeypatch.undo()
+        if sure:
+            assert len(out) == len(fake) and out[k] == fake[k]
+            assert len(out) != len(dense)
+        else:
+            assert len(out) == len(dense) and np.allclose(np.sort_complex(out),
+                                                          np.sort_complex(dense))
