@@ -195,6 +195,22 @@ class GaussSystem(System):
         """Stages on the chord between the end nodes of each interval."""
         return Ya[:-1, None, :] + self.c[None, :, None] * (Ya[1:] - Ya[:-1])[:, None, :]
 
+    def _hermite_stages(self, Ya, p, h, a, b):
+        """Stages on the cubic through the end nodes of each interval with
+        the slopes f there: of order 4 at a solution, where the chord is of
+        order 2."""
+        s_nodes = self._nodes(p)[0]
+        m, n = Ya.shape[0], self.n
+        F, J = np.empty((m, n)), np.empty((m, n, n))
+        self.problem.rhs(np.ascontiguousarray(s_nodes[a:b + 1]), np.ascontiguousarray(Ya), p,
+                         F, J, False)
+        c = self.c[None, :, None]
+        hh = h[a:b, None, None]
+        h00, h10 = 2 * c ** 3 - 3 * c ** 2 + 1, c ** 3 - 2 * c ** 2 + c
+        h01, h11 = -2 * c ** 3 + 3 * c ** 2, c ** 3 - c ** 2
+        return (h00 * Ya[:-1, None] + h10 * hh * F[:-1, None] + h01 * Ya[1:, None]
+                + h11 * hh * F[1:, None])
+
     def _stages(self, Y, p, h, sp, a, b):
         """Converged stage values of intervals a..b-1 for the node values Y."""
         Ya = Y[a:b + 1]
@@ -204,8 +220,29 @@ class GaussSystem(System):
             Ys += (Ya[:-1] - self._Ykey[a:b])[:, None, :]
             # (_Ykey is the caller's last Y itself, not a copy: only a warm
             # start depends on it, and the engine's callers make new arrays)
-        else:
-            Ys[:] = self._linear_stages(Ya)
+            return self._solve_stages(Y, p, h, sp, a, b)
+        Ys[:] = self._linear_stages(Ya)
+        try:
+            return self._solve_stages(Y, p, h, sp, a, b)
+        except StageError:
+            # A cold start from the chord can miss the stages of intervals
+            # the mesh does not resolve, at a state that is a solution of
+            # the scheme itself (gauss3/8 at chi 1e4, soft twist: the
+            # second branch's start, converged by continuation in alpha on
+            # warm stages, had no residual on a fresh system, and the
+            # trace crashed); the cubic through both nodes is nearer
+            start = self._hermite_stages(Ya, p, h, a, b)
+            if not np.all(np.isfinite(start)):
+                raise
+            Ys[:] = start
+            self._have_lu = False
+            return self._solve_stages(Y, p, h, sp, a, b, start)
+
+    def _solve_stages(self, Y, p, h, sp, a, b, start=None):
+        """`_stages` from the values in self._Ys (a split step that blows up
+        restarts on the exact W from `start`, default the chord)."""
+        Ya = Y[a:b + 1]
+        Ys = self._Ys[a:b]
         Wlu, piv = self._w(a, b)
         # With W kept from the last call (factored at the last converged
         # stages): chord steps on it, refactored only when they contract
@@ -247,7 +284,7 @@ class GaussSystem(System):
                     raise StageError("stage equations singular or not finite")
                 # the split step blew up (a coarse interval where Jbar is
                 # far from the stage Jacobians): restart with exact W
-                Ys[:] = self._linear_stages(Ya)
+                Ys[:] = self._linear_stages(Ya) if start is None else start
                 exact, refactor, prev = True, True, np.inf
                 continue
             if worst <= self.stage_tol or (worst <= STAGE_FLOOR and worst > 0.5 * prev):

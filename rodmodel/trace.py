@@ -605,6 +605,14 @@ def _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride
                           _with_bounds(opts, math.log(chi_min), math.log(chi_max)),
                           direction=-1, observe=observe, profile_stride=profile_stride,
                           name="second", progress=hook("second"))
+    if len(second) == 0:
+        # (the start is a converged state of this scheme and mesh, found by
+        # the search's continuation in alpha: its correction at fixed chi
+        # failing is the engine's failure, said as such, not a crash)
+        out.notes.append(f"second branch not followed: the state the search found at chi = "
+                         f"{chi_max:g} did not start the continuation in chi "
+                         f"({second.stop_reason})")
+        return out
     same = (_reached(second, math.log(chi_max)) and
             same_state(second.last_state, conn.last_state)) or \
         (_reached(second, math.log(chi_min)) and

@@ -478,3 +478,51 @@ def test_a_bent_path_that_does_not_arrive_is_followed_again_with_the_tangent_sta
     again = solve(paper_rod, nodes=20)
     assert calls == [True, False]
     assert np.abs(again.state - plain.state).max() < 1e-10
+
+
+SOFT_TWIST_90 = RodParameters(chi=1.0, alpha=math.pi / 2, l1=0.520329202434235,
+                              G=-3.0369009550682735, Gamma=0.18377055020453836,
+                              rho=0.8326171499744901)
+
+
+def test_a_state_converged_on_warm_stages_has_a_residual_on_a_fresh_system(monkeypatch):
+    """gauss3/8 to chi 1e4 with a soft twist (a phase diagram's seed trace,
+    2026-12-22): the second state, converged by the search's continuation
+    in alpha on warm stages, had no residual on the fresh system of the
+    continuation in chi (its stages not found from the chord of its
+    under-resolved intervals), which started no branch, and the trace
+    crashed (AttributeError).  From the cubic through both nodes (slopes f)
+    the stages are found: the second branch is traced, and its start is a
+    solution of a fresh system to round-off, as of the one that found it;
+    where the continuation cannot start all the same, a note says so."""
+    import rodmodel.trace as T
+    from relax.gauss import GaussSystem
+    starts = []
+    real = T.continuation
+
+    def keep(*args, **kw):
+        if kw.get("name") == "second":
+            starts.append((args[0], np.array(args[1])))
+        return real(*args, **kw)
+
+    monkeypatch.setattr(T, "continuation", keep)
+    tr = trace(SOFT_TWIST_90, 1e4, nodes=8, scheme="gauss3")
+    assert [(b.name, b.label) for b in tr.branches] == [("connected", "extended"),
+                                                         ("second", "folded")]
+    assert T._reached(tr.branches[1].branch, math.log(1e4)) and tr.notes == []
+    ((cp, Y0),) = starts
+    p = cp.params(np.array([math.log(1e4)]))
+    fresh = rod_system(SOFT_TWIST_90.replace(chi=1e4), cp.system.mesh, "gauss3")
+    assert np.abs(fresh.residual(Y0, p)).max() < 1e-12
+    # the chord alone does not find them (the case the cubic is for)
+    monkeypatch.setattr(GaussSystem, "_hermite_stages",
+                        lambda self, Ya, p, h, a, b: self._linear_stages(Ya))
+    fresh = rod_system(SOFT_TWIST_90.replace(chi=1e4), cp.system.mesh, "gauss3")
+    assert not np.all(np.isfinite(fresh.residual(Y0, p)))
+    # ... and there the trace says the second branch was not followed
+    tr = trace(SOFT_TWIST_90, 1e4, nodes=8, scheme="gauss3")
+    assert len(tr.branches) == 1
+    (note,) = tr.notes
+    assert note.startswith("second branch not followed: the state the search found at chi = "
+                           "10000 did not start the continuation in chi (corrector failed at "
+                           "the start (chi = 10000))")
