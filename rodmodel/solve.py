@@ -660,10 +660,27 @@ class _RtolRun:
             except ConvergenceError:
                 break
             cost_up = self.cost(*pair_up)
-            if cost_up >= cost:
+            if cost_up >= cost and not self.better_resolved(pair, pair_up):
                 break
             scheme, pair, cost = up, pair_up, cost_up
         return scheme, pair
+
+    def better_resolved(self, pair, pair_up):
+        """Whether the higher order's pilots arrive at another state than
+        the lower's (their finer pilots further apart than ASYMPTOTIC) and
+        resolve it better (a smaller estimated error): the lower pair's
+        cost is then that of another state, so it is no argument against
+        the higher.  With spin drag at chi kappa_r 1e3 (alpha 87, G 6.8,
+        chi 1e4) gauss2/26 and /50 agree on z_end 0.657, a state Newton
+        cannot carry to 98 nodes, whose own paths reach 0.456 (and 194
+        and 386 nodes 0.415 and 0.4747), and gauss3/66 and /130 on 0.4746,
+        the state of finer meshes of both schemes: by cost the trace kept
+        gauss2, followed its path afresh on the 506 nodes its pilots asked
+        for, and then traced on 2482."""
+        b, b_up = pair[1], pair_up[1]
+        apart = target_relative({k: abs(getattr(b, k) - getattr(b_up, k)) for k in TARGETED},
+                                b_up)
+        return apart > ASYMPTOTIC and self.estimate(*pair_up)[2] < self.estimate(*pair)[2]
 
     def refined(self, scheme, a, b):
         """From the pilot pair, the solution on the mesh that meets rtol."""
