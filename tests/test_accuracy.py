@@ -449,6 +449,43 @@ def test_trace_rtol_notes_a_connected_end_off_the_checked_state(monkeypatch):
     assert [n for n in res.notes if "arrives at chi_max on another state" in n]
 
 
+def test_the_climb_takes_a_higher_order_whose_pilots_reach_another_better_resolved_state():
+    """`_RtolRun.cheapest` on pilot pairs made for it (rtol 1e-8): gauss2/26
+    and /50 agree on one state to 5e-5 (its scaled mesh, about 255 nodes,
+    costs about 255), gauss3/66 and /130 to 1e-9 (cost 271).  On one state the cheaper
+    gauss2 is kept; where gauss3's state is another (z_end 0.4746 against
+    0.657, as gauss2's coarse pilots arrived at with spin drag at chi 1e4,
+    kappa_r 0.1, where finer meshes of both schemes reach 0.4746) and
+    better resolved, gauss2's cost is that of another state and gauss3 is
+    taken (helper 27, 2026-12-22: the trace had kept gauss2 and traced on
+    2482 nodes)."""
+    from types import SimpleNamespace
+    from rodmodel.solve import _RtolRun
+    rod = RodParameters(chi=1e4, alpha=math.radians(87), l1=2 / 3, G=6.8, kappa_r=0.1)
+
+    def sol(scheme, nodes, z_end, twist_held):
+        return SimpleNamespace(scheme=scheme, mesh=rod_mesh(rod, nodes), z_end=z_end,
+                               twist_held=twist_held, x_end=0.1, y_end=0.1)
+
+    def run(z_up, twist_up):
+        pairs = {"gauss2": (sol("gauss2", 26, 0.657 * (1 + 5e-5), -346.0),
+                            sol("gauss2", 50, 0.657, -346.0)),
+                 "gauss3": (sol("gauss3", 66, z_up * (1 + 1e-9), twist_up),
+                            sol("gauss3", 130, z_up, twist_up))}
+        r = _RtolRun(rod, "connected", 1e-2, 1e-8, {})
+
+        def pilot(scheme):
+            if scheme not in pairs:
+                raise ConvergenceError("no pilot (test)", None, rod.chi)
+            return pairs[scheme]
+        r.pilot = pilot
+        assert r.cost(*pairs["gauss2"]) < r.cost(*pairs["gauss3"])
+        return r.cheapest("gauss2", True)[0]
+
+    assert run(0.657, -346.0) == "gauss2"
+    assert run(0.4746, -100.0) == "gauss3"
+
+
 def test_trace_rtol_climbs_to_the_order_whose_mesh_costs_less_per_step():
     """scheme_for(1e-6) is gauss2, the cheapest for the benchmark rods, and
     solve keeps it.  The rotational-drag rod to chi = 1e3 needs 4x fewer
