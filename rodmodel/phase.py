@@ -112,6 +112,17 @@ def fold_curve(params, mesh, fold, first="alpha", first_bounds=None,
             halves.append(_start_only(halves[0]))
             break
     back, ahead = halves
+    # a half whose extended-system correction fails at the fold itself has
+    # no points (gauss4 on 9 nodes, Gamma 0.1, kappa_r 1, alpha 110.877 deg:
+    # the fold at chi = 3209 crashed with KeyError 'z_end'): the curve is the
+    # other half, from the fold; with neither, no curve starts there
+    if len(back) == 0 and len(ahead) == 0:
+        raise ConvergenceError(f"the fold at chi = {fold.value:.6g} did not start a fold "
+                               f"curve: {back.stop_reason}")
+    if len(back) == 0:
+        back = _start_only(ahead, back.stop_reason)
+    elif len(ahead) == 0:
+        ahead = _start_only(back, ahead.stop_reason)
     value = np.array(back.value[::-1] + ahead.value[1:])
     z = np.array(back.values["z_end"][::-1] + ahead.values["z_end"][1:])
     points = list(zip(back.states[::-1], back.lam[::-1])) + list(zip(ahead.states[1:],
@@ -122,13 +133,14 @@ def fold_curve(params, mesh, fold, first="alpha", first_bounds=None,
                      [back.stop_reason, ahead.stop_reason], fp, points)
 
 
-def _start_only(br):
-    """The first point of a continuation branch as a branch of its own."""
+def _start_only(br, why="closed curve (the other way round is the same)"):
+    """The first point of a continuation branch as a branch of its own,
+    stopped for `why`."""
     from continuation import Branch
     one = Branch(name=br.name, param_name=br.param_name)
     one.value, one.lam, one.states = br.value[:1], br.lam[:1], br.states[:1]
     one.values = {k: v[:1] for k, v in br.values.items()}
-    one.stop_reason = "closed curve (the other way round is the same)"
+    one.stop_reason = why
     return one
 
 
@@ -649,10 +661,15 @@ def _phase_on(run, mesh, scheme, fold_tol=None):
                 floor = f.value * (1.0 - 1e-6)
                 notes.append(f"the seed's fold at chi = {f.value:.6g} lies below chi_floor = "
                              f"{chi_floor:g}: its fold curve is followed from there up")
-            cv = fold_curve(params.replace(alpha=seed_alpha), mesh, f,
-                            first_bounds=(alpha_min, alpha_max), chi_bounds=(floor, chi_max),
-                            options=replace(opts, dlam_max=0.1),
-                            name=f"fold_curve_{len(curves)}", progress=progress, scheme=scheme)
+            try:
+                cv = fold_curve(params.replace(alpha=seed_alpha), mesh, f,
+                                first_bounds=(alpha_min, alpha_max),
+                                chi_bounds=(floor, chi_max), options=replace(opts, dlam_max=0.1),
+                                name=f"fold_curve_{len(curves)}", progress=progress,
+                                scheme=scheme)
+            except ConvergenceError as e:
+                notes.append(f"no fold curve from the seed's fold: {e}")
+                continue
             if any(_same_ends(cv, c) for c in curves):
                 # the seed's two folds near a cusp on one closed curve, which
                 # passes alpha = seed_alpha twice between two stored points

@@ -513,3 +513,50 @@ def test_a_sweep_keeps_its_chi_whole(tmp_path):
     assert list(sweeps) == [chi]
     with h5py.File(tmp_path / "p.h5") as f:
         assert list(f["alpha_sweeps"]) == ["1234.57"]
+
+
+def _half_fails(monkeypatch, which):
+    """fold_curve's `continuation` with the halves in `which` (-1, +1)
+    returning a branch of no points, as the extended-system corrector does
+    when it fails at the fold itself."""
+    import rodmodel.phase as P
+    from continuation import Branch
+    real = P.continuation
+
+    def cont(cp, Y0, lam0, opts, direction=1, **kw):
+        if direction in which:
+            br = Branch(name=kw.get("name", "branch"), param_name="alpha/chi")
+            br.stop_reason = "corrector failed at the start (alpha/chi = 1.93517, 3209.14)"
+            return br
+        return real(cp, Y0, lam0, opts, direction=direction, **kw)
+    monkeypatch.setattr(P, "continuation", cont)
+
+
+@pytest.mark.parametrize("which", [(-1,), (1,)])
+def test_fold_curve_is_its_other_half_where_one_half_cannot_start(monkeypatch, which):
+    """A half of no points (gauss4 on 9 nodes, Gamma 0.1, rho 0.3, kappa_r
+    1, G -2.18, alpha 110.877 deg: the fold at chi 1544.69 started one way
+    only) crashed fold_curve with KeyError 'z_end'; the curve is the other
+    half, from the fold, and the empty half's stop reason says why."""
+    seed = trace(G0, 1e4, nodes=12, scheme="box")
+    f = [f for b in seed.branches for f in b.branch.folds if f.located][0]
+    _half_fails(monkeypatch, which)
+    cv = fold_curve(G0, seed.mesh, f, chi_bounds=(10.0, 1e4), scheme="box")
+    assert len(cv.first) == len(cv.chi) == len(cv.z_end) > 1
+    k = 0 if which == (-1,) else -1
+    assert cv.first[k] == pytest.approx(G0.alpha) and cv.chi[k] == pytest.approx(f.value)
+    assert cv.stop_reasons[0 if which == (-1,) else 1].startswith("corrector failed")
+
+
+def test_phase_notes_a_seed_fold_that_starts_no_fold_curve(monkeypatch):
+    """Neither half starting: phase notes it and goes on (it crashed with
+    KeyError 'z_end', also through `twirl phase`, exit 1 with a traceback)."""
+    from rodmodel import ConvergenceError
+    seed = trace(G0, 1e4, nodes=12, scheme="box")
+    f = [f for b in seed.branches for f in b.branch.folds if f.located][0]
+    _half_fails(monkeypatch, (-1, 1))
+    with pytest.raises(ConvergenceError, match="did not start a fold curve"):
+        fold_curve(G0, seed.mesh, f, chi_bounds=(10.0, 1e4), scheme="box")
+    out = phase(G0, chi_max=1e4, nodes=12, scheme="box", sweeps=())
+    assert out.fold_curves == []
+    assert any("did not start a fold curve" in n for n in out.notes)
