@@ -576,6 +576,12 @@ def _branches(out, params, mesh, chi_min, chi_max, opts, observe, profile_stride
               before=None):
     conn = connected_branch(params, mesh, chi_min, chi_max, opts, observe, profile_stride,
                             hook("connected"), scheme)
+    if len(conn) == 0:
+        # the continuation's corrector can refuse the converged rest state
+        # solve gave (options xtol = 0 or ftol = 0 crashed here with
+        # AttributeError: no point, no z_end): a failure, said as such
+        raise ConvergenceError(f"the connected branch did not start at chi = {chi_min:g}: "
+                               f"{conn.stop_reason}", chi=chi_min)
     conn_label = label_of(conn.array("z_end")[-1], params)
     out.branches.append(RodBranch("connected", conn_label, True, conn))
     if not _reached(conn, math.log(chi_max)):

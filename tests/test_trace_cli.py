@@ -723,3 +723,16 @@ def test_plot_of_a_damaged_trace_file_is_one_line(trace_file, tmp_path, capsys, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and says in err, err
     assert not (tmp_path / "d.png").exists()
+
+
+def test_trace_whose_connected_branch_cannot_start_raises_convergence_error():
+    """Continuation options whose corrector refuses the converged rest state
+    (xtol = 0, valid for ContinuationOptions) left the connected branch with
+    no points, and trace crashed with AttributeError ('Branch' object has no
+    attribute 'z_end'); it is a ConvergenceError, as a failed start is."""
+    import pytest
+    from rodmodel import ConvergenceError, RodParameters
+    from rodmodel.trace import default_options, trace
+    with pytest.raises(ConvergenceError, match="did not start"):
+        trace(RodParameters(chi=0.0), 1e4, nodes=10, scheme="box",
+              options=default_options(xtol=0.0))
