@@ -212,45 +212,31 @@ class GaussSystem(System):
                 + h11 * hh * F[1:, None])
 
     def _stages(self, Y, p, h, sp, a, b):
-        """Converged stage values of intervals a..b-1 for the node values Y:
-        from the last call's (warm), else or where those fail from the
-        chord between the nodes, and where that fails from the cubic
-        through both nodes with the slopes f there (of order 4 at a
-        solution, the chord of order 2)."""
+        """Converged stage values of intervals a..b-1 for the node values Y."""
         Ya = Y[a:b + 1]
         Ys = self._Ys[a:b]
-        tries = ("chord", "cubic")
         if self._warm:
             # warm start: the last converged stages, shifted with the nodes
             Ys += (Ya[:-1] - self._Ykey[a:b])[:, None, :]
             # (_Ykey is the caller's last Y itself, not a copy: only a warm
             # start depends on it, and the engine's callers make new arrays)
-            tries = ("warm",) + tries
-        # The warm start fails where the last call's state was far from Y
-        # (a fold curve's second half, started at its seed fold after the
-        # first ended far along it, had no residual at its own start and
-        # stopped there: gauss4/9, kappa_r 1, 2026-12-22), and the chord
-        # on intervals the mesh does not resolve, at a state that is a
-        # solution of the scheme itself (gauss3/8 at chi 1e4, soft twist:
-        # the second branch's start, converged on warm stages, had no
-        # residual on a fresh system, and the trace crashed)
-        failed = None
-        for k, how in enumerate(tries):
-            start = None
-            if how == "chord":
-                Ys[:] = self._linear_stages(Ya)
-            elif how == "cubic":
-                start = self._hermite_stages(Ya, p, h, a, b)
-                if not np.all(np.isfinite(start)):
-                    raise failed
-                Ys[:] = start
-            if k:
-                self._have_lu = False
-            try:
-                return self._solve_stages(Y, p, h, sp, a, b, start)
-            except StageError as e:
-                failed = e
-        raise failed
+            return self._solve_stages(Y, p, h, sp, a, b)
+        Ys[:] = self._linear_stages(Ya)
+        try:
+            return self._solve_stages(Y, p, h, sp, a, b)
+        except StageError:
+            # A cold start from the chord can miss the stages of intervals
+            # the mesh does not resolve, at a state that is a solution of
+            # the scheme itself (gauss3/8 at chi 1e4, soft twist: the
+            # second branch's start, converged by continuation in alpha on
+            # warm stages, had no residual on a fresh system, and the
+            # trace crashed); the cubic through both nodes is nearer
+            start = self._hermite_stages(Ya, p, h, a, b)
+            if not np.all(np.isfinite(start)):
+                raise
+            Ys[:] = start
+            self._have_lu = False
+            return self._solve_stages(Y, p, h, sp, a, b, start)
 
     def _solve_stages(self, Y, p, h, sp, a, b, start=None):
         """`_stages` from the values in self._Ys (a split step that blows up

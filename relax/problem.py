@@ -142,6 +142,13 @@ class System:
         """Residual vector (n*M,) in staircase row order."""
         return self._fill(self._state(Y), self._params(p), False)[0]
 
+    def reset(self):
+        """Forget what the last calls left to start the next from (a Gauss
+        system's stages and W): the next call is as on a fresh system.
+        For a caller that moves far from the last state, where a warm start
+        from it can fail that a cold one would not."""
+        self._failed()
+
     def transfer(self, Y, p, other):
         """Node values Y on this mesh carried onto the mesh `other` (same
         segments) by the scheme's own interpolant: a starting guess there.

@@ -104,6 +104,11 @@ def fold_curve(params, mesh, fold, first="alpha", first_bounds=None,
     halves = []
     for direction in (-1, 1):
         fp.ell = FoldProblem.start(fold.state, fold.tangent[0])[1]
+        # each half from the fold as on a fresh system: the first half's
+        # last stages, far along the curve, are no start at the fold (the
+        # second half stopped at once, gauss4/9, kappa_r 1, Gamma 0.1, alpha
+        # 110.877 deg: the fold at chi 1544.69; helper 29, 2026-12-22)
+        fp.system.reset()
         halves.append(continuation(fp, Z0, lam0, opts, direction=direction, observe=obs,
                                    profile_stride=1, name=f"{name}{direction:+d}",
                                    progress=progress))

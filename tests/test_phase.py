@@ -560,3 +560,27 @@ def test_phase_notes_a_seed_fold_that_starts_no_fold_curve(monkeypatch):
     out = phase(G0, chi_max=1e4, nodes=12, scheme="box", sweeps=())
     assert out.fold_curves == []
     assert any("did not start a fold curve" in n for n in out.notes)
+
+
+def test_each_half_of_a_fold_curve_starts_at_its_fold_as_on_a_fresh_system():
+    """Both halves of a fold curve start at the seed's fold on one fold
+    system: the second half started from the stages the first left far
+    along the curve and stopped at once ("corrector failed at the start";
+    gauss4/9, Gamma 0.1, rho 0.3, kappa_r 1, G -2.18, at 110.877 deg the
+    fold at chi 1544.69, which starts both ways from a fresh system;
+    helper 29's fuzzing, 2026-12-22).  Each half now starts as on a fresh
+    system, and the curve runs through the seed's fold both ways: it turns
+    at a cusp near 104.7 deg, and both halves end on alpha's upper bound."""
+    rod = RodParameters(chi=0.0, alpha=1.9351670563218861, G=-2.1804359223611547, Gamma=0.1,
+                        rho=0.3, kappa_r=1.0)
+    seed = trace(rod, 3300.0, nodes=9, scheme="gauss4")
+    (f,) = [f for b in seed.branches for f in b.branch.folds
+            if f.located and abs(f.value - 1544.69) < 0.1]
+    bounds = (math.radians(100), math.radians(120))
+    cv = fold_curve(rod, seed.mesh, f, first_bounds=bounds, chi_bounds=(10.0, 3300.0),
+                    scheme="gauss4")
+    assert [r.split(" = ")[0] for r in cv.stop_reasons] == ["reached the upper bound alpha"] * 2
+    assert cv.first.max() == pytest.approx(bounds[1]) and cv.first.min() > bounds[0]
+    k = int(np.argmin(np.abs(np.log(cv.chi / f.value)) + np.abs(cv.first - rod.alpha)))
+    assert 10 < k < len(cv.chi) - 10
+    assert cv.chi[k] == pytest.approx(f.value, rel=1e-9) and cv.first[k] == pytest.approx(rod.alpha)
