@@ -347,6 +347,23 @@ def test_stages_not_found_far_away_leave_the_system_as_it_was(scheme):
     assert np.isfinite(system.linearize(good, _p())[0]).all()
 
 
+@pytest.mark.parametrize("scheme", ["gauss2", "gauss3"])
+def test_a_state_whose_stages_cannot_be_solved_is_carried_linearly(scheme):
+    """Where the stage equations have no solution at Y (y = 800, where
+    exp(y) overflows) there is no collocation polynomial to follow, and
+    `System.transfer` gives the linear interpolant, as documented: without
+    that fallback it read stages that were never solved (a deliberate-fault
+    audit, 2026-12-22, passed every test)."""
+    mesh = Mesh([0.0, 1.0], [4])
+    far = np.full((mesh.nodes, 2), 800.0)
+    system = make_system(BRATU, mesh, scheme)
+    fine = mesh.refined(2)
+    with np.errstate(all="ignore"):  # (the overflow is the point)
+        assert not np.all(np.isfinite(system.residual(far, _p())))
+        out = system.transfer(far, _p(), fine)
+    assert np.array_equal(out, mesh.transfer(far, fine))
+
+
 def _fold_curve(lam_min, lam_max, direction=1):
     """The Bratu fold curve in (lam, mu) from the fold at mu = 0, continued
     in mu, on gauss3/10."""

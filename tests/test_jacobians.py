@@ -140,3 +140,38 @@ def test_collocation_parameter_step_is_the_derivative_of_the_residual(scheme):
     Yf = sol.mesh.transfer(sol.state, fine)
     Rf = big.linearize(Yf, pa)[0]
     assert big.parameter_step(Yf, pa, q, Rf) is None
+
+
+def test_collocation_parameter_step_in_the_kink_angle_is_the_derivative_of_the_residual():
+    """The kink angle enters the kink rows alone (`with_edges`), which
+    `parameter_step` takes from the edges where the intervals' rows come
+    from the stages: in it too the step is the central difference of
+    re-solved residuals (to the forward difference's own O(d) error, the
+    angle's second derivative being O(1)).  A sweep in alpha continues in
+    it; the edges' difference turned around, and a step asked at other
+    parameters than its linearization's, passed every test (a
+    deliberate-fault audit, 2026-12-22)."""
+    from rodmodel import rod_system, solve
+    from rodmodel.parameters import KINK0
+    p = RodParameters(chi=800.0, alpha=1.52, l1=2 / 3, G=6.79, Gamma=1.3)
+    sol = solve(p, nodes=30, scheme="gauss3")
+    Y = sol.state * (1 + 1e-3 * np.sin(np.arange(sol.state.size)).reshape(sol.state.shape))
+    sy = rod_system(p, sol.mesh, "gauss3")
+    pa = p.as_array()
+    i = KINK0 + 1
+    R = sy.linearize(Y, pa)[0]
+    other = pa.copy()
+    other[0] *= 1.01
+    q = pa.copy()
+    q[i] += 1e-6
+    # (what it keeps is of the linearization at pa: at other parameters it
+    # has nothing to give)
+    assert sy.parameter_step(Y, other, q, R) is None
+    step = sy.parameter_step(Y, pa, q, R)
+    dd = 1e-4
+    qp, qm = pa.copy(), pa.copy()
+    qp[i] += dd
+    qm[i] -= dd
+    ref = (sy.residual(Y, qp) - sy.residual(Y, qm)) / (2 * dd)
+    assert np.abs(ref).max() > 0.1
+    assert_close(step / 1e-6, ref, 2e-6)

@@ -111,6 +111,28 @@ def test_auto_streams_only_large_systems(near, monkeypatch):
         newton(sy, Y, ROD.as_array(), memory="small")
 
 
+@pytest.mark.parametrize("nodes", [40, 400])
+def test_factor_bytes_are_the_factors_newton_holds(nodes):
+    """`factor_bytes`, on which the default Newton decides to stream, is
+    what the factor path holds: the blocks it factors in place and the
+    workspace's fill, all but the pivots (a few per cent).  One interval's
+    worth, the count without its factor M - 1, passed every test and would
+    have streamed no mesh there is memory for (a deliberate-fault audit,
+    2026-12-22)."""
+    from relax.staircase import Workspace
+    from rodmodel import rest_state, rod_mesh
+    mesh = rod_mesh(ROD, nodes)
+    sy = rod_system(ROD, mesh)
+    R, *blocks = sy.linearize(rest_state(ROD, mesh), ROD.as_array(), reuse=True)
+    ws = Workspace()
+    StaircaseLU(*blocks, workspace=ws, overwrite=True)
+    held = sum(b.nbytes for b in blocks) + sum(getattr(a, "nbytes", 0) for a in ws.arrays)
+    assert 0.95 * held < rn.factor_bytes(sy) <= held
+    # ... so the default streams from about 57,000 nodes, as said there
+    big, small = (rod_system(ROD, rod_mesh(ROD, m)) for m in (60000, 54000))
+    assert rn.factor_bytes(small) < rn.STREAM_ABOVE_BYTES < rn.factor_bytes(big)
+
+
 def test_huge_page_advice_is_restored(near):
     """The engine turns numpy's huge-page advice off only while it runs."""
     from relax import _memory
