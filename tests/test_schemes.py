@@ -140,6 +140,23 @@ def _true_relative_errors(sol, factor=3):
     return {k: abs(getattr(sol, k) - ref[k]) / abs(ref[k]) for k in ("z_end", "twist_held")}
 
 
+def test_rtol_pilot_pair_estimates_the_finer_error_as_richardson_does():
+    """rtol's estimate of a pair's finer member, |q_N - q_2N| / (2^p - 1),
+    is that member's true error (against gauss3 on 200 nodes) to a few
+    per cent for box/200 and gauss2/48; the denominator 2^p instead, a
+    quarter low for the box scheme, passed every test (a deliberate-fault
+    audit, 2026-12-22)."""
+    from rodmodel.solve import TARGETED, _RtolRun
+    ref = solve(CASE_A, nodes=200, scheme="gauss3")
+    for scheme, nodes in (("box", 100), ("gauss2", 24)):
+        a = solve(CASE_A, nodes=nodes, scheme=scheme)
+        b = refine(a, a.mesh.refined(2))
+        err = _RtolRun.estimate(a, b)[1]
+        for k in TARGETED:
+            true = abs(getattr(b, k) - getattr(ref, k))
+            assert 0.95 < err[k] / true < 1.05, (scheme, k, err[k], true)
+
+
 def test_accuracy_target_is_met_where_the_pilot_is_far_off():
     """A rod with rotational drag whose connected branch folds 8 times on
     the way to chi = 1e4.  The 24-node gauss2 pilot does not follow it: it
@@ -179,6 +196,19 @@ def test_error_estimate_says_when_the_halved_mesh_follows_the_branch_elsewhere()
     true = abs(sol.z_end - connected)
     assert true > 0.01
     assert 0.8 * true < sol.error_estimate["z_end"] < 1.25 * true
+
+
+def test_a_refined_solution_keeps_the_turns_of_the_path_that_led_to_it():
+    """`refine` carries a state by Newton, so the path that led to the
+    coarse state led to the refined one: its `path_folds` are the coarse
+    one's, on which the estimate's path check (`_halved`) and rtol's pilot
+    check key.  Dropped (0, as if Newton had started from rest), a rod
+    whose path turns 10 times on gauss3/36 passed every test (a
+    deliberate-fault audit, 2026-12-22)."""
+    rod = RodParameters(chi=1e4, alpha=math.radians(45), l1=0.4, kappa_r=0.1)
+    sol = solve(rod, nodes=34, scheme="gauss3")
+    assert sol.path_folds > 0
+    assert refine(sol, sol.mesh.refined(2)).path_folds == sol.path_folds
 
 
 def test_error_estimate_says_when_its_pair_is_short_of_the_order():
@@ -224,6 +254,25 @@ def test_accuracy_target_when_newton_cannot_carry_a_state_to_the_finer_mesh(monk
         sol = solve(CASE_A, rtol=1e-8)
     for k, e in _true_relative_errors(sol).items():
         assert e < 1e-8, (k, e)
+
+
+def test_a_state_whose_collocation_polynomials_swing_is_carried_by_the_linear_interpolant():
+    """gauss3/42 with spin drag at chi 1e5 does not resolve the state: its
+    collocation polynomials swing between the nodes (8 off the linear
+    interpolant), Newton on the halved mesh fails from them, and the carry
+    falls back to the linear interpolant, from which it converges (as
+    `model.carried` says).  Carrying by the polynomials alone passed every
+    test (a deliberate-fault audit, 2026-12-22)."""
+    from rodmodel.model import carried
+    from rodmodel.solve import same_state, solve_at
+    p = CASE_C.replace(kappa_r=0.01)
+    sol = solve(p, nodes=40, scheme="gauss3")
+    fine = sol.mesh.refined(2)
+    poly = carried(p.as_array(), sol.mesh, sol.state, "gauss3", fine)[0]
+    assert not solve_at(p, fine, poly, "gauss3").converged  # (what the fallback is for)
+    out = refine(sol, fine)  # (raises where no guess converges)
+    linear = sol.mesh.transfer(sol.state, fine)
+    assert same_state(out.state, solve_at(p, fine, linear, "gauss3").y)
 
 
 @pytest.mark.parametrize("scheme", ["gauss2", "gauss3", "gauss4"])
