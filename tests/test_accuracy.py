@@ -270,6 +270,61 @@ def test_rtol_says_when_a_value_is_too_small_for_its_relative_target():
     assert abs(sol.z_end - ref.z_end) > 1e-8 * abs(ref.z_end)  # the target is not met
 
 
+def test_a_target_beneath_round_off_is_judged_against_the_floor_rtol_measures_by():
+    """rtol holds the end's (x, y) relative to the rod's length where they
+    are smaller (FLOORS): x_end = 0.05 at rtol 1e-13 asks for 1e-13
+    absolute, which round-off allows, where relative to itself it would
+    ask for 5e-15, which it does not.  The floor left out of the test
+    passed every test and would warn of an unmet target that was met (a
+    deliberate-fault audit, 2026-12-22)."""
+    from rodmodel.solve import FLOORS, beneath_roundoff
+    assert not beneath_roundoff(0.05, 1e-13, FLOORS["x_end"])
+    assert beneath_roundoff(0.05, 1e-13)
+    assert not beneath_roundoff(0.0, 1e-13)  # (zero: no relative target to miss)
+
+
+def test_the_mesh_scaled_for_rtol_has_at_least_the_intervals_the_order_asks_for():
+    """`scaled_for` rounds each segment's intervals up: a segment of one
+    interval that the order asks to make 1.9 stays one interval if
+    rounded down, and the error there is the pilot's, not the target's.
+    Rounding down passed every test (a deliberate-fault audit,
+    2026-12-22)."""
+    from relax import Mesh
+    from rodmodel.solve import scaled_for
+    mesh = Mesh([0.0, 0.95, 1.0], [19, 1])
+    for scheme, p in (("box", 2), ("gauss3", 6)):
+        rel = 0.5e-6 * 1.9 ** p  # (half of rtol = 1e-6 away by the factor 1.9)
+        shrink, out = scaled_for(mesh, rel, 1e-6, scheme)
+        assert shrink == pytest.approx(1.9, rel=1e-12)
+        assert all(k >= m * shrink for k, m in zip(out.intervals, mesh.intervals))
+        assert list(out.breaks) == list(mesh.breaks)
+
+
+def test_rtol_warns_when_its_last_estimate_is_above_the_target(monkeypatch):
+    """After its rounds rtol warns where the estimate it reports exceeds
+    the target, by however little: with no rounds (the pilot pair's own
+    estimate reported), at 2/3 of that estimate it warns and at 3/2 it
+    does not.  A warning only above twice the target passed every test (a
+    deliberate-fault audit, 2026-12-22)."""
+    import importlib
+    import warnings
+    from rodmodel.solve import target_relative
+    S = importlib.import_module("rodmodel.solve")
+    monkeypatch.setattr(S, "RTOL_ROUNDS", 0)
+    rod = RodParameters(chi=1000.0, alpha=math.radians(87), G=6.79)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        pilot = solve(rod, rtol=1e-6, scheme="gauss3")
+    rel = target_relative(pilot.error_estimate, pilot)  # (2.3e-10: gauss3 16/32)
+    assert rel > 1e-12  # (rtol's range, at 2/3 of it)
+    with pytest.warns(RuntimeWarning, match="not met"):
+        solve(rod, rtol=rel / 1.5, scheme="gauss3")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sol = solve(rod, rtol=rel * 1.5, scheme="gauss3")
+    assert sol.mesh.nodes == pilot.mesh.nodes
+
+
 @pytest.fixture(scope="module")
 def kappa_r_1000():
     # gauss3 on 160 nodes: twist_held within 3e-8 of 320 nodes
@@ -825,6 +880,23 @@ def test_rtol_is_met_where_the_pilot_pair_is_short_of_its_asymptotic_range(rtol,
     # 1e-8 in twist_held by 4.4x (estimated 4.9e-9, no warning)
     rod, ref = chi_1e6
     sol = solve(rod, rtol=rtol)
+    for k in FLOORS.keys() | {"z_end", "twist_held"}:
+        true = abs(getattr(sol, k) - getattr(ref, k))
+        assert true <= rtol * max(abs(getattr(ref, k)), FLOORS.get(k, 0.0)), k
+        assert sol.error_estimate[k] >= 0.5 * true, k
+
+
+def test_rtol_is_met_where_the_scaled_mesh_sees_its_error_just_under_the_target():
+    """At chi = 3e5 (alpha 90 deg) gauss2's pilots scale to 109 nodes, and
+    that mesh read against the finer pilot puts twist_held at 9.1e-7, just
+    under rtol = 1e-6, where it is 1.0017e-6 off: a pair just short of its
+    asymptotic range sees about a tenth too little, hence SEEN_MARGIN.  The
+    margin at 1 passed every test and missed the target silently (a
+    deliberate-fault audit, 2026-12-22)."""
+    rod = RodParameters(chi=3e5, alpha=math.pi / 2)
+    rtol = 1e-6
+    sol = solve(rod, rtol=rtol)
+    ref = solve(rod, nodes=1280, scheme="gauss3")  # (6e-14 from 640 nodes in twist_held)
     for k in FLOORS.keys() | {"z_end", "twist_held"}:
         true = abs(getattr(sol, k) - getattr(ref, k))
         assert true <= rtol * max(abs(getattr(ref, k)), FLOORS.get(k, 0.0)), k
