@@ -354,6 +354,27 @@ def test_a_turn_just_past_a_bound_stops_at_the_bound_on_the_same_sheet():
         assert br.folds == []
 
 
+def test_a_turn_just_past_the_lower_bound_stops_there_too():
+    """The same heading down: on the circle from lam = 0 with direction -1
+    and the lower bound 1e-4 short of the fold at lam = -1, the branch
+    stops on the bound, on y > 0.  The turn's reach estimated with one
+    factor of the tangent's lam component too few (its sign lost when lam
+    falls) passed every test, which all head up (a deliberate-fault
+    audit, 2026-12-22)."""
+    from continuation import ContinuationOptions
+    cp, mesh = _circle_problem()
+    bound = -1.0 + 1e-4
+    for locate in (True, False):
+        opts = ContinuationOptions(ds=0.3, ds_max=0.3, max_steps=50, lam_min=bound,
+                                   locate_folds=locate)
+        br = continuation(cp, np.ones((mesh.nodes, 1)), 0.0, opts, direction=-1)
+        assert br.stop_reason.startswith("reached the lower bound"), br.stop_reason
+        assert br.lam[-1] == bound and min(br.lam) >= bound
+        y = br.last_state[0, 0]
+        assert y > 0 and abs(y - math.sqrt(1 - bound ** 2)) < 1e-12
+        assert br.folds == []
+
+
 def test_a_turn_back_out_past_the_bound_it_came_from_lands_there():
     """From a point on the upper bound heading down to a fold just below
     it, a step round the fold ends above the bound: it lands on the bound
