@@ -72,6 +72,12 @@ def _fold_on_halved(params, mesh, state, null, lam, fixed, scheme, what, options
 # the fold's move between meshes where the estimate means anything (2e-4
 # in log chi at most for the soft-twist folds it was made for)
 FOLD_WINDOW = 0.05
+# ... and the steps it may take there: along a rod turning about z the
+# parameter hardly moves (the end at 59.83 deg of the paper's gravity rod
+# with Gamma 0.15, gauss3/20 at chi 1e4: 100 steps of at most 0.1 moved
+# alpha from 1.04728 to 1.04423, 3e-5 short of the fold; 114 of at most 0.5
+# reach it)
+FOLD_STEPS = 400
 
 
 def _fold_by_continuation(fp, Y, V, lam, fixed, opts):
@@ -103,8 +109,8 @@ def _fold_by_continuation(fp, Y, V, lam, fixed, opts):
         return None
     lo = min(float(lam0[0]), float(a.lam[0])) - FOLD_WINDOW
     hi = max(float(lam0[0]), float(a.lam[0])) + FOLD_WINDOW
-    o = replace(opts, ds=0.02, ds_max=0.1, dlam_max=FOLD_WINDOW / 4, lam_min=lo, lam_max=hi,
-                max_steps=100)
+    o = replace(opts, ds=0.02, ds_max=0.5, dlam_max=FOLD_WINDOW / 4, lam_min=lo, lam_max=hi,
+                max_steps=FOLD_STEPS)
     # down first: from either side of a fold where chi is least (as the
     # second branch's, traced down from chi_max) that way leads to it.  Of
     # a fold where it is most the other way does, after the first run has

@@ -901,3 +901,26 @@ def test_rtol_is_met_where_the_scaled_mesh_sees_its_error_just_under_the_target(
         true = abs(getattr(sol, k) - getattr(ref, k))
         assert true <= rtol * max(abs(getattr(ref, k)), FLOORS.get(k, 0.0)), k
         assert sol.error_estimate[k] >= 0.5 * true, k
+
+
+def test_a_soft_twist_end_at_chi_max_is_estimated_as_the_stiff_one():
+    """Without spin drag the shapes do not depend on Gamma (it sets how far
+    the frame turns, not the moments), so the ends where the fold curve of
+    the paper's gravity rod (gauss3/20) meets chi_max have the same errors
+    at Gamma 0.15 as at 1.  At 0.15 the end at 59.83 deg is the rod turned
+    about z on the halved mesh, beyond the extended-system Newton, and the
+    continuation that locates it there took more than its 100 steps: "not
+    found on the halved mesh" (2026-12-22).  Now both ends are estimated,
+    each as at Gamma 1."""
+    rod = RodParameters(chi=1.0, alpha=math.radians(87), l1=2 / 3, G=6.79)
+    ends = []
+    for gamma in (1.0, 0.15):
+        r = phase(rod.replace(Gamma=gamma), nodes=20, scheme="gauss3", sweeps=(),
+                  error_estimate=True)
+        assert r.notes == []
+        (cv,) = r.fold_curves
+        ends.append(sorted(cv.ends, key=lambda e: e.coarse["alpha"]))
+    for stiff, soft in zip(*ends):
+        for k in ("alpha", "z_end"):
+            assert soft.coarse[k] == pytest.approx(stiff.coarse[k], rel=1e-9)
+            assert soft.error[k] == pytest.approx(stiff.error[k], rel=1e-4)
