@@ -108,6 +108,33 @@ def correct(cp, Y, lam, row, target, opts, exact_tangent=False):
 _OUT_OF_DOMAIN = [0]
 
 
+def _bordered(cp, Y, lam, C, D):
+    """The bordered matrix of `cp` at (Y, lam), factored, its last row
+    C[k-1], D[k-1] the caller's (the rows above are g's, written here):
+    (lu, R, g), lu None where R or F_lam is not finite or it is singular."""
+    k = cp.k
+    R, Lb, S, T, Rb, Rl, g, GY, Gl = cp.linearize(Y, lam)
+    if not (np.all(np.isfinite(R)) and np.all(np.isfinite(Rl))):
+        return None, R, g
+    C[:k - 1] = GY
+    D[:k - 1] = Gl
+    try:
+        return StaircaseLU(Lb, S, T, Rb, Rl, C, D, workspace=cp.workspace), R, g
+    except SingularMatrixError:
+        return None, R, g
+
+
+def _unit_tangent(lu, shape, k, w):
+    """The solution of the factored bordered matrix `lu` for the
+    right-hand side (0, ..., 0, 1), normalized: the tangent normal to its
+    last row, (state part of `shape`, k parameter components)."""
+    N = int(np.prod(shape))
+    e = np.zeros(N + k)
+    e[-1] = 1.0
+    tv = lu.solve(e)
+    return _normalize((tv[:N].reshape(shape), tv[N:].copy()), w)
+
+
 def _corrected(cp, Y, lam, row, target, opts, exact_tangent):
     N = Y.size
     k = cp.k
@@ -125,15 +152,7 @@ def _corrected(cp, Y, lam, row, target, opts, exact_tangent):
     rhs = np.empty(N + k)
 
     def factor(Y, lam):
-        R, Lb, S, T, Rb, Rl, g, GY, Gl = cp.linearize(Y, lam)
-        if not (np.all(np.isfinite(R)) and np.all(np.isfinite(Rl))):
-            return None, R, g
-        C[:k - 1] = GY
-        D[:k - 1] = Gl
-        try:
-            return StaircaseLU(Lb, S, T, Rb, Rl, C, D, workspace=cp.workspace), R, g
-        except SingularMatrixError:
-            return None, R, g
+        return _bordered(cp, Y, lam, C, D)
 
     for it in range(1, opts.max_corrector + 1):
         if fresh:
@@ -173,11 +192,7 @@ def _corrected(cp, Y, lam, row, target, opts, exact_tangent):
                 lu, _, _ = factor(Y, lam)
                 if lu is None:
                     return None
-            e = np.zeros(N + k)
-            e[-1] = 1.0
-            tv = lu.solve(e)
-            t = _normalize((tv[:N].reshape(shape), tv[N:].copy()), w)
-            return _Point(Y, lam, t, lu.inner_sign, it, rn)
+            return _Point(Y, lam, _unit_tangent(lu, shape, k, w), lu.inner_sign, it, rn)
     return None
 
 
@@ -216,29 +231,20 @@ def _start_at_fold(cp, Y0, lam0, direction, opts, index):
     -1 the other."""
     N, k = Y0.size, cp.k
     w = _weights(N, opts.theta)
+    # (a fixed last row, so that a start is reproducible; any row not
+    # normal to the tangent serves)
+    rng = np.random.default_rng(1)
+    C, D = np.empty((k, N)), np.empty((k, k))
+    C[k - 1] = w * rng.standard_normal(N)
+    D[k - 1] = rng.standard_normal(k)
     try:
-        R, Lb, S, T, Rb, Rl, g, GY, Gl = cp.linearize(Y0, lam0)
+        lu = _bordered(cp, Y0, lam0, C, D)[0]
     except BreaksError:
         return None
-    if not (np.all(np.isfinite(R)) and np.all(np.isfinite(Rl))):
+    if lu is None:
         return None
-    # (a fixed row, so that a start is reproducible; any row not normal to
-    # the tangent serves)
-    rng = np.random.default_rng(1)
-    C = np.vstack([GY, w * rng.standard_normal(N)]) if k > 1 else \
-        (w * rng.standard_normal(N))[None, :]
-    D = np.vstack([Gl, rng.standard_normal(k)]) if k > 1 else rng.standard_normal((1, k))
-    try:
-        lu = StaircaseLU(Lb, S, T, Rb, Rl, C, D, workspace=cp.workspace)
-    except SingularMatrixError:
-        return None
-    e = np.zeros(N + k)
-    e[-1] = 1.0
-    tv = lu.solve(e)
-    if not np.all(np.isfinite(tv)):
-        return None
-    t = _normalize((tv[:N].reshape(Y0.shape), tv[N:].copy()), w)
-    if not abs(t[1][index]) <= NEAR_FOLD:
+    t = _unit_tangent(lu, Y0.shape, k, w)
+    if not np.all(np.isfinite(t[0])) or not abs(t[1][index]) <= NEAR_FOLD:
         return None
     pt = correct(cp, Y0, lam0, t, w * _vdot(t[0].ravel(), Y0.ravel()) + _vdot(t[1], lam0), opts)
     if pt is None or not abs(pt.t[1][index]) <= NEAR_FOLD:
